@@ -1,0 +1,33 @@
+"""`robot3 build`: regenerate and compile every build artefact, in dependency order.
+
+Each step is a function of the package that owns the artefact; this module only orders them.
+Outputs go to each package's git-ignored ``build/`` folder.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+
+def _controller(force: bool) -> None:
+    from controller.codegen import build
+
+    build(force=force)
+
+
+# Ordered: the pneumatics export fits the actuator curve the controller reads; the FMUs wrap both C APIs.
+STEPS: list[tuple[str, Callable[[bool], None]]] = [
+    ("controller", _controller),
+]
+
+
+def build_all(force: bool = False, only: list[str] | None = None) -> None:
+    """Run every build step (or those named in ``only``) in dependency order."""
+    names = [n for n, _ in STEPS]
+    for name in only or []:
+        if name not in names:
+            raise ValueError(f"unknown build step {name!r}; steps are {names}")
+    for name, step in STEPS:
+        if only and name not in only:
+            continue
+        print(f"[robot3 build] {name}", flush=True)
+        step(force)

@@ -1,0 +1,1 @@
+"""pneumatics_modelica_export"""
