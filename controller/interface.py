@@ -1,0 +1,135 @@
+"""The posture controller's interface: the single source of its inputs, outputs, parameters and status bits.
+
+Everything that crosses the controller's boundary is declared here once, with size, SI unit, default and
+range. The CasADi ``posture_step`` packs/unpacks flat vectors in this order; the generated C structs,
+the FMU variable tables (``fmus/PostureController``) and the co-simulation connections are all derived
+from these tables. Add signals here (append, keep names stable); never redeclare them elsewhere.
+
+Joint vectors are in the description's q order (LF LM LR RF RM RR, proximal to distal); leg vectors in
+LEG_NAMES order; ``c`` is (c_x, c_y) per leg, ``feet`` is (x, y, z) per leg; ``pose`` vectors are
+(x, y, z, roll, pitch, yaw) with ZYX angles.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntFlag
+from typing import Sequence
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Signal:
+    """One named, fixed-size block of a flat vector."""
+
+    name: str
+    size: int
+    unit: str  # SI unit string as in FMI UnitDefinitions ("1" for dimensionless)
+    description: str
+    start: tuple[float, ...] | float = 0.0  # default value(s)
+    min: float | None = None
+    max: float | None = None
+
+    def start_vector(self) -> np.ndarray:
+        """Default value as a float vector of length ``size``."""
+        s = np.broadcast_to(np.asarray(self.start, dtype=float), (self.size,))
+        return np.array(s)
+
+
+class Status(IntFlag):
+    """Bits of the controller's ``status`` output (degraded modes and flags)."""
+
+    OK = 0
+    FEW_STANCE_LEGS = 1 << 0  # fewer than 3 legs carry load: distribution over the remaining ones, flagged
+    COP_CLAMPED = 1 << 1  # requested COP outside what the stance legs can carry: moved to nearest feasible point
+    FRICTION_SLACK = 1 << 2  # friction pyramid could not be met: soft constraint active, slack output > 0
+    FZ_CLAMPED = 1 << 3  # virtual-model Fz <= minimum: clamped to the minimum
+    COLLINEAR_FEET = 1 << 4  # stance feet (nearly) collinear: COP constrained to their line
+    ACTUATOR_SATURATED = 1 << 5  # at least one duty command saturated at 0 or 1
+    INPUT_INVALID = 1 << 6  # NaN/inf or out-of-range input: previous safe output held / safe values used
+    PARAM_INVALID = 1 << 7  # a parameter was out of range: defaults/clamped value used
+    NEW_SAMPLE = 1 << 8  # outputs were recomputed in this call (else held: sample-and-hold)
+    INTEGRATOR_LIMITED = 1 << 9  # height integral at its anti-windup limit
+    WRENCH_RESIDUAL = 1 << 10  # |sum f - F| or |sum p x f - M| above tolerance (uneven feet, bounds active)
+    POSE_ESTIMATE_DEGRADED = 1 << 11  # too few stance feet for the plane fit: previous attitude held
+
+
+N_JOINTS = 24
+N_LEGS = 6
+
+INPUTS: tuple[Signal, ...] = (
+    Signal("q", N_JOINTS, "rad", "joint angles (potentiometers)"),
+    Signal("qd", N_JOINTS, "rad/s", "joint angular velocities"),
+    Signal("stance_weight", N_LEGS, "1", "commanded stance weight per leg: 1 stance, 0 swing; ramps between",
+           1.0, 0.0, 1.0),
+    Signal("pose_cmd", 6, "m|rad", "commanded body pose offset from nominal (x y z roll pitch yaw)"),
+    Signal("swing_target", 3 * N_LEGS, "m", "swing-foot target position W_l in the body frame, per leg"),
+    Signal("dt", 1, "s", "time elapsed since the previous call (the sample clock lives in memory)",
+           0.001, 0.0, 1.0),
+)
+
+OUTPUTS: tuple[Signal, ...] = (
+    Signal("duty", N_JOINTS, "1", "valve duty cycle per joint (cap-side valve), in [0, 1]", 0.5, 0.0, 1.0),
+    Signal("tau_cmd", N_JOINTS, "N.m", "commanded joint torque"),
+    Signal("n", N_LEGS, "1", "vertical load share per leg, eq. (6)"),
+    Signal("c", 2 * N_LEGS, "1", "horizontal force direction (c_x, c_y) per leg, eq. (7)"),
+    Signal("cop", 2, "m", "centre of pressure (x, y) relative to the body, N orientation, eq. (16)"),
+    Signal("F", 3, "N", "virtual-model force on the body, N frame"),
+    Signal("M", 3, "N.m", "virtual-model moment on the body, N orientation"),
+    Signal("feet", 3 * N_LEGS, "m", "foot positions p_l relative to the body in N orientation, eq. (11)"),
+    Signal("pose_est", 6, "m|rad", "estimated body pose (x y z roll pitch yaw) from the feet"),
+    Signal("cop_error", 1, "m", "distance the requested COP was moved to be feasible"),
+    Signal("friction_slack", 1, "1", "largest friction-pyramid violation of the planned c"),
+    Signal("wrench_residual", 2, "N|N.m", "|sum f - F| and |sum p x f - M| of the planned leg forces"),
+    Signal("status", 1, "1", "bit field of controller.interface.Status"),
+)
+
+PARAMS: tuple[Signal, ...] = (
+    Signal("Kp", 3, "N/m", "virtual spring on body position (x y z)", (3000.0, 3000.0, 5000.0), 0.0, 1e5),
+    Signal("Kd", 3, "N.s/m", "virtual damper on body velocity", (320.0, 320.0, 330.0), 0.0, 1e4),
+    Signal("Kr", 3, "N.m/rad", "virtual torsion spring on body attitude (roll pitch yaw)", (60.0, 120.0, 120.0),
+           0.0, 1e4),
+    Signal("Cr", 3, "N.m.s/rad", "virtual torsion damper on body angular velocity", (7.0, 14.0, 16.0), 0.0, 1e3),
+    Signal("Ki_z", 1, "N/(m.s)", "integral gain on body height", 2e4, 0.0, 1e6),
+    Signal("Fi_z_max", 1, "N", "anti-windup limit of the height integral force", 200.0, 0.0, 1e4),
+    Signal("m_est", 1, "kg", "estimated supported mass (gravity feed-forward)", 13.6, 0.0, 200.0),
+    Signal("n_min", 1, "1", "lower bound of each stance leg's load share", 0.02, 0.0, 0.15),
+    Signal("mu", 1, "1", "friction coefficient used for the friction pyramid", 0.8, 0.05, 2.0),
+    Signal("n_star", N_LEGS, "1", "desired load share per leg (normalised over stance legs)", 1.0 / 6.0, 0.0, 1.0),
+    Signal("sample_period", 1, "s", "controller sample period (outputs held between samples)", 0.005, 1e-4, 0.1),
+    Signal("Fz_min", 1, "N", "minimum total vertical force (Fz is clamped and flagged below it)", 10.0, 0.0, 1e3),
+    Signal("cmd_omega", 1, "rad/s", "natural frequency of the critically damped posture-command prefilter",
+           8.0, 0.1, 100.0),
+    Signal("transition_time", 1, "s", "load ramp time for lift-off and touch-down", 0.3, 0.0, 5.0),
+    Signal("swing_Kp", 1, "N/m", "swing-foot Cartesian virtual spring", 600.0, 0.0, 1e4),
+    Signal("swing_Kd", 1, "N.s/m", "swing-foot Cartesian virtual damper", 4.0, 0.0, 1e3),
+    Signal("null_Kp", 1, "N.m/rad", "null-space joint stiffness on redundant legs toward the nominal pose", 1.0,
+           0.0, 100.0),
+    Signal("null_Kd", 1, "N.m.s/rad", "null-space joint damping on redundant legs", 0.01, 0.0, 10.0),
+    Signal("gravity_comp", 1, "1", "leg-gravity compensation and COM moment feed-forward on (1) or off (0)",
+           1.0, 0.0, 1.0),
+    Signal("act_F_min", 1, "N", "actuator curve: mean cylinder force at duty 0", -175.0, -1e4, 0.0),
+    Signal("act_F_max", 1, "N", "actuator curve: mean cylinder force at duty 1", 197.0, 0.0, 1e4),
+    Signal("act_k", 1, "1", "actuator curve: logistic steepness in duty", 8.0, 0.1, 100.0),
+    Signal("act_d0", 1, "1", "actuator curve: logistic midpoint in duty", 0.5, 0.0, 1.0),
+)
+
+
+def layout(signals: Sequence[Signal]) -> dict[str, slice]:
+    """Slices of each signal in the flat vector that concatenates ``signals`` in order."""
+    out: dict[str, slice] = {}
+    k = 0
+    for s in signals:
+        out[s.name] = slice(k, k + s.size)
+        k += s.size
+    return out
+
+
+def total_size(signals: Sequence[Signal]) -> int:
+    """Length of the flat vector of ``signals``."""
+    return sum(s.size for s in signals)
+
+
+def defaults(signals: Sequence[Signal]) -> np.ndarray:
+    """Flat vector of default (start) values."""
+    return np.concatenate([s.start_vector() for s in signals])
