@@ -108,8 +108,11 @@ PARAMS: tuple[Signal, ...] = (
     Signal("null_Kd", 1, "N.m.s/rad", "null-space joint damping on redundant legs", 0.01, 0.0, 10.0),
     Signal("gravity_comp", 1, "1", "leg-gravity compensation and COM moment feed-forward on (1) or off (0)",
            1.0, 0.0, 1.0),
-    Signal("act_F_min", 1, "N", "actuator curve: mean cylinder force at duty 0", -175.0, -1e4, 0.0),
-    Signal("act_F_max", 1, "N", "actuator curve: mean cylinder force at duty 1", 197.0, 0.0, 1e4),
+    # Actuator curve, mean cylinder force F(d) = F_lo + (F_hi - F_lo) / (1 + exp(-k (d - d0))) over duty d.
+    # Start values are placeholders to be read from controller/data/actuator_curve.json (written by the
+    # pneumatics export pipeline; until then fitted to DESIGN.md section 3's table).
+    Signal("act_F_lo", 1, "N", "actuator curve: lower asymptote of the mean cylinder force", -175.0, -1e4, 0.0),
+    Signal("act_F_hi", 1, "N", "actuator curve: upper asymptote of the mean cylinder force", 197.0, 0.0, 1e4),
     Signal("act_k", 1, "1", "actuator curve: logistic steepness in duty", 8.0, 0.1, 100.0),
     Signal("act_d0", 1, "1", "actuator curve: logistic midpoint in duty", 0.5, 0.0, 1.0),
 )
