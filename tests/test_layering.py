@@ -1,0 +1,45 @@
+"""Layering rules of the project (README 'Layout'): checked on the import statements of every module."""
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# package -> top-level modules it must never import
+FORBIDDEN = {
+    "plant_exudyn": {"controller", "fmpy", "cosim", "fmus", "pneumatics_modelica_export"},
+    "controller": {"exudyn", "plant_exudyn", "cosim", "fmpy", "fmus"},
+    "pneumatics_modelica_export": {"exudyn", "plant_exudyn", "cosim", "fmus"},
+}
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def _modules(package: str) -> list[Path]:
+    return [p for p in (ROOT / package).rglob("*.py") if "build" not in p.relative_to(ROOT).parts]
+
+
+@pytest.mark.parametrize("package", sorted(FORBIDDEN))
+def test_package_respects_layering(package):
+    offenders = {}
+    for path in _modules(package):
+        bad = _imports(path) & FORBIDDEN[package]
+        if bad:
+            offenders[str(path.relative_to(ROOT))] = sorted(bad)
+    assert not offenders, f"layering violated (see README 'Layout'): {offenders}"
+
+
+def test_checker_detects_a_violation(tmp_path):
+    bad = tmp_path / "m.py"
+    bad.write_text("import os\nfrom controller.description import load_robot\nimport exudyn as exu\n")
+    assert _imports(bad) == {"os", "controller", "exudyn"}
