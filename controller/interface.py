@@ -17,6 +17,11 @@ from typing import Sequence
 
 import numpy as np
 
+from .actuator_fit import load_curve
+
+# Actuator-curve start values come from controller/data/actuator_curve.json (one source; see actuator_fit).
+_CURVE = load_curve()
+
 
 @dataclass(frozen=True)
 class Signal:
@@ -109,12 +114,12 @@ PARAMS: tuple[Signal, ...] = (
     Signal("gravity_comp", 1, "1", "leg-gravity compensation and COM moment feed-forward on (1) or off (0)",
            1.0, 0.0, 1.0),
     # Actuator curve, mean cylinder force F(d) = F_lo + (F_hi - F_lo) / (1 + exp(-k (d - d0))) over duty d.
-    # Start values are placeholders to be read from controller/data/actuator_curve.json (written by the
-    # pneumatics export pipeline; until then fitted to DESIGN.md section 3's table).
-    Signal("act_F_lo", 1, "N", "actuator curve: lower asymptote of the mean cylinder force", -175.0, -1e4, 0.0),
-    Signal("act_F_hi", 1, "N", "actuator curve: upper asymptote of the mean cylinder force", 197.0, 0.0, 1e4),
-    Signal("act_k", 1, "1", "actuator curve: logistic steepness in duty", 8.0, 0.1, 100.0),
-    Signal("act_d0", 1, "1", "actuator curve: logistic midpoint in duty", 0.5, 0.0, 1.0),
+    # Start values are read from controller/data/actuator_curve.json (written by the pneumatics export
+    # pipeline; until then fitted to DESIGN.md section 3's table by ``python -m controller.actuator_fit``).
+    Signal("act_F_lo", 1, "N", "actuator curve: lower asymptote of the mean cylinder force", _CURVE["F_lo"], -1e4, 0.0),
+    Signal("act_F_hi", 1, "N", "actuator curve: upper asymptote of the mean cylinder force", _CURVE["F_hi"], 0.0, 1e4),
+    Signal("act_k", 1, "1", "actuator curve: logistic steepness in duty", _CURVE["k"], 0.1, 100.0),
+    Signal("act_d0", 1, "1", "actuator curve: logistic midpoint in duty", _CURVE["d0"], 0.0, 1.0),
 )
 
 
