@@ -1,0 +1,117 @@
+"""Compiler invocations for the generated controller C: host gcc (static/shared libraries, programs) and
+arm-none-eabi-gcc for Cortex-M4F. Flags live here once; tests and benchmarks import them.
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
+#: extra flag for CasADi-generated files only (their functions take unused arguments)
+GENERATED_EXTRA = ["-Wno-unused-parameter"]
+M4_ARCH = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"]
+M4_FLAGS = M4_ARCH + STRICT + ["-ffunction-sections", "-fdata-sections", "-fstack-usage"]
+M4_LINK = M4_ARCH + ["--specs=nano.specs", "--specs=nosys.specs", "-Wl,--gc-sections"]
+
+HOST_CC = os.environ.get("CC", "gcc")
+ARM_CC = "arm-none-eabi-gcc"
+
+
+class ToolchainError(RuntimeError):
+    """A compiler or tool failed or is missing; the message holds the command and its output."""
+
+
+def run(cmd: Sequence[str | os.PathLike], cwd: Path | None = None) -> str:
+    """Run a tool, raising ToolchainError (with the full command line and output) on failure."""
+    cmd = [str(c) for c in cmd]
+    try:
+        r = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    except FileNotFoundError as e:
+        raise ToolchainError(f"tool {cmd[0]!r} not found ({e}); install it (see .ci/run)") from e
+    if r.returncode != 0:
+        raise ToolchainError(f"command failed ({r.returncode}): {' '.join(cmd)}\n{r.stdout}\n{r.stderr}")
+    return r.stdout + r.stderr
+
+
+def tool_version(tool: str) -> str:
+    """First line of ``tool --version`` or 'absent'."""
+    if shutil.which(tool) is None:
+        return "absent"
+    try:
+        return run([tool, "--version"]).splitlines()[0]
+    except ToolchainError:
+        return "broken"
+
+
+def have_arm() -> bool:
+    """True if arm-none-eabi-gcc is on PATH."""
+    return shutil.which(ARM_CC) is not None
+
+
+@dataclass(frozen=True)
+class CSources:
+    """The C sources of the controller library: compile ``generated`` with GENERATED_EXTRA added."""
+
+    generated: tuple[Path, ...]
+    handwritten: tuple[Path, ...]
+    include_dirs: tuple[Path, ...]
+
+    def compile_jobs(self) -> list[tuple[Path, list[str]]]:
+        """(source, extra flags) pairs."""
+        return [(s, list(GENERATED_EXTRA)) for s in self.generated] + [(s, []) for s in self.handwritten]
+
+
+def compile_objects(cc: str, base_flags: Sequence[str], src: CSources, out_dir: Path,
+                    extra: Sequence[str] = ()) -> list[Path]:
+    """Compile every source to an object file in out_dir; returns the object paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    incs = [f"-I{d}" for d in src.include_dirs]
+    objs = []
+    procs = []
+    for s, flags in src.compile_jobs():
+        o = out_dir / (s.stem + ".o")
+        cmd = [cc, *base_flags, *flags, *extra, *incs, "-c", str(s), "-o", str(o)]
+        procs.append((cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                            cwd=out_dir)))
+        objs.append(o)
+    errors = []
+    for cmd, p in procs:
+        out, _ = p.communicate()
+        if p.returncode != 0:
+            errors.append(f"command failed ({p.returncode}): {' '.join(cmd)}\n{out}")
+    if errors:
+        raise ToolchainError("\n".join(errors))
+    return objs
+
+
+def archive(ar: str, lib: Path, objs: Sequence[Path]) -> Path:
+    """Static library from objects (replacing an old one)."""
+    if lib.exists():
+        lib.unlink()
+    run([ar, "rcs", lib, *objs])
+    return lib
+
+
+def size_berkeley(elf: Path, tool: str = "arm-none-eabi-size") -> dict[str, int]:
+    """text/data/bss (bytes) of an ELF file or archive (summed over members) via ``size``."""
+    out = run([tool, "--format=berkeley", "--totals", elf]) if elf.suffix == ".a" else run(
+        [tool, "--format=berkeley", elf])
+    rows = [ln.split() for ln in out.splitlines()[1:] if ln.strip()]
+    row = rows[-1]
+    return {"text": int(row[0]), "data": int(row[1]), "bss": int(row[2])}
+
+
+def max_stack_usage(su_dir: Path) -> dict[str, int]:
+    """Stack bytes per function from gcc -fstack-usage files (``*.su``) in su_dir."""
+    usage: dict[str, int] = {}
+    for su in su_dir.glob("*.su"):
+        for ln in su.read_text().splitlines():
+            m = re.match(r"^\S+:\d+:\d+:(\S+)\s+(\d+)\s+(\S+)", ln)
+            if m:
+                usage[m.group(1)] = max(usage.get(m.group(1), 0), int(m.group(2)))
+    return usage

@@ -1,0 +1,256 @@
+"""Generate the posture controller's C code and build the static-memory C library.
+
+``build()`` (also ``robot3 build`` and ``python -m controller.codegen``) does, into ``controller/build/``
+(git-ignored), rebuilding only when the hash of its inputs changes:
+
+1. CasADi ``CodeGenerator`` on ``controller.step.make_posture_step()`` renamed ``r3pc_posture_step``
+   (prefix ``r3pc_`` on every exported symbol, header, no main, no mex, casadi_real double), checked
+   to contain no dynamic allocation -> ``gen/r3pc_posture_step.{c,h}``;
+2. ``gen/r3pc_interface.{h,c}``: the C structs, defaults, ranges and status bits, generated from
+   ``controller/interface.py`` (:mod:`controller.cgen_interface`);
+3. host: ``host/libr3pc.a``, ``host/libr3pc.so`` (``-fvisibility=hidden``, only the ``r3pc_`` API exported),
+   the example ``host/r3pc_example`` and the test/benchmark harness ``host/r3pc_harness``;
+4. Cortex-M4F (if ``arm-none-eabi-gcc`` is present): ``m4/libr3pc_m4.a``, ``m4/r3pc_m4.elf`` and
+   ``m4/size.json`` (.text/.data/.bss, stack use).
+
+All compiles use ``-std=c99 -O2 -Wall -Wextra -Wpedantic -Werror``; ``-Wno-unused-parameter`` only for the
+CasADi-generated file.
+"""
+from __future__ import annotations
+
+import argparse
+import fcntl
+import hashlib
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Callable, Iterator
+
+import casadi as ca
+
+from controller import cgen_interface as cgi
+from controller import cgen_toolchain as tc
+
+PKG_DIR = Path(__file__).resolve().parent
+C_DIR = PKG_DIR / "c"
+BUILD_DIR = PKG_DIR / "build"
+FUNCTION_NAME = "r3pc_posture_step"
+CASADI_INT = "int"
+QP_BACKENDS = ("unrolled", "qrqp")
+_ALLOC_RE = re.compile(r"\b(malloc|calloc|realloc|free|alloca)\s*\(")
+
+
+class CodegenError(RuntimeError):
+    """Code generation produced something the target contract forbids (allocation, bad signature)."""
+
+
+def _default_factory(qp_backend: str) -> ca.Function:
+    from controller.step import make_posture_step
+
+    return make_posture_step(qp_backend=qp_backend)
+
+
+def _renamed(f: ca.Function, name: str) -> ca.Function:
+    """``f`` re-wrapped under ``name`` so the generated entry points are ``name``, ``name_work``, ..."""
+    if f.is_a("SXFunction"):
+        args = f.sx_in()
+    else:
+        args = f.mx_in()
+    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
+
+
+def check_signature(f: ca.Function) -> int:
+    """Check posture_step(u, p, m) -> (y, m_next) against interface.py; returns the memory length."""
+    from controller import interface as itf
+
+    if f.n_in() != 3 or f.n_out() != 2:
+        raise CodegenError(f"{f.name()} must be (u, p, m) -> (y, m_next); got {f}")
+    want = {0: itf.total_size(itf.INPUTS), 1: itf.total_size(itf.PARAMS)}
+    for i, n in want.items():
+        if f.nnz_in(i) != n or f.size2_in(i) != 1 or f.size1_in(i) != n:
+            raise CodegenError(f"{f.name()} input {f.name_in(i)} must be dense {n}x1; got {f.sparsity_in(i).dim()}")
+    n_out = itf.total_size(itf.OUTPUTS)
+    if f.nnz_out(0) != n_out or f.size1_out(0) != n_out:
+        raise CodegenError(f"{f.name()} output y must be dense {n_out}x1; got {f.sparsity_out(0).dim()}")
+    n_mem = f.size1_in(2)
+    if f.nnz_in(2) != n_mem or f.size1_out(1) != n_mem or f.nnz_out(1) != n_mem:
+        raise CodegenError(f"{f.name()} m and m_next must be dense vectors of one length")
+    return n_mem
+
+
+def _parse_work(header: str) -> cgi.WorkSizes:
+    vals = {}
+    for key in ("ARG", "RES", "IW", "W"):
+        m = re.search(rf"#define {FUNCTION_NAME}_SZ_{key} (\d+)", header)
+        if not m:
+            raise CodegenError(f"generated header lacks {FUNCTION_NAME}_SZ_{key}; CasADi version mismatch?")
+        vals[key] = int(m.group(1))
+    return cgi.WorkSizes(vals["ARG"], vals["RES"], vals["IW"], vals["W"])
+
+
+def generate(f: ca.Function, gen_dir: Path) -> dict:
+    """Write the CasADi C and the interface C for step function ``f`` into gen_dir; returns a summary."""
+    from controller.description import load_robot
+
+    n_mem = check_signature(f)
+    gen_dir.mkdir(parents=True, exist_ok=True)
+    g = _renamed(f, FUNCTION_NAME)
+    opts = {"with_header": True, "prefix": "r3pc_", "casadi_int": CASADI_INT, "casadi_real": "double",
+            "main": False, "mex": False, "with_mem": False, "verbose": False}
+    cg = ca.CodeGenerator(FUNCTION_NAME, opts)
+    cg.add(g)
+    cg.generate(str(gen_dir) + os.sep)
+    c_text = (gen_dir / f"{FUNCTION_NAME}.c").read_text()
+    h_text = (gen_dir / f"{FUNCTION_NAME}.h").read_text()
+    hit = _ALLOC_RE.search(c_text)
+    if hit:
+        raise CodegenError(f"generated {FUNCTION_NAME}.c calls {hit.group(1)}(): dynamic memory is forbidden on "
+                           "the target; use a code-generatable, allocation-free formulation")
+    work = _parse_work(h_text)
+    (gen_dir / "r3pc_interface.h").write_text(cgi.header_text(n_mem, work, CASADI_INT))
+    (gen_dir / "r3pc_interface.c").write_text(cgi.source_text(n_mem, load_robot().nominal_q))
+    summary = {"n_memory": n_mem, "work": work.__dict__, "casadi": ca.__version__,
+               "function": str(f), "c_lines": c_text.count("\n")}
+    (gen_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def sources(build_dir: Path = BUILD_DIR) -> tc.CSources:
+    """The controller library's C sources (after ``build()``): for the FMU and other embedders."""
+    gen = build_dir / "gen"
+    return tc.CSources(generated=(gen / f"{FUNCTION_NAME}.c",),
+                       handwritten=(gen / "r3pc_interface.c", C_DIR / "posture_controller.c"),
+                       include_dirs=(gen, C_DIR))
+
+
+def _have_callgrind_h() -> bool:
+    return Path("/usr/include/valgrind/callgrind.h").exists()
+
+
+def build_host(build_dir: Path) -> dict:
+    """Static and shared libraries, example and harness for the host, from gen/ sources."""
+    src = sources(build_dir)
+    host = build_dir / "host"
+    obj_static = tc.compile_objects(tc.HOST_CC, tc.STRICT, src, host / "obj")
+    obj_shared = tc.compile_objects(tc.HOST_CC, tc.STRICT + ["-fPIC", "-fvisibility=hidden"], src,
+                                    host / "obj_pic")
+    lib_a = tc.archive("ar", host / "libr3pc.a", obj_static)
+    lib_so = host / "libr3pc.so"
+    tc.run([tc.HOST_CC, "-shared", "-fvisibility=hidden", "-o", lib_so, *obj_shared, "-lm"])
+    incs = [f"-I{d}" for d in src.include_dirs]
+    example = host / "r3pc_example"
+    tc.run([tc.HOST_CC, *tc.STRICT, *incs, C_DIR / "example" / "main.c", "-o", example, f"-L{host}",
+            "-l:libr3pc.a", "-lm"])
+    harness = host / "r3pc_harness"
+    cg = ["-DR3PC_HAVE_CALLGRIND"] if _have_callgrind_h() else []
+    # the harness needs POSIX clock_gettime; it is a test tool, not part of the library
+    tc.run([tc.HOST_CC, *tc.STRICT, "-g", "-D_POSIX_C_SOURCE=199309L", *cg, *incs,
+            C_DIR / "harness" / "harness.c", "-o", harness, f"-L{host}", "-l:libr3pc.a", "-lm"])
+    return {"lib_a": str(lib_a), "lib_so": str(lib_so), "example": str(example), "harness": str(harness)}
+
+
+def build_m4(build_dir: Path) -> dict:
+    """Cortex-M4F library and minimal linked program; size figures in m4/size.json."""
+    if not tc.have_arm():
+        return {"skipped": "arm-none-eabi-gcc not found (install gcc-arm-none-eabi libnewlib-arm-none-eabi)"}
+    src = sources(build_dir)
+    m4 = build_dir / "m4"
+    objs = tc.compile_objects(tc.ARM_CC, tc.M4_FLAGS, src, m4 / "obj")
+    lib = tc.archive("arm-none-eabi-ar", m4 / "libr3pc_m4.a", objs)
+    incs = [f"-I{d}" for d in src.include_dirs]
+    elf = m4 / "r3pc_m4.elf"
+    tc.run([tc.ARM_CC, *tc.M4_FLAGS, *incs, C_DIR / "harness" / "m4_main.c", "-o", elf, f"-L{m4}",
+            "-l:libr3pc_m4.a", *tc.M4_LINK, "-Wl,-Map=" + str(m4 / "r3pc_m4.map"), "-lm"], cwd=m4)
+    stack = tc.max_stack_usage(m4 / "obj")
+    sizes = {"library": tc.size_berkeley(lib), "program": tc.size_berkeley(elf),
+             "stack_bytes": {k: v for k, v in stack.items() if k.startswith("r3pc_") or k.startswith("casadi")},
+             "memory_struct_bytes": None}
+    (m4 / "size.json").write_text(json.dumps(sizes, indent=1))
+    return sizes
+
+
+def _inputs_hash(qp_backend: str) -> str:
+    """Hash of everything the build depends on (controller Python and data, URDF, C sources, tools)."""
+    h = hashlib.sha256()
+    files = sorted(p for p in PKG_DIR.rglob("*") if p.is_file() and "build" not in p.relative_to(PKG_DIR).parts
+                   and "__pycache__" not in p.parts and p.suffix in {".py", ".c", ".h", ".urdf", ".json", ".csv",
+                                                                     ".txt"})
+    for p in files:
+        h.update(str(p.relative_to(PKG_DIR)).encode())
+        h.update(p.read_bytes())
+    for extra in (ca.__version__, qp_backend, tc.tool_version(tc.HOST_CC), tc.tool_version(tc.ARM_CC),
+                  str(_have_callgrind_h())):
+        h.update(extra.encode())
+    return h.hexdigest()
+
+
+@contextmanager
+def _locked(build_dir: Path) -> Iterator[None]:
+    build_dir.mkdir(parents=True, exist_ok=True)
+    with open(build_dir / ".lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def build_variant(build_dir: Path, qp_backend: str = "unrolled", force: bool = False,
+                  factory: Callable[[str], ca.Function] | None = None, m4: bool = True) -> Path:
+    """Generate and compile into build_dir unless its stamp matches the inputs' hash; returns build_dir."""
+    if qp_backend not in QP_BACKENDS:
+        raise ValueError(f"qp_backend={qp_backend!r}; use one of {QP_BACKENDS}")
+    with _locked(build_dir):
+        digest = _inputs_hash(qp_backend) + ("" if factory is None else f"+{factory.__module__}")
+        stamp = build_dir / "stamp.json"
+        if not force and stamp.exists():
+            try:
+                if json.loads(stamp.read_text()).get("hash") == digest:
+                    return build_dir
+            except json.JSONDecodeError:
+                pass
+        if stamp.exists():
+            stamp.unlink()
+        for sub in ("gen", "host", "m4"):
+            shutil.rmtree(build_dir / sub, ignore_errors=True)
+        f = (factory or _default_factory)(qp_backend)
+        summary = generate(f, build_dir / "gen")
+        summary["host"] = build_host(build_dir)
+        summary["m4"] = build_m4(build_dir) if m4 else {"skipped": "not requested"}
+        summary["hash"] = digest
+        summary["qp_backend"] = qp_backend
+        stamp.write_text(json.dumps(summary, indent=1))
+    return build_dir
+
+
+def build(force: bool = False) -> Path:
+    """Generate and compile the controller C (default unrolled QPs) into controller/build/; returns it."""
+    return build_variant(BUILD_DIR, "unrolled", force=force)
+
+
+def run_example(n_steps: int = 400) -> int:
+    """Build (if needed), then compile-and-run the C example loop; returns its exit code."""
+    d = build()
+    return subprocess.run([str(d / "host" / "r3pc_example"), str(n_steps)]).returncode
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m controller.codegen [--force] [--qp-backend qrqp] [--out DIR]``."""
+    ap = argparse.ArgumentParser(prog="python -m controller.codegen", description=__doc__.splitlines()[0])
+    ap.add_argument("--force", action="store_true", help="rebuild even if the inputs' hash is unchanged")
+    ap.add_argument("--qp-backend", default="unrolled", choices=QP_BACKENDS)
+    ap.add_argument("--out", type=Path, default=None, help="build folder (default controller/build[/qrqp])")
+    a = ap.parse_args(argv)
+    out = a.out or (BUILD_DIR if a.qp_backend == "unrolled" else BUILD_DIR / a.qp_backend)
+    d = build_variant(out, a.qp_backend, force=a.force)
+    print(json.dumps(json.loads((d / "stamp.json").read_text()), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
