@@ -1,0 +1,95 @@
+"""Build products of controller.codegen: warning-free compiles (host and Cortex-M4F), the C example,
+valgrind memcheck of the harness and example, and the hash-keyed rebuild cache."""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from controller import cgen_toolchain as tc
+from controller import codegen
+from _codegen_support import (N_OUT, InputGenerator, casadi_trajectory, codegen_build,  # noqa: F401
+                              codegen_lib, codegen_step_fn)
+
+
+def _compile_all(cc: str, flags: list[str], build_dir, out_dir) -> list[str]:
+    """Compile every library source; returns the compiler diagnostics (must be empty)."""
+    src = codegen.sources(build_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    diags = []
+    for s, extra in src.compile_jobs():
+        r = subprocess.run([cc, *flags, *extra, *[f"-I{d}" for d in src.include_dirs], "-c", str(s), "-o",
+                            str(out_dir / (s.stem + ".o"))], capture_output=True, text=True, cwd=out_dir)
+        assert r.returncode == 0, f"{s.name} failed to compile:\n{r.stderr}"
+        diags += [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
+    return diags
+
+
+def test_unused_parameter_exemption_only_for_generated_file(codegen_build):
+    src = codegen.sources(codegen_build)
+    jobs = dict(src.compile_jobs())
+    assert [s.name for s, f in jobs.items() if f] == [f"{codegen.FUNCTION_NAME}.c"]
+    assert all(not f for s, f in jobs.items() if s.parent == codegen.C_DIR)
+
+
+def test_host_compile_is_warning_free(codegen_build, tmp_path):
+    assert _compile_all(tc.HOST_CC, tc.STRICT + ["-fPIC", "-fvisibility=hidden"], codegen_build, tmp_path) == []
+
+
+def test_cortex_m4f_compile_and_link(codegen_build, tmp_path):
+    if not tc.have_arm():
+        pytest.skip("arm-none-eabi-gcc is not installed (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi)")
+    assert _compile_all(tc.ARM_CC, tc.M4_FLAGS, codegen_build, tmp_path) == []
+    elf = codegen_build / "m4" / "r3pc_m4.elf"
+    hdr = subprocess.run(["arm-none-eabi-readelf", "-h", "-A", str(elf)], capture_output=True, text=True,
+                         check=True).stdout
+    assert "Machine:                           ARM" in hdr
+    assert "Tag_ABI_VFP_args: VFP registers" in hdr, "not built for the hard-float ABI"
+    assert "Tag_CPU_name: \"7E-M\"" in hdr or "Cortex-M4" in hdr or "7E-M" in hdr
+    sizes = json.loads((codegen_build / "m4" / "size.json").read_text())
+    prog = sizes["program"]
+    assert prog["text"] > 0 and prog["bss"] >= sizes["library"]["bss"]
+    print(f"\nCortex-M4F program: {prog}, library: {sizes['library']}")
+
+
+def test_example_runs(codegen_build):
+    r = subprocess.run([str(codegen_build / "host" / "r3pc_example"), "81"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    rows = [ln for ln in r.stdout.splitlines() if ln.startswith("t=")]
+    assert len(rows) == 3  # steps 0, 40 and 80 (the last, printed once)
+    assert "status=0x" in rows[0] and "n=[" in rows[0]
+    assert codegen.run_example(2) == 0
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed (apt-get install valgrind)")
+def test_valgrind_memcheck_harness_and_example(codegen_build, codegen_step_fn, codegen_lib, tmp_path):
+    gen = InputGenerator(seed=99)
+    u = gen.mixed(200)
+    fin, fout = tmp_path / "in.bin", tmp_path / "out.bin"
+    u.astype("<f8").tofile(fin)
+    vg = ["valgrind", "--tool=memcheck", "--error-exitcode=1", "--leak-check=full", "--errors-for-leak-kinds=all",
+          "--track-origins=yes", "-q"]
+    r = subprocess.run([*vg, str(codegen_build / "host" / "r3pc_harness"), "run", str(fin), str(fout)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, f"memcheck of the harness failed:\n{r.stderr[-3000:]}"
+    y = np.fromfile(fout, dtype="<f8").reshape(-1, N_OUT)
+    mem = codegen_lib.new_memory()
+    assert codegen_lib.init(mem, gen.p0) == 0
+    m0 = codegen_lib.memory_vector(mem, codegen_step_fn.size1_in(2))
+    y_ref, _ = casadi_trajectory(codegen_step_fn, gen.p0, u, m0)
+    np.testing.assert_allclose(y, y_ref, rtol=1e-12, atol=1e-12)  # static library under valgrind == CasADi
+    r = subprocess.run([*vg, str(codegen_build / "host" / "r3pc_example"), "20"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, f"memcheck of the example failed:\n{r.stderr[-3000:]}"
+
+
+def test_rebuild_is_skipped_when_inputs_unchanged(codegen_build):
+    stamp = codegen_build / "stamp.json"
+    before = stamp.stat().st_mtime_ns
+    assert codegen.build() == codegen_build
+    assert stamp.stat().st_mtime_ns == before
+    assert json.loads(stamp.read_text())["hash"] == codegen._inputs_hash("unrolled")
