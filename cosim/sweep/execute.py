@@ -1,0 +1,225 @@
+"""Run a sweep: serially in this process, on a Dask ``LocalCluster`` of processes, or on an existing cluster.
+
+The default cluster is a ``LocalCluster(processes=True, threads_per_worker=1)`` with one worker per CPU
+this process may use (the co-simulation is single-threaded and fmpy's library loading is not thread-safe,
+so one thread per process). ``scheduler="tcp://HOST:PORT"`` (or the Dask config key
+``scheduler-address``) sends the very same tasks to an existing cluster instead; only the client changes.
+
+Robustness: every case ends as one journal record. Failures inside a run come back as ``error`` records
+(see :mod:`cosim.sweep.runner`). A worker process that dies mid-run makes Dask raise ``KilledWorker`` for
+the task it was running; the local cluster is configured with ``allowed-failures = 0`` and
+``worker-saturation = 1.0`` so exactly the run in flight on the dead worker is recorded (with that reason)
+and no other; the nanny restarts the worker and the sweep continues. Restarting a sweep with the same
+output folder skips every case already in the journal (``retry_errors=True`` re-runs the ``error`` ones).
+"""
+from __future__ import annotations
+
+import logging
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import orjson
+
+from cosim.sweep.results import SPEC_FILE, Journal, RunRecord, ThrottledTable
+from cosim.sweep.runner import FMUCache, FMUCachePlugin, execute_case
+from cosim.sweep.spec import Case, SweepSpec
+
+#: Dask settings of the clusters this module creates (see the module docstring)
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.scheduler.allowed-failures": 0,
+    "distributed.scheduler.worker-saturation": 1.0,
+}
+
+
+def default_workers() -> int:
+    """Worker count for a local cluster: the CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def local_cluster(n_workers: int | None = None, **kwargs: Any) -> Any:
+    """A ``LocalCluster`` of single-threaded worker processes with this module's failure settings."""
+    import dask
+    from distributed import LocalCluster
+
+    n = n_workers or default_workers()
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        return LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=kwargs.pop("dashboard_address", None),
+            silence_logs=kwargs.pop("silence_logs", logging.ERROR),
+            **kwargs,
+        )
+
+
+@dataclass
+class SweepReport:
+    """What a sweep did: counts, wall time, the output folder and the records of the runs it made."""
+
+    out_dir: Path
+    total: int
+    skipped: int
+    ran: int = 0
+    passed: int = 0
+    failed: int = 0
+    errors: int = 0
+    wall_s: float = 0.0
+    records: list[RunRecord] = field(default_factory=list)
+
+    def add(self, rec: RunRecord) -> None:
+        self.ran += 1
+        self.records.append(rec)
+        if rec.status == "passed":
+            self.passed += 1
+        elif rec.status == "failed":
+            self.failed += 1
+        else:
+            self.errors += 1
+
+    def summary(self) -> str:
+        return (f"{self.total} cases: {self.skipped} already done, {self.ran} run in {self.wall_s:.1f} s "
+                f"({self.passed} passed, {self.failed} failed criteria, {self.errors} errors)")
+
+
+def _progress(total: int, initial_note: str, enabled: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=f"sweep{initial_note}", unit="run", disable=not enabled, dynamic_ncols=True)
+
+
+def _write_spec(out_dir: Path, spec: SweepSpec, run_fn: str) -> None:
+    data = spec.to_dict()
+    data["run_function"] = run_fn
+    (out_dir / SPEC_FILE).write_bytes(orjson.dumps(data, option=orjson.OPT_INDENT_2))
+
+
+def _killed_record(case: Case, exc: BaseException, worker: str) -> RunRecord:
+    name = type(exc).__name__
+    if name == "KilledWorker":
+        reason = f"worker process died during the run ({name}: {exc})"
+    else:
+        reason = f"the run's task failed outside the run function ({name}: {exc})"
+    return RunRecord(case_id=case.case_id, scenario=case.scenario, index=case.index, sample=case.sample,
+                     params=dict(case.params), status="error", reason=reason[:600], worker=worker)
+
+
+def pending_cases(cases: Sequence[Case], out_dir: str | Path, retry_errors: bool = False) -> list[Case]:
+    """Cases without a journal record in ``out_dir`` (plus those recorded as errors if ``retry_errors``)."""
+    done = Journal(out_dir).latest()
+    return [c for c in cases if c.case_id not in done or (retry_errors and done[c.case_id].status == "error")]
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out_dir: str | Path,
+    *,
+    run_fn: str = "cosim.sweep.adapter:run_cosim",
+    fmus: Mapping[str, str | Path] | None = None,
+    serial: bool = False,
+    client: Any = None,
+    scheduler: str | None = None,
+    n_workers: int | None = None,
+    mcap: bool = False,
+    retry_errors: bool = False,
+    progress: bool = True,
+    table_period_s: float = 5.0,
+    on_record: Callable[[RunRecord], None] | None = None,
+) -> SweepReport:
+    """Expand ``spec``, run every case not yet done in ``out_dir``, journal each outcome, write the table.
+
+    Parameters
+    ----------
+    run_fn: ``"module:function"`` of the run function (importable on the workers).
+    fmus: FMU files (name -> path) to ship to workers and extract once per worker process.
+    serial: run in this process, one case after another (the reference for the parallel result).
+    client / scheduler / n_workers: an existing ``distributed.Client``; else the address of a running
+        scheduler; else a new local cluster of ``n_workers`` processes (default: one per CPU).
+    mcap: write one MCAP log per run to ``out_dir/mcap/<scenario>-<case_id>.mcap``.
+    on_record: called in this process with each record as soon as it is journaled.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    _write_spec(out, spec, run_fn)
+    cases = spec.expand()
+    todo = pending_cases(cases, out, retry_errors)
+    report = SweepReport(out_dir=out, total=len(cases), skipped=len(cases) - len(todo))
+    journal = Journal(out)
+    table = ThrottledTable(out, table_period_s)
+    mcap_dir = str(out / "mcap") if mcap else None
+    if mcap_dir:
+        Path(mcap_dir).mkdir(exist_ok=True)
+    cache = FMUCache.from_files(fmus or {})
+    fmu_key = ",".join(sorted((fmus or {}).keys()))
+    note = f" ({report.skipped} done before)" if report.skipped else ""
+    t0 = time.perf_counter()
+
+    def record(rec: RunRecord, bar: Any) -> None:
+        journal.append(rec)
+        report.add(rec)
+        bar.update(1)
+        bar.set_postfix(failed=report.failed, errors=report.errors, refresh=False)
+        table.touch()
+        if on_record is not None:
+            on_record(rec)
+
+    with _progress(len(todo), note, progress) as bar:
+        if serial:
+            for case in todo:
+                record(execute_case(case, run_fn, mcap_dir, fmu_key, cache), bar)
+        elif todo:
+            _run_dask(todo, run_fn, mcap_dir, cache, client, scheduler, n_workers, lambda r: record(r, bar))
+    report.wall_s = time.perf_counter() - t0
+    table.flush()
+    return report
+
+
+def _run_dask(
+    todo: Sequence[Case],
+    run_fn: str,
+    mcap_dir: str | None,
+    cache: FMUCache,
+    client: Any,
+    scheduler: str | None,
+    n_workers: int | None,
+    record: Callable[[RunRecord], None],
+) -> None:
+    import dask
+    from distributed import Client, as_completed
+
+    own_cluster = None
+    own_client = None
+    if client is None:
+        address = scheduler or dask.config.get("scheduler-address", None)
+        if address:
+            own_client = client = Client(address)
+        else:
+            own_cluster = local_cluster(n_workers)
+            own_client = client = Client(own_cluster)
+    try:
+        client.register_plugin(FMUCachePlugin(cache.fmu_bytes), name=FMUCachePlugin.name)
+        futures = {}
+        for case in todo:
+            fut = client.submit(execute_case, case, run_fn, mcap_dir, key=f"robot3-run-{case.case_id}",
+                                pure=False, priority=-case.index)
+            futures[fut.key] = (fut, case)
+        for fut in as_completed([f for f, _ in futures.values()]):
+            case = futures[fut.key][1]
+            if fut.status == "finished":
+                record(fut.result())
+            else:
+                exc = fut.exception()
+                last = getattr(exc, "last_worker", None)
+                record(_killed_record(case, exc, worker=str(getattr(last, "name", "") or getattr(last, "address", ""))))
+            fut.release()
+    finally:
+        if own_client is not None:
+            own_client.close()
+        if own_cluster is not None:
+            own_cluster.close()

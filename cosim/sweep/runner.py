@@ -1,0 +1,219 @@
+"""One sweep case on one worker: FMU cache, run context, and the error capture that turns any failure into a record.
+
+``execute_case`` is the function Dask runs. It never raises for a failure of the run itself: an exception
+from the co-simulation (FMU error, plant solver failure, invalid parameter), a non-finite metric or a
+summary without a verdict becomes a :class:`RunRecord` with ``status="error"`` and the reason. Only the
+death of the worker process escapes it; the executor records that one (``KilledWorker``).
+
+FMUs: :class:`FMUCache` extracts each FMU once per worker process, into the worker's local directory, and
+hands the extracted folders to every run on that worker (the co-simulation re-instantiates from them).
+It is installed on Dask workers as a :class:`distributed.WorkerPlugin` that carries the FMU files' bytes,
+so workers of a remote cluster need the Python packages but not this machine's build folder.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import math
+import os
+import tempfile
+import time
+import traceback
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+from cosim.sweep.results import RunRecord
+from cosim.sweep.spec import Case
+
+#: the name the FMU cache plugin is registered under on Dask workers
+PLUGIN_NAME = "robot3-fmu-cache"
+#: longest failure reason kept in the table (the head of the message and the innermost frame)
+MAX_REASON = 600
+
+
+class SweepRunError(RuntimeError):
+    """The run function returned something that is not a usable summary."""
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """What a run function gets besides the case: extracted FMUs, a scratch folder, an optional MCAP path."""
+
+    fmus: Mapping[str, Path]  # FMU file name (e.g. "fmi2/PostureController.fmu") -> extracted folder
+    tmpdir: Path  # private scratch folder of this run, inside the worker's local directory
+    mcap_path: Path | None  # where to write this run's MCAP log, or None for no log
+    worker: str
+
+
+#: a run function: (case, context) -> summary mapping with at least "passed" (bool) and "metrics" (mapping)
+RunFunction = Callable[[Case, RunContext], Mapping[str, Any]]
+
+
+class FMUCache:
+    """Extracts FMU archives (given as bytes) once into ``root`` and remembers the folders."""
+
+    def __init__(self, fmu_bytes: Mapping[str, bytes] | None = None) -> None:
+        self.fmu_bytes = dict(fmu_bytes or {})
+        self.root: Path | None = None
+        self.folders: dict[str, Path] = {}
+        self.extractions = 0  # how many archives this process extracted (checked by the tests)
+
+    @classmethod
+    def from_files(cls, files: Mapping[str, str | Path]) -> "FMUCache":
+        """Read FMU files (name -> path) into a cache; raises FileNotFoundError naming the missing file."""
+        data = {}
+        for name, path in files.items():
+            p = Path(path)
+            if not p.is_file():
+                raise FileNotFoundError(f"FMU {name!r} not found at {str(p)!r}; run `robot3 build` first")
+            data[name] = p.read_bytes()
+        return cls(data)
+
+    def setup_root(self, local_directory: str | Path) -> None:
+        """Use ``local_directory`` for extracted FMUs and as the process's temporary-file folder."""
+        self.root = Path(local_directory) / "robot3-sweep"
+        (self.root / "tmp").mkdir(parents=True, exist_ok=True)
+        tempfile.tempdir = str(self.root / "tmp")
+        os.environ["TMPDIR"] = tempfile.tempdir
+
+    def get(self) -> dict[str, Path]:
+        """Every FMU's extracted folder, extracting those not yet extracted in this process."""
+        if self.root is None:
+            self.setup_root(tempfile.mkdtemp(prefix="robot3-sweep-"))
+        assert self.root is not None
+        for name, data in self.fmu_bytes.items():
+            if name in self.folders:
+                continue
+            digest = hashlib.sha256(data).hexdigest()[:16]
+            target = self.root / "fmus" / f"{Path(name).stem}-{digest}"
+            if not (target / "modelDescription.xml").is_file():
+                staging = Path(tempfile.mkdtemp(dir=self.root, prefix=".extract-"))
+                import io
+
+                with zipfile.ZipFile(io.BytesIO(data)) as z:
+                    z.extractall(staging)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                try:
+                    os.replace(staging, target)
+                except OSError:  # another process of the same worker root got there first
+                    pass
+                self.extractions += 1
+            self.folders[name] = target
+        return dict(self.folders)
+
+
+try:
+    from distributed import WorkerPlugin
+except ImportError:  # pragma: no cover - dask[distributed] is a dependency
+    WorkerPlugin = object  # type: ignore[misc,assignment]
+
+
+class FMUCachePlugin(WorkerPlugin):  # type: ignore[misc]
+    """Dask worker plugin: one :class:`FMUCache` per worker process, rooted in the worker's local directory."""
+
+    name = PLUGIN_NAME
+
+    def __init__(self, fmu_bytes: Mapping[str, bytes]) -> None:
+        self.cache = FMUCache(fmu_bytes)
+
+    def setup(self, worker: Any) -> None:
+        self.cache.setup_root(worker.local_directory)
+
+
+# the cache used outside Dask (serial runs in this process)
+_LOCAL_CACHE: dict[str, FMUCache] = {}
+
+
+def _current_cache(fmu_bytes_key: str, fallback: FMUCache | None) -> tuple[FMUCache, str]:
+    """The FMU cache of the calling Dask worker (plugin) or of this process, and the worker's name."""
+    try:
+        from distributed import get_worker
+
+        w = get_worker()
+    except (ImportError, ValueError):
+        w = None
+    if w is not None:
+        plugin = w.plugins.get(PLUGIN_NAME)
+        if plugin is not None:
+            return plugin.cache, str(w.name)
+        name = str(w.name)
+    else:
+        name = f"serial-{os.getpid()}"
+    if fmu_bytes_key not in _LOCAL_CACHE:
+        _LOCAL_CACHE[fmu_bytes_key] = fallback or FMUCache()
+    return _LOCAL_CACHE[fmu_bytes_key], name
+
+
+def resolve(path: str) -> RunFunction:
+    """Import ``"package.module:function"``; raises ValueError naming the path on a bad spec."""
+    mod, sep, attr = path.partition(":")
+    if not sep or not mod or not attr:
+        raise ValueError(f"run function {path!r}: write it as 'package.module:function'")
+    fn = getattr(importlib.import_module(mod), attr, None)
+    if not callable(fn):
+        raise ValueError(f"run function {path!r}: {attr!r} is not a callable of {mod!r}")
+    return fn  # type: ignore[no-any-return]
+
+
+def _reason(exc: BaseException) -> str:
+    tb = traceback.extract_tb(exc.__traceback__)
+    where = f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno} in {tb[-1].name})" if tb else ""
+    msg = f"{type(exc).__name__}: {exc}"
+    if len(msg) > MAX_REASON - len(where):
+        msg = msg[: MAX_REASON - len(where) - 3] + "..."
+    return msg + where
+
+
+def _check_summary(summary: Any) -> tuple[bool, dict[str, Any]]:
+    if not isinstance(summary, Mapping) or "passed" not in summary:
+        raise SweepRunError(f"the run function returned {type(summary).__name__} without a 'passed' verdict")
+    metrics = dict(summary.get("metrics") or {})
+    bad = []
+    for k, v in metrics.items():
+        if isinstance(v, bool) or v is None or isinstance(v, str):
+            continue
+        try:
+            f = float(v)
+        except (TypeError, ValueError):
+            raise SweepRunError(f"metric {k!r} is {type(v).__name__}, not a number, bool or string") from None
+        if not math.isfinite(f):
+            bad.append(k)
+        metrics[k] = f if not isinstance(v, int) else int(v)
+    if bad:
+        raise FloatingPointError(f"non-finite metrics {sorted(bad)} (NaN or inf: the simulation diverged)")
+    return bool(summary["passed"]), metrics
+
+
+def execute_case(
+    case: Case,
+    run_fn: str,
+    mcap_dir: str | None = None,
+    fmu_key: str = "",
+    local_fmus: FMUCache | None = None,
+) -> RunRecord:
+    """Run one case with the run function ``run_fn`` ("module:function") and return its record."""
+    t0 = time.perf_counter()
+    cache, worker = _current_cache(fmu_key, local_fmus)
+    base = dict(case_id=case.case_id, scenario=case.scenario, index=case.index, sample=case.sample,
+                params=dict(case.params), worker=worker)
+    mcap_path = Path(mcap_dir) / f"{case.scenario}-{case.case_id}.mcap" if mcap_dir else None
+    try:
+        fn = resolve(run_fn)
+        fmus = cache.get()
+        assert cache.root is not None
+        tmp = Path(tempfile.mkdtemp(dir=cache.root / "tmp", prefix=f"run-{case.case_id}-"))
+        try:
+            summary = fn(case, RunContext(fmus=fmus, tmpdir=tmp, mcap_path=mcap_path, worker=worker))
+        finally:
+            import shutil
+
+            shutil.rmtree(tmp, ignore_errors=True)
+        passed, metrics = _check_summary(summary)
+        reason = "" if passed else str(summary.get("reason") or "scenario criteria not met")
+        return RunRecord(**base, status="passed" if passed else "failed", reason=reason, metrics=metrics,
+                         duration_s=time.perf_counter() - t0,
+                         mcap=str(mcap_path) if mcap_path is not None and mcap_path.exists() else None)
+    except Exception as exc:  # noqa: BLE001 - every failure of a run is data, not a crash of the sweep
+        return RunRecord(**base, status="error", reason=_reason(exc), duration_s=time.perf_counter() - t0)
