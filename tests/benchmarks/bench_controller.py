@@ -1,0 +1,133 @@
+"""Benchmark of the generated controller C (prints figures; not collected by pytest).
+
+Over N (default 10^5) random inputs of every kind (feasible, bound-active, NaN/inf, 0/3 stance legs,
+collinear feet, infeasible COP, load ramps; dt = sample period so every call recomputes), on this machine:
+- ns per r3pc_step (median, p99, max) from the C timing harness (CLOCK_MONOTONIC around each call);
+- valgrind callgrind instructions per step (inclusive r3pc_step_flat): mean over all N, and median/max
+  over per-step dumps of a set of inputs (the first ones plus the slowest by timing);
+- the same for the step built with qp_backend="qrqp", and the ratios;
+- Cortex-M4F .text/.data/.bss of the linked minimal program and of the library, step stack use.
+Targets (issue 2): median <= 3 us, worst-case instructions <= 1.5x median, <= 32 KB flash, <= 4 KB RAM.
+
+    python tests/benchmarks/bench_controller.py [--n 100000] [--dump 2000] [--qrqp-n 20000]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+
+from _codegen_support import LAY_IN, InputGenerator, built  # noqa: E402
+
+
+def make_inputs(n: int, seed: int) -> np.ndarray:
+    gen = InputGenerator(seed=seed)
+    kinds = [k for k in gen.KINDS if k != "short_dt"]  # every call must compute a new sample
+    u = np.array([gen.random(kinds[k % len(kinds)]) for k in range(n)])
+    dt = u[:, LAY_IN["dt"]]
+    assert np.all(dt[np.isfinite(dt)] >= gen.u0[LAY_IN["dt"]]), "a timed call would not compute a sample"
+    return u
+
+
+def time_steps(harness: Path, u: np.ndarray, work: Path) -> np.ndarray:
+    fin, fout = work / "time_in.bin", work / "time_ns.bin"
+    u.astype("<f8").tofile(fin)
+    subprocess.run([str(harness), "time", str(fin), str(fout)], check=True)
+    return np.fromfile(fout, dtype="<f8")
+
+
+def callgrind(harness: Path, u: np.ndarray, k_dump: int, work: Path) -> tuple[np.ndarray, int]:
+    """(per-step instruction counts of the first k_dump rows, total instructions of the remaining rows)."""
+    d = Path(tempfile.mkdtemp(dir=work))
+    fin = d / "in.bin"
+    u.astype("<f8").tofile(fin)
+    subprocess.run(["valgrind", "--tool=callgrind", "--collect-atstart=no", "--toggle-collect=r3pc_step_flat",
+                    f"--callgrind-out-file={d / 'cg.out'}", "-q", str(harness), "callgrind", str(fin), str(k_dump)],
+                   check=True)
+
+    def total(p: Path) -> int:
+        for ln in p.read_text().splitlines():
+            if ln.startswith("totals:") or ln.startswith("summary:"):
+                return int(ln.split()[1])
+        raise RuntimeError(f"no totals in {p}")
+
+    per = np.array([total(d / f"cg.out.{i}") for i in range(1, k_dump + 1)], dtype=float)
+    rest = total(d / "cg.out")
+    shutil.rmtree(d)
+    return per, rest
+
+
+def stats_ns(t: np.ndarray) -> str:
+    return f"median {np.median(t):8.0f} ns   p99 {np.percentile(t, 99):8.0f} ns   max {t.max():9.0f} ns"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=100_000, help="inputs to time (and count instructions over)")
+    ap.add_argument("--dump", type=int, default=2000, help="inputs with per-step callgrind counts")
+    ap.add_argument("--qrqp-n", type=int, default=20_000, help="inputs for the qrqp variant's callgrind run")
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args()
+    t0 = time.time()
+    builds = {"unrolled": built("unrolled"), "qrqp": built("qrqp")}
+    print(f"built in {time.time() - t0:.1f} s: " + ", ".join(f"{k} -> {v}" for k, v in builds.items()))
+    u = make_inputs(a.n, a.seed)
+    work = Path(tempfile.mkdtemp(prefix="r3pc_bench_"))
+    res = {}
+    for name, d in builds.items():
+        h = d / "host" / "r3pc_harness"
+        t = time_steps(h, u, work)
+        slow = np.argsort(t)[::-1][: a.dump // 2]
+        sel = np.r_[np.arange(a.dump - slow.size), slow]
+        per_all, _ = callgrind(h, u[sel], sel.size, work)
+        n_first = a.dump - slow.size
+        per = per_all[:n_first]  # unbiased sample for the median; the max also covers the slowest inputs
+        n_cg = a.n if name == "unrolled" else min(a.n, a.qrqp_n)
+        _, tot = callgrind(h, u[:n_cg], 0, work)
+        res[name] = {"t": t, "per": per, "max_ir": per_all.max(), "mean_ir": tot / n_cg, "n_cg": n_cg}
+        print(f"\n[{name}] {a.n} steps, r3pc_step wall time: {stats_ns(t)}")
+        print(f"[{name}] callgrind instructions/step: mean {tot / n_cg:9.0f} over {n_cg} steps;  "
+              f"per-step dumps: median {np.median(per):9.0f} (first {per.size} inputs)  max {per_all.max():9.0f} "
+              f"(those + the {slow.size} slowest by wall time)  max/median {per_all.max() / np.median(per):.3f}")
+    r, q = res["unrolled"], res["qrqp"]
+    print(f"\nratio qrqp / unrolled: wall median {np.median(q['t']) / np.median(r['t']):.2f}x, "
+          f"p99 {np.percentile(q['t'], 99) / np.percentile(r['t'], 99):.2f}x, "
+          f"max {q['t'].max() / r['t'].max():.2f}x; instructions mean {q['mean_ir'] / r['mean_ir']:.2f}x, "
+          f"median {np.median(q['per']) / np.median(r['per']):.2f}x, max {q['max_ir'] / r['max_ir']:.2f}x")
+    m4 = builds["unrolled"] / "m4" / "size.json"
+    if m4.exists():
+        s = json.loads(m4.read_text())
+        p, lib = s["program"], s["library"]
+        step_stack = max((v for k, v in s["stack_bytes"].items() if k.startswith("r3pc_posture_step")), default=0)
+        api_stack = max((v for k, v in s["stack_bytes"].items() if k in ("r3pc_step", "r3pc_eval")), default=0)
+        print(f"\nCortex-M4F linked program (nano/nosys, gc-sections): .text {p['text']} B  .data {p['data']} B  "
+              f".bss {p['bss']} B  -> flash {p['text'] + p['data']} B, static RAM {p['data'] + p['bss']} B")
+        print(f"Cortex-M4F library objects: .text {lib['text']} B  .data {lib['data']} B  .bss {lib['bss']} B; "
+              f"stack of the generated step {step_stack} B (+ API frames {api_stack} B)")
+    else:
+        print("\nCortex-M4F: not built (arm-none-eabi-gcc absent)")
+    med = np.median(r["t"])
+    print(f"\ntargets: median {med / 1e3:.2f} us (<= 3 us: {'met' if med <= 3000 else 'MISSED'}); "
+          f"worst/median instructions {r['max_ir'] / np.median(r['per']):.3f} (<= 1.5: "
+          f"{'met' if r['max_ir'] <= 1.5 * np.median(r['per']) else 'MISSED'})")
+    if m4.exists():
+        flash, ram = p["text"] + p["data"], p["data"] + p["bss"] + step_stack
+        print(f"targets: flash {flash / 1024:.1f} KB (<= 32 KB: {'met' if flash <= 32768 else 'MISSED'}); "
+              f"RAM static+step stack {ram / 1024:.2f} KB (<= 4 KB: {'met' if ram <= 4096 else 'MISSED'})")
+    shutil.rmtree(work, ignore_errors=True)
+    print(f"\nbenchmark wall time {time.time() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
