@@ -1,0 +1,6 @@
+"""``python -m pneumatics_modelica_export [--force]``: run the export pipeline and refit the actuator curve."""
+import sys
+
+from . import build
+
+build(force="--force" in sys.argv[1:])

@@ -1,0 +1,317 @@
+/*
+ * pneumatic_actuators.c - hand-written C API around the CasADi-generated pneumatics model.
+ * See pneumatic_actuators.h for the contract. C99, no malloc, no global mutable state.
+ */
+#if defined(__GNUC__)
+#pragma GCC visibility push(default)
+#endif
+#include "pneumatic_actuators.h"
+#if defined(__GNUC__)
+#pragma GCC visibility pop
+#endif
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "r3pn_gen.h"
+#include "r3pn_gen_defaults.h"
+
+#define R3PN_MAX_ARG 64
+#define R3PN_INIT_SETTLE_TIME 0.3 /* s of averaged-mode simulation at duty 0.5 in r3pn_init */
+
+static int r3pn_finite(double v) { return v == v && v - v == 0.0; }
+
+void r3pn_params_default(r3pn_params *p)
+{
+    if (!p) return;
+    p->supply_pressure = R3PN_GEN_DEFAULT_SUPPLY_PRESSURE;
+    p->atmosphere = R3PN_GEN_DEFAULT_ATMOSPHERE;
+    p->temperature = R3PN_GEN_DEFAULT_TEMPERATURE;
+    p->heat_capacity_ratio = R3PN_GEN_DEFAULT_HEAT_CAPACITY_RATIO;
+    p->sonic_conductance = R3PN_GEN_DEFAULT_SONIC_CONDUCTANCE;
+    p->valve_delay_open = R3PN_GEN_DEFAULT_VALVE_DELAY_OPEN;
+    p->valve_delay_close = R3PN_GEN_DEFAULT_VALVE_DELAY_CLOSE;
+    p->pwm_frequency = R3PN_GEN_DEFAULT_PWM_FREQUENCY;
+    p->dead_volume = R3PN_GEN_DEFAULT_DEAD_VOLUME;
+    p->substep = R3PN_GEN_DEFAULT_SUBSTEP;
+    p->drive_mode = R3PN_GEN_DEFAULT_SWITCHING > 0.5 ? R3PN_MODE_SWITCHING : R3PN_MODE_AVERAGED;
+}
+
+static int r3pn_fail(char *msg, unsigned long len, const char *field, double v, const char *range)
+{
+    if (msg && len > 0) {
+        snprintf(msg, (size_t)len, "r3pn_params.%s = %g is invalid: must be %s", field, v, range);
+    }
+    return R3PN_ERR_PARAM;
+}
+
+int r3pn_param_error(const r3pn_params *p, char *msg, unsigned long len)
+{
+    if (!p) return R3PN_ERR_NULL;
+    if (msg && len > 0) msg[0] = '\0';
+    if (!(r3pn_finite(p->atmosphere) && p->atmosphere > 0.0))
+        return r3pn_fail(msg, len, "atmosphere", p->atmosphere, "finite and > 0 Pa");
+    if (!(r3pn_finite(p->supply_pressure) && p->supply_pressure > p->atmosphere))
+        return r3pn_fail(msg, len, "supply_pressure", p->supply_pressure, "finite and > atmosphere (Pa, absolute)");
+    if (!(r3pn_finite(p->temperature) && p->temperature > 0.0))
+        return r3pn_fail(msg, len, "temperature", p->temperature, "finite and > 0 K");
+    if (!(r3pn_finite(p->heat_capacity_ratio) && p->heat_capacity_ratio >= 1.0 && p->heat_capacity_ratio <= 1.67))
+        return r3pn_fail(msg, len, "heat_capacity_ratio", p->heat_capacity_ratio, "in [1, 1.67]");
+    if (!(r3pn_finite(p->sonic_conductance) && p->sonic_conductance >= 0.0))
+        return r3pn_fail(msg, len, "sonic_conductance", p->sonic_conductance, "finite and >= 0 m^3/(s Pa)");
+    if (!(r3pn_finite(p->valve_delay_open) && p->valve_delay_open > 0.0))
+        return r3pn_fail(msg, len, "valve_delay_open", p->valve_delay_open, "finite and > 0 s");
+    if (!(r3pn_finite(p->valve_delay_close) && p->valve_delay_close > 0.0))
+        return r3pn_fail(msg, len, "valve_delay_close", p->valve_delay_close, "finite and > 0 s");
+    if (!(r3pn_finite(p->pwm_frequency) && p->pwm_frequency > 0.0))
+        return r3pn_fail(msg, len, "pwm_frequency", p->pwm_frequency, "finite and > 0 Hz");
+    if (!(r3pn_finite(p->dead_volume) && p->dead_volume > 0.0))
+        return r3pn_fail(msg, len, "dead_volume", p->dead_volume, "finite and > 0 m^3");
+    if (!(r3pn_finite(p->substep) && p->substep > 0.0 && p->substep <= 1e-3))
+        return r3pn_fail(msg, len, "substep", p->substep, "in (0, 1e-3] s");
+    if (p->drive_mode != R3PN_MODE_AVERAGED && p->drive_mode != R3PN_MODE_SWITCHING)
+        return r3pn_fail(msg, len, "drive_mode", (double)p->drive_mode, "0 (averaged) or 1 (switching)");
+    return R3PN_OK;
+}
+
+static void r3pn_pack_params(const r3pn_params *p, int drive_mode, double pr[R3PN_GEN_N_PR])
+{
+    pr[R3PN_GEN_PR_SUPPLY_PRESSURE] = p->supply_pressure;
+    pr[R3PN_GEN_PR_ATMOSPHERE] = p->atmosphere;
+    pr[R3PN_GEN_PR_TEMPERATURE] = p->temperature;
+    pr[R3PN_GEN_PR_HEAT_CAPACITY_RATIO] = p->heat_capacity_ratio;
+    pr[R3PN_GEN_PR_SONIC_CONDUCTANCE] = p->sonic_conductance;
+    pr[R3PN_GEN_PR_VALVE_DELAY_OPEN] = p->valve_delay_open;
+    pr[R3PN_GEN_PR_VALVE_DELAY_CLOSE] = p->valve_delay_close;
+    pr[R3PN_GEN_PR_PWM_FREQUENCY] = p->pwm_frequency;
+    pr[R3PN_GEN_PR_DEAD_VOLUME] = p->dead_volume;
+    pr[R3PN_GEN_PR_SWITCHING] = drive_mode == R3PN_MODE_SWITCHING ? 1.0 : 0.0;
+}
+
+/* One RK4 sub-step of all joints: x <- substep(t, x, duty, q, qd, h). */
+static int r3pn_substep(r3pn_state *s, double t, const double *duty, const double *q, const double *qd,
+                        double h, const double *pr)
+{
+    const casadi_real *arg[R3PN_MAX_ARG];
+    casadi_real *res[R3PN_MAX_ARG];
+    double xn[R3PN_NX];
+    arg[0] = &t;
+    arg[1] = s->x;
+    arg[2] = duty;
+    arg[3] = q;
+    arg[4] = qd;
+    arg[5] = &h;
+    arg[6] = pr;
+    res[0] = xn;
+    if (r3pn_gen_substep(arg, res, s->iw, s->w, 0) != 0) return R3PN_ERR_INTERNAL;
+    memcpy(s->x, xn, sizeof xn);
+    return R3PN_OK;
+}
+
+static int r3pn_check_work(void)
+{
+    casadi_int n_arg, n_res, n_iw, n_w;
+    if (r3pn_gen_substep_work(&n_arg, &n_res, &n_iw, &n_w) != 0) return R3PN_ERR_INTERNAL;
+    if (n_arg > R3PN_MAX_ARG || n_res > R3PN_MAX_ARG || n_iw > R3PN_WORK_INTS || n_w > R3PN_WORK_DOUBLES)
+        return R3PN_ERR_INTERNAL;
+    if (r3pn_gen_output_work(&n_arg, &n_res, &n_iw, &n_w) != 0) return R3PN_ERR_INTERNAL;
+    if (n_arg > R3PN_MAX_ARG || n_res > R3PN_MAX_ARG || n_iw > R3PN_WORK_INTS || n_w > R3PN_WORK_DOUBLES)
+        return R3PN_ERR_INTERNAL;
+    if (sizeof(casadi_int) != sizeof(long long)) return R3PN_ERR_INTERNAL;
+    return R3PN_OK;
+}
+
+int r3pn_init(r3pn_state *s, const r3pn_params *p)
+{
+    double pr[R3PN_GEN_N_PR];
+    double duty[R3PN_N_JOINTS], q[R3PN_N_JOINTS], qd[R3PN_N_JOINTS];
+    double hs;
+    int i, n, rc;
+    if (!s || !p) return R3PN_ERR_NULL;
+    rc = r3pn_param_error(p, NULL, 0);
+    if (rc != R3PN_OK) return rc;
+    rc = r3pn_check_work();
+    if (rc != R3PN_OK) return rc;
+    memset(s, 0, sizeof *s);
+    s->par = *p;
+    for (i = 0; i < R3PN_N_JOINTS; ++i) {
+        double pm = 0.5 * (p->supply_pressure + p->atmosphere);
+        s->x[i * R3PN_NX_JOINT + 0] = pm;
+        s->x[i * R3PN_NX_JOINT + 2] = pm;
+        s->x[i * R3PN_NX_JOINT + 4] = 0.5;
+        s->x[i * R3PN_NX_JOINT + 5] = 0.5;
+        duty[i] = 0.5;
+        q[i] = 0.0;
+        qd[i] = 0.0;
+        s->duty_hold[i] = 0.5;
+        s->q_hold[i] = 0.0;
+    }
+    /* settle to the cycle-averaged equilibrium of duty 0.5 with the model itself */
+    r3pn_pack_params(p, R3PN_MODE_AVERAGED, pr);
+    hs = p->substep;
+    n = (int)ceil(R3PN_INIT_SETTLE_TIME / hs);
+    for (i = 0; i < n; ++i) {
+        rc = r3pn_substep(s, 0.0, duty, q, qd, hs, pr);
+        if (rc != R3PN_OK) return rc;
+    }
+    for (i = 0; i < R3PN_N_JOINTS; ++i) {
+        int k;
+        for (k = 0; k < R3PN_NX_JOINT; ++k) {
+            if (!r3pn_finite(s->x[i * R3PN_NX_JOINT + k])) return R3PN_ERR_INTERNAL;
+        }
+        s->x[i * R3PN_NX_JOINT + 1] = 0.0; /* net inflow masses count from t = 0 */
+        s->x[i * R3PN_NX_JOINT + 3] = 0.0;
+        s->x[i * R3PN_NX_JOINT + 4] = 0.5;
+        s->x[i * R3PN_NX_JOINT + 5] = 0.5;
+    }
+    s->t = 0.0;
+    s->initialized = 1;
+    return R3PN_OK;
+}
+
+int r3pn_set_pressures(r3pn_state *s, const double p_a[R3PN_N_JOINTS], const double p_b[R3PN_N_JOINTS])
+{
+    int i;
+    if (!s || !p_a || !p_b) return R3PN_ERR_NULL;
+    if (!s->initialized) return R3PN_ERR_NOT_INIT;
+    for (i = 0; i < R3PN_N_JOINTS; ++i) {
+        if (!(r3pn_finite(p_a[i]) && p_a[i] > 0.0 && r3pn_finite(p_b[i]) && p_b[i] > 0.0)) return R3PN_ERR_ARG;
+    }
+    for (i = 0; i < R3PN_N_JOINTS; ++i) {
+        s->x[i * R3PN_NX_JOINT + 0] = p_a[i];
+        s->x[i * R3PN_NX_JOINT + 2] = p_b[i];
+    }
+    return R3PN_OK;
+}
+
+/* Sanitise the inputs into duty/q/qd, updating the hold values; returns the flags raised. */
+static unsigned int r3pn_sanitise(r3pn_state *s, const r3pn_input *in, double *duty, double *q, double *qd)
+{
+    unsigned int flags = 0u;
+    int i;
+    for (i = 0; i < R3PN_N_JOINTS; ++i) {
+        double d = in->duty[i];
+        if (!r3pn_finite(d)) {
+            d = s->duty_hold[i];
+            flags |= R3PN_FLAG_NAN_INPUT;
+        } else if (d < 0.0 || d > 1.0) {
+            d = d < 0.0 ? 0.0 : 1.0;
+            flags |= R3PN_FLAG_DUTY_CLAMPED;
+        }
+        duty[i] = d;
+        if (r3pn_finite(in->q[i])) {
+            q[i] = in->q[i];
+        } else {
+            q[i] = s->q_hold[i];
+            flags |= R3PN_FLAG_NAN_INPUT;
+        }
+        if (r3pn_finite(in->qd[i])) {
+            qd[i] = in->qd[i];
+        } else {
+            qd[i] = 0.0;
+            flags |= R3PN_FLAG_NAN_INPUT;
+        }
+    }
+    return flags;
+}
+
+static int r3pn_write_outputs(r3pn_state *s, const double *duty, const double *q, const double *qd,
+                              const double *pr, unsigned int flags, r3pn_output *out)
+{
+    const casadi_real *arg[R3PN_MAX_ARG];
+    casadi_real *res[R3PN_MAX_ARG];
+    double y[R3PN_GEN_N_OUT * R3PN_N_JOINTS];
+    int i;
+    arg[0] = &s->t;
+    arg[1] = s->x;
+    arg[2] = duty;
+    arg[3] = q;
+    arg[4] = qd;
+    arg[5] = pr;
+    res[0] = y;
+    if (r3pn_gen_output(arg, res, s->iw, s->w, 0) != 0) return R3PN_ERR_INTERNAL;
+    for (i = 0; i < R3PN_N_JOINTS; ++i) {
+        const double *yi = y + R3PN_GEN_N_OUT * i; /* tau p_a p_b F x mdot_a mdot_b V_a V_b */
+        out->tau[i] = yi[0];
+        out->p_a[i] = yi[1];
+        out->p_b[i] = yi[2];
+        out->force[i] = yi[3];
+        out->x[i] = yi[4];
+        if (yi[4] < 0.0 || yi[4] > R3PN_GEN_STROKE) flags |= R3PN_FLAG_END_STOP;
+    }
+    out->flags = flags;
+    return R3PN_OK;
+}
+
+int r3pn_step(r3pn_state *s, const r3pn_input *in, double h, r3pn_output *out)
+{
+    double duty[R3PN_N_JOINTS], q[R3PN_N_JOINTS], qd[R3PN_N_JOINTS], qk[R3PN_N_JOINTS];
+    double x0[R3PN_NX], pr[R3PN_GEN_N_PR];
+    double dq_hold[R3PN_N_JOINTS], qh_hold[R3PN_N_JOINTS];
+    double hs, t0;
+    unsigned int flags;
+    int i, k, n, rc;
+    if (!s || !in || !out) return R3PN_ERR_NULL;
+    if (!s->initialized) return R3PN_ERR_NOT_INIT;
+    if (!(r3pn_finite(h) && h > 0.0 && h <= 10.0)) return R3PN_ERR_ARG;
+    memcpy(dq_hold, s->duty_hold, sizeof dq_hold);
+    memcpy(qh_hold, s->q_hold, sizeof qh_hold);
+    flags = r3pn_sanitise(s, in, duty, q, qd);
+    memcpy(x0, s->x, sizeof x0);
+    t0 = s->t;
+    r3pn_pack_params(&s->par, s->par.drive_mode, pr);
+    n = (int)ceil(h / s->par.substep - 1e-9);
+    if (n < 1) n = 1;
+    hs = h / n;
+    for (k = 0; k < n; ++k) {
+        double tk = t0 + k * hs;
+        for (i = 0; i < R3PN_N_JOINTS; ++i) qk[i] = q[i] + qd[i] * (k * hs);
+        rc = r3pn_substep(s, tk, duty, qk, qd, hs, pr);
+        if (rc != R3PN_OK) {
+            memcpy(s->x, x0, sizeof x0);
+            return rc;
+        }
+    }
+    for (i = 0; i < R3PN_NX; ++i) {
+        if (!r3pn_finite(s->x[i])) {
+            memcpy(s->x, x0, sizeof x0);
+            flags |= R3PN_FLAG_STATE_RESET;
+            break;
+        }
+    }
+    s->t = t0 + h;
+    for (i = 0; i < R3PN_N_JOINTS; ++i) {
+        qk[i] = q[i] + qd[i] * h;
+        s->duty_hold[i] = duty[i];
+        s->q_hold[i] = qk[i];
+    }
+    rc = r3pn_write_outputs(s, duty, qk, qd, pr, flags, out);
+    if (rc != R3PN_OK) {
+        memcpy(s->x, x0, sizeof x0);
+        memcpy(s->duty_hold, dq_hold, sizeof dq_hold);
+        memcpy(s->q_hold, qh_hold, sizeof qh_hold);
+        s->t = t0;
+    }
+    return rc;
+}
+
+int r3pn_outputs(r3pn_state *s, const r3pn_input *in, r3pn_output *out)
+{
+    double duty[R3PN_N_JOINTS], q[R3PN_N_JOINTS], qd[R3PN_N_JOINTS], pr[R3PN_GEN_N_PR];
+    double dq_hold[R3PN_N_JOINTS], qh_hold[R3PN_N_JOINTS];
+    unsigned int flags;
+    int rc;
+    if (!s || !in || !out) return R3PN_ERR_NULL;
+    if (!s->initialized) return R3PN_ERR_NOT_INIT;
+    memcpy(dq_hold, s->duty_hold, sizeof dq_hold);
+    memcpy(qh_hold, s->q_hold, sizeof qh_hold);
+    flags = r3pn_sanitise(s, in, duty, q, qd);
+    memcpy(s->duty_hold, dq_hold, sizeof dq_hold); /* no state change */
+    memcpy(s->q_hold, qh_hold, sizeof qh_hold);
+    r3pn_pack_params(&s->par, s->par.drive_mode, pr);
+    rc = r3pn_write_outputs(s, duty, q, qd, pr, flags, out);
+    return rc;
+}
+
+double r3pn_time(const r3pn_state *s) { return s ? s->t : 0.0; }

@@ -1,0 +1,108 @@
+"""ctypes binding of the generated C library ``libr3pn.so`` (for tests, benchmarks and the curve fit).
+
+The structures mirror ``c/pneumatic_actuators.h``; ``Actuators`` wraps one r3pn_state.
+"""
+from __future__ import annotations
+
+import ctypes as ct
+from pathlib import Path
+
+import numpy as np
+
+from .errors import PneumaticsParameterError
+
+N = 24
+NX_JOINT = 6
+NX = N * NX_JOINT
+WORK_DOUBLES = 4096
+WORK_INTS = 64
+MODE_AVERAGED, MODE_SWITCHING = 0, 1
+FLAG_DUTY_CLAMPED, FLAG_NAN_INPUT, FLAG_STATE_RESET, FLAG_END_STOP = 0x1, 0x2, 0x4, 0x8
+D24 = ct.c_double * N
+
+
+class Params(ct.Structure):
+    """r3pn_params."""
+
+    _fields_ = [(n, ct.c_double) for n in ("supply_pressure", "atmosphere", "temperature", "heat_capacity_ratio",
+                                           "sonic_conductance", "valve_delay_open", "valve_delay_close",
+                                           "pwm_frequency", "dead_volume", "substep")] + [("drive_mode", ct.c_int)]
+
+
+class Input(ct.Structure):
+    """r3pn_input."""
+
+    _fields_ = [("duty", D24), ("q", D24), ("qd", D24)]
+
+
+class Output(ct.Structure):
+    """r3pn_output."""
+
+    _fields_ = [("tau", D24), ("p_a", D24), ("p_b", D24), ("force", D24), ("x", D24), ("flags", ct.c_uint)]
+
+
+class State(ct.Structure):
+    """r3pn_state (private layout, mirrored for sizeof and state inspection)."""
+
+    _fields_ = [("initialized", ct.c_int), ("par", Params), ("t", ct.c_double), ("x", ct.c_double * NX),
+                ("duty_hold", D24), ("q_hold", D24), ("w", ct.c_double * WORK_DOUBLES),
+                ("iw", ct.c_longlong * WORK_INTS)]
+
+
+def load(path: str | Path) -> ct.CDLL:
+    """Load libr3pn.so and declare the prototypes."""
+    lib = ct.CDLL(str(path))
+    lib.r3pn_params_default.argtypes = [ct.POINTER(Params)]
+    lib.r3pn_params_default.restype = None
+    lib.r3pn_param_error.argtypes = [ct.POINTER(Params), ct.c_char_p, ct.c_ulong]
+    lib.r3pn_init.argtypes = [ct.POINTER(State), ct.POINTER(Params)]
+    lib.r3pn_set_pressures.argtypes = [ct.POINTER(State), ct.POINTER(ct.c_double), ct.POINTER(ct.c_double)]
+    lib.r3pn_step.argtypes = [ct.POINTER(State), ct.POINTER(Input), ct.c_double, ct.POINTER(Output)]
+    lib.r3pn_outputs.argtypes = [ct.POINTER(State), ct.POINTER(Input), ct.POINTER(Output)]
+    lib.r3pn_time.argtypes = [ct.POINTER(State)]
+    lib.r3pn_time.restype = ct.c_double
+    return lib
+
+
+class Actuators:
+    """One instance of the 24-joint model in the C library."""
+
+    def __init__(self, lib: ct.CDLL, **overrides: float):
+        self.lib = lib
+        self.params = Params()
+        lib.r3pn_params_default(ct.byref(self.params))
+        for k, v in overrides.items():
+            setattr(self.params, k, v)
+        self.state = State()
+        self.inp = Input()
+        self.out = Output()
+        msg = ct.create_string_buffer(256)
+        rc = lib.r3pn_param_error(ct.byref(self.params), msg, 256)
+        if rc != 0:
+            raise PneumaticsParameterError(msg.value.decode())
+        rc = lib.r3pn_init(ct.byref(self.state), ct.byref(self.params))
+        if rc != 0:
+            raise RuntimeError(f"r3pn_init returned {rc}")
+
+    @property
+    def x(self) -> np.ndarray:
+        """State as a 24 x 6 array (p_a, m_a, p_b, m_b, s_a, s_b)."""
+        return np.ctypeslib.as_array(self.state.x).reshape(N, NX_JOINT).copy()
+
+    def set_pressures(self, p_a, p_b) -> None:
+        """Set all chamber pressures (Pa)."""
+        a = (ct.c_double * N)(*np.broadcast_to(p_a, N))
+        b = (ct.c_double * N)(*np.broadcast_to(p_b, N))
+        rc = self.lib.r3pn_set_pressures(ct.byref(self.state), a, b)
+        if rc != 0:
+            raise ValueError(f"r3pn_set_pressures returned {rc}")
+
+    def step(self, duty, q, qd, h: float) -> Output:
+        """One macro step; returns the (reused) output structure."""
+        self.inp.duty[:] = np.broadcast_to(np.asarray(duty, float), N).tolist()
+        self.inp.q[:] = np.broadcast_to(np.asarray(q, float), N).tolist()
+        self.inp.qd[:] = np.broadcast_to(np.asarray(qd, float), N).tolist()
+        rc = self.lib.r3pn_step(ct.byref(self.state), ct.byref(self.inp), h, ct.byref(self.out))
+        if rc != 0:
+            raise RuntimeError(f"r3pn_step returned {rc}")
+        return self.out

@@ -1,0 +1,149 @@
+"""Fixed-step discretisation of the explicit joint-actuator ODE and the 24-joint functions.
+
+Integration method: classical explicit RK4 with a fixed sub-step (default 0.1 ms averaged, 0.05 ms
+switching). The measured stiffness (``stiffness_report``) decides it: the largest eigenvalue magnitude of
+the pressure dynamics is a few thousand 1/s (time constant ~0.2-0.4 ms, set by the laminar patch of the
+ISO 6358 flow near pressure ratio 1 in small volumes), so RK4 (stability limit |lambda h| < 2.78) is stable
+with margin at 0.1 ms, while the chamber fill time is ~10 ms. A semi-implicit method would allow larger
+steps but PWM edges every 20 ms / duty and the 3 ms valve lags need sub-steps well below 1 ms anyway.
+
+Within a macro step the joint angle seen by the model is q + qd (t - t_start), so that the chamber volume
+and its rate dV/dt = A r(q) qd stay consistent.
+
+State order per joint (the C API's R3PN_NX_JOINT = 6): p_a, m_a, p_b, m_b, s_a, s_b.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from controller.description.model import RobotDescription
+
+from .frontend import ExplicitOde
+from .modelica_data import JOINT_PARAMS, RUNTIME_PARAMS, global_params, joint_params
+
+STATE_ORDER = ("cylinder.chamberA.p", "cylinder.chamberA.m_in", "cylinder.chamberB.p", "cylinder.chamberB.m_in",
+               "valveA.s", "valveB.s")
+STATE_SHORT = ("p_a", "m_a", "p_b", "m_b", "s_a", "s_b")
+OUTPUT_ORDER = ("tau", "p_a", "p_b", "F", "x", "mdot_a", "mdot_b", "V_a", "V_b")
+N_JOINTS = 24
+
+
+@dataclass(frozen=True)
+class DiscreteModel:
+    """CasADi functions of the discretised model (the ones that are generated as C)."""
+
+    joint_ode: ca.Function      # (t, x6, u3, pj5, pr) -> (xdot6, y9)
+    joint_substep: ca.Function  # (t, x6, duty, q, qd, h, pj5, pr) -> x6
+    substep: ca.Function        # r3pn_gen_substep: (t, x[144], duty[24], q[24], qd[24], h, pr) -> x[144]
+    output: ca.Function         # r3pn_gen_output: (t, x[144], duty[24], q[24], qd[24], pr) -> y[9x24]
+    pj: np.ndarray              # 5 x 24 per-joint parameters (JOINT_PARAMS rows)
+    pr_default: np.ndarray      # RUNTIME_PARAMS defaults from the description (averaged mode)
+
+
+def joint_function(ode: ExplicitOde, robot: RobotDescription | None = None) -> tuple[ca.Function, np.ndarray]:
+    """(t, x6, u3, pj, pr) -> (xdot, y) with states/outputs in STATE_ORDER/OUTPUT_ORDER and the
+    non-run-time parameters baked in from the description."""
+    g = global_params(robot)
+    missing = set(ode.param_names) - set(g) - set(JOINT_PARAMS)
+    if missing:
+        raise KeyError(f"Modelica parameters {sorted(missing)} have no value from the description")
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", 6)
+    u = ca.SX.sym("u", 3)
+    pj = ca.SX.sym("pj", len(JOINT_PARAMS))
+    pr = ca.SX.sym("pr", len(RUNTIME_PARAMS))
+    pvals = []
+    for n in ode.param_names:
+        if n in JOINT_PARAMS:
+            pvals.append(pj[JOINT_PARAMS.index(n)])
+        elif n in RUNTIME_PARAMS:
+            pvals.append(pr[RUNTIME_PARAMS.index(n)])
+        else:
+            pvals.append(ca.SX(g[n]))
+    perm = [ode.state_names.index(s) for s in STATE_ORDER]
+    x_model = ca.SX.zeros(6)
+    for k, i in enumerate(perm):
+        x_model[i] = x[k]
+    if list(ode.input_names) != ["duty", "q", "qd"]:
+        raise KeyError(f"JointActuator inputs are {ode.input_names}; expected duty, q, qd")
+    xdot_m, y_m = ode.f(t, x_model, u, ca.vertcat(*pvals))
+    xdot = ca.vertcat(*[xdot_m[i] for i in perm])
+    y = ca.vertcat(*[y_m[ode.output_names.index(o)] for o in OUTPUT_ORDER])
+    pr_default = np.array([g[n] for n in RUNTIME_PARAMS])
+    return ca.Function("joint_ode", [t, x, u, pj, pr], [xdot, y], ["t", "x", "u", "pj", "pr"],
+                       ["xdot", "y"]), pr_default
+
+
+def rk4_substep(f: ca.Function) -> ca.Function:
+    """One classical RK4 step of the joint ODE with q advanced linearly by qd over the step."""
+    t, h, duty, q, qd = (ca.SX.sym(n) for n in ("t", "h", "duty", "q", "qd"))
+    x = ca.SX.sym("x", 6)
+    pj = ca.SX.sym("pj", f.size1_in(3))
+    pr = ca.SX.sym("pr", f.size1_in(4))
+
+    def rhs(dt, xx):
+        return f(t + dt, xx, ca.vertcat(duty, q + qd * dt, qd), pj, pr)[0]
+
+    k1 = rhs(0.0, x)
+    k2 = rhs(h / 2, x + h / 2 * k1)
+    k3 = rhs(h / 2, x + h / 2 * k2)
+    k4 = rhs(h, x + h * k3)
+    xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("joint_substep", [t, x, duty, q, qd, h, pj, pr], [xn],
+                       ["t", "x", "duty", "q", "qd", "h", "pj", "pr"], ["x_next"])
+
+
+def build_discrete(ode: ExplicitOde, robot: RobotDescription | None = None) -> DiscreteModel:
+    """The 24-joint sub-step and output functions with per-joint linkage data from the description."""
+    f, pr_default = joint_function(ode, robot)
+    step1 = rk4_substep(f)
+    pj = np.array([[jp[k] for k in JOINT_PARAMS] for jp in joint_params(robot)]).T  # 5 x 24
+    t, h = ca.MX.sym("t"), ca.MX.sym("h")
+    x = ca.MX.sym("x", 6 * N_JOINTS)
+    duty, q, qd = (ca.MX.sym(n, N_JOINTS) for n in ("duty", "q", "qd"))
+    pr = ca.MX.sym("pr", len(RUNTIME_PARAMS))
+    X = ca.reshape(x, 6, N_JOINTS)
+    ones = ca.DM.ones(1, N_JOINTS)
+    step24 = step1.map(N_JOINTS, "serial")
+    Xn = step24(t * ones, X, duty.T, q.T, qd.T, h * ones, ca.DM(pj), ca.repmat(pr, 1, N_JOINTS))
+    substep = ca.Function("substep", [t, x, duty, q, qd, h, pr], [ca.reshape(Xn, 6 * N_JOINTS, 1)],
+                          ["t", "x", "duty", "q", "qd", "h", "pr"], ["x_next"])
+    out24 = f.map(N_JOINTS, "serial")
+    U = ca.vertcat(duty.T, q.T, qd.T)
+    _, Y = out24(t * ones, X, U, ca.DM(pj), ca.repmat(pr, 1, N_JOINTS))
+    output = ca.Function("output", [t, x, duty, q, qd, pr], [Y], ["t", "x", "duty", "q", "qd", "pr"], ["y"])
+    return DiscreteModel(joint_ode=f, joint_substep=step1, substep=substep, output=output, pj=pj,
+                         pr_default=pr_default)
+
+
+def stiffness_report(model: DiscreteModel, n_samples: int = 200, seed: int = 0) -> dict[str, float]:
+    """Eigenvalues of df/dx of one joint over random operating points (pressures in [P_atm, P_s],
+    piston over the stroke, duty in [0, 1]); returns the largest |lambda| (1/s), the implied RK4
+    stability limit on the sub-step (s) and the slowest pressure time constant (s)."""
+    f = model.joint_ode
+    x = ca.SX.sym("x", 6)
+    u = ca.SX.sym("u", 3)
+    t = ca.SX.sym("t")
+    pj_s = ca.SX.sym("pj", model.pj.shape[0])
+    pr_s = ca.SX.sym("pr", model.pr_default.size)
+    jac = ca.Function("dfdx", [t, x, u, pj_s, pr_s], [ca.jacobian(f(t, x, u, pj_s, pr_s)[0], x)])
+    rng = np.random.default_rng(seed)
+    pr = model.pr_default
+    p_lo, p_hi = pr[1], pr[0]
+    lam_max, lam_min = 0.0, np.inf
+    for _ in range(n_samples):
+        j = rng.integers(0, model.pj.shape[1])
+        pj = model.pj[:, j]
+        qmid = (np.pi / 2 - pj[3]) / pj[4]
+        xs = [rng.uniform(p_lo, p_hi), 0.0, rng.uniform(p_lo, p_hi), 0.0, rng.uniform(0, 1), rng.uniform(0, 1)]
+        us = [rng.uniform(0, 1), qmid + rng.uniform(-0.5, 0.5), 0.0]
+        ev = np.linalg.eigvals(np.array(jac(0.0, xs, us, pj, pr)))
+        ev = ev[np.abs(ev) > 1e-9]
+        if ev.size:
+            lam_max = max(lam_max, float(np.max(np.abs(ev))))
+            lam_min = min(lam_min, float(np.min(np.abs(ev))))
+    return {"lambda_max": lam_max, "rk4_h_limit": 2.78 / lam_max, "tau_fast": 1.0 / lam_max,
+            "tau_slow": 1.0 / lam_min}
