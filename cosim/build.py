@@ -8,6 +8,12 @@ from __future__ import annotations
 from typing import Callable
 
 
+def _pneumatics(force: bool) -> None:
+    from pneumatics_modelica_export import build
+
+    build(force=force)
+
+
 def _controller(force: bool) -> None:
     from controller.codegen import build
 
@@ -16,6 +22,7 @@ def _controller(force: bool) -> None:
 
 # Ordered: the pneumatics export fits the actuator curve the controller reads; the FMUs wrap both C APIs.
 STEPS: list[tuple[str, Callable[[bool], None]]] = [
+    ("pneumatics", _pneumatics),  # before controller: writes controller/data/actuator_curve.json
     ("controller", _controller),
 ]
 
