@@ -20,10 +20,18 @@ def _controller(force: bool) -> None:
     build(force=force)
 
 
+def _fmus(force: bool) -> None:
+    from fmus.build import build
+
+    for (name, version), path in build(force=force).items():
+        print(f"  FMI {version} {name}: {path}", flush=True)
+
+
 # Ordered: the pneumatics export fits the actuator curve the controller reads; the FMUs wrap both C APIs.
 STEPS: list[tuple[str, Callable[[bool], None]]] = [
     ("pneumatics", _pneumatics),  # before controller: writes controller/data/actuator_curve.json
     ("controller", _controller),
+    ("fmus", _fmus),  # last: wraps the controller and pneumatics C APIs
 ]
 
 

@@ -1,0 +1,55 @@
+"""PostureController FMU: the Robot III posture controller (controller/c API, r3pc_) as FMI 2.0/3.0 CS.
+
+Variables come from :mod:`controller.interface` (names, sizes, units, starts, ranges, descriptions are
+not retyped here): inputs = ``INPUTS`` without ``dt``, tunable parameters = ``PARAMS``, outputs =
+``OUTPUTS`` (``status`` as Integer, the bits of :class:`controller.interface.Status`).
+
+Sampling (DESIGN.md section 2 item 11): every ``doStep(t, h)`` calls ``r3pc_step`` once with the inputs
+as set before the call and ``dt = h``, the communication step size.  The controller keeps its own sample
+clock in its memory and recomputes its outputs only when ``sample_period`` has elapsed (status bit
+``NEW_SAMPLE``), holding them otherwise, whatever the importer's step.  Outputs after ``doStep(t, h)`` are
+those of the controller call at the start of the step (inputs sampled at ``t``): no direct feed-through,
+outputs are ``discrete`` with ``initial="exact"`` start values until the first step.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from controller.interface import INPUTS, OUTPUTS, PARAMS
+from fmus.model_description import FmuSpec
+from fmus.variables import FmuVariable, VariableTableError
+
+HERE = Path(__file__).resolve().parent
+
+if INPUTS[-1].name != "dt":
+    raise VariableTableError("controller.interface.INPUTS must end with dt (the FMU feeds the step size there)")
+
+TABLE: tuple[FmuVariable, ...] = (
+    tuple(FmuVariable(s, "input", "continuous") for s in INPUTS[:-1])
+    + tuple(FmuVariable(s, "parameter", "tunable") for s in PARAMS)
+    + tuple(FmuVariable(s, "output", "discrete", "Integer" if s.name == "status" else "Real", "exact")
+            for s in OUTPUTS)
+)
+
+SPEC = FmuSpec(
+    model_identifier="PostureController",
+    description="Robot III posture controller (Nelson & Quinn): pose estimate from the feet, virtual model, "
+                "load distribution (eqs. 16-18), joint torques and valve duty cycles; sampled at "
+                "sample_period with sample-and-hold",
+    table=TABLE,
+    stop_time=2.0,
+    step_size=1e-3,
+)
+
+MODEL_FILES = (HERE / "r3fmu_model.h", HERE / "posture_model.c")
+
+
+def model_sources(force: bool = False) -> tuple[list[Path], list[Path]]:
+    """Build the controller's C (``controller.codegen.build``) and return (plain C + headers, generated C)."""
+    from controller import codegen
+
+    build_dir = codegen.build(force=force)
+    src = codegen.sources(build_dir)
+    headers = sorted({h for d in src.include_dirs for h in Path(d).glob("*.h")})
+    plain = list(MODEL_FILES) + list(src.handwritten) + headers
+    return plain, list(src.generated)
