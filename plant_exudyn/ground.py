@@ -72,9 +72,13 @@ class Ground:
 
 def _inside_xy(p: np.ndarray, tri: np.ndarray) -> bool:
     a, b, c = tri[:, :2]
-    d1 = np.cross(b - a, p - a)
-    d2 = np.cross(c - b, p - b)
-    d3 = np.cross(a - c, p - c)
+
+    def cross2(u, v):
+        return u[0] * v[1] - u[1] * v[0]
+
+    d1 = cross2(b - a, p - a)
+    d2 = cross2(c - b, p - b)
+    d3 = cross2(a - c, p - c)
     neg = (d1 < -1e-12) or (d2 < -1e-12) or (d3 < -1e-12)
     pos = (d1 > 1e-12) or (d2 > 1e-12) or (d3 > 1e-12)
     return not (neg and pos)

@@ -165,22 +165,28 @@ class Robot3Plant:
         s.timeIntegration.adaptiveStep = False
         s.solution.file.write = False
         s.solution.sensors.active = False
-        s.displayComputationTime = False
-        s.displayStatistics = False
+        s.show.computationTime = False
+        s.show.statistics = False
         s.parallel.numberOfThreads = 1
         s.linearSolver.solverType = exu.LinearSolverType.EigenDense
         self._sim = s
 
     # ------------------------------------------------------------------ state
     def reset(self, q0: Optional[Sequence[float]] = None, body_pose: Optional[Sequence[float]] = None,
-              body_twist: Optional[Sequence[float]] = None, qd0: Optional[Sequence[float]] = None) -> None:
+              body_twist: Optional[Sequence[float]] = None, qd0: Optional[Sequence[float]] = None,
+              preload: bool = False) -> None:
         """Set the state at t = 0.
 
         ``q0``: 24 joint angles (default the description's ``nominal_q``);
         ``body_pose``: (x, y, z, roll, pitch, yaw) of the body frame in N
         (default: level, x = y = 0, z such that the lowest foot sphere just
         touches the ground); ``body_twist``: (v_xyz, omega_xyz) in N (default 0);
-        ``qd0``: 24 joint rates (default 0).  The payload starts at rest at its
+        ``qd0``: 24 joint rates (default 0).  ``preload=True`` (only with the
+        default body pose) lowers the body by the mean static penetration
+        (robot + payload weight) / (n_feet k), so the contacts already carry the
+        weight at t = 0 instead of the robot dropping onto them; the light legs
+        otherwise see a violent first millisecond when the caller applies
+        standing torques from t = 0.  The payload starts at rest at its
         equilibrium under the body.  Torques and shove are cleared.
         """
         lay = self.layout
@@ -190,6 +196,9 @@ class Robot3Plant:
         if body_pose is None:
             feet = self.robot.foot_positions(q)
             z = max(self.ground.height(f[0], f[1]) + lay.foot_radius[k] - f[2] for k, f in enumerate(feet))
+            if preload and self._gcontact is not None:
+                weight = (lay.total_mass + self.config.payload_mass) * self.g
+                z -= weight / (len(feet) * self.config.contact_stiffness)
             pose = np.array([0.0, 0.0, z, 0.0, 0.0, 0.0])
         else:
             pose = np.array(body_pose, dtype=float)
@@ -254,7 +263,7 @@ class Robot3Plant:
         tvec[n0:] = self._tau
         mbs.SetObjectParameter(self._tree, "jointForceVector", tvec)
         if cfg.limit_stiffness > 0:
-            q = x[n0:]
+            q = x[n0:lay.n]
             stops = np.where(q > lay.upper, 1, np.where(q < lay.lower, -1, 0)).astype(np.int8)
             if np.any(stops != self._stops):
                 # soft stops implicit within the step: P control towards the violated limit
@@ -330,13 +339,16 @@ class Robot3Plant:
         return pos, vel, w
 
     # ------------------------------------------------------------------ stepping
-    def _pre_step_function(self, mbs, t: float) -> bool:
+    def _pre_step_function(self, mbs, t_next: float) -> bool:
+        """Exudyn calls this before each step with the step's END time; the
+        current state (and so the sensors) belongs to t = t_next - h."""
         ps = self._pre_step
         if ps is None:
             return True
+        k = ps["k"]
+        ps["k"] = k + 1
+        t = self._t + k * self.config.step_size  # == t_next - h, without round-off drift
         try:
-            k = ps["k"]
-            ps["k"] = k + 1
             sd = mbs.systemData
             x = np.asarray(sd.GetODE2Coordinates())
             v = np.asarray(sd.GetODE2Coordinates_t())
@@ -398,7 +410,7 @@ class Robot3Plant:
         if ps["error"] is not None:
             t_err, exc = ps["error"]
             self._t = t_now
-            raise PlantSolverError(t_err, f"exchange raised {type(exc).__name__}: {exc}", exc) from exc
+            raise PlantSolverError(t_err, f"pre-step exchange raised {type(exc).__name__}: {exc}", exc) from exc
         x = np.asarray(self.mbs.systemData.GetODE2Coordinates())
         if not ok or abs(t_now - s.timeIntegration.endTime) > 0.5 * h or not np.all(np.isfinite(x)):
             self._t = t_now
