@@ -123,6 +123,20 @@ PARAMS: tuple[Signal, ...] = (
 )
 
 
+# The controller's memory (the only state: filters, integrator, ramps, sample clock, held outputs).
+# posture_step(u, p, m) -> (y, m_next); initialise m with defaults(MEMORY).
+MEMORY: tuple[Signal, ...] = (
+    Signal("clock", 1, "s", "time accumulated since the last sample"),
+    Signal("started", 1, "1", "0 until the first sample has been computed"),
+    Signal("y_held", sum(s.size for s in OUTPUTS), "various", "outputs of the last sample (sample-and-hold)"),
+    Signal("cmd_filt", 6, "m|rad", "prefiltered posture command (critically damped)"),
+    Signal("cmd_rate", 6, "m/s|rad/s", "rate of the prefiltered posture command"),
+    Signal("z_int", 1, "N", "height integral force (anti-windup limited)"),
+    Signal("w_ramp", N_LEGS, "1", "ramped stance weight per leg (lift-off/touch-down load ramps)", 1.0),
+    Signal("att_prev", 2, "rad", "previous roll, pitch estimate (held in degraded mode, rolling-foot normal)"),
+)
+
+
 def layout(signals: Sequence[Signal]) -> dict[str, slice]:
     """Slices of each signal in the flat vector that concatenates ``signals`` in order."""
     out: dict[str, slice] = {}

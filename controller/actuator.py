@@ -1,0 +1,59 @@
+"""Torque -> cylinder force -> valve duty (DESIGN.md section 2 step 10).
+
+tau = n_cyl * F * r(q) with the linkage moment arm r(q) = dL/dq of the description's actuator; the duty
+inverts the logistic mean-force curve F(d) = F_lo + (F_hi - F_lo) / (1 + exp(-k (d - d0))):
+d = d0 - ln((F_hi - F_lo) / (F - F_lo) - 1) / k, with F clamped to [F(0), F(1)] (saturation flagged).
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from .actuator_fit import logistic_force
+from .description import RobotDescription
+
+MOMENT_ARM_MIN = 1e-4  # m: moment arms smaller than this are treated as this (singular linkage)
+
+
+def curve_range(f_lo, f_hi, k, d0):
+    """Forces F(0), F(1) at the duty limits."""
+    return logistic_force(0.0, f_lo, f_hi, k, d0, xp=ca), logistic_force(1.0, f_lo, f_hi, k, d0, xp=ca)
+
+
+def neutral_duty(f_lo, f_hi, k, d0):
+    """Duty with zero mean force (clamped to [0, 1]): the safe neutral command."""
+    d = d0 - ca.log((f_hi - f_lo) / ca.fmax(-f_lo, 1e-9) - 1) / k
+    return ca.fmin(ca.fmax(d, 0), 1)
+
+
+def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0):
+    """Duty per joint (24) for joint torques ``tau`` at angles ``q``; returns (duty, saturated, F_cyl)."""
+    f0, f1 = curve_range(f_lo, f_hi, k, d0)
+    duties, sat, forces = [], [], []
+    for j in robot.joints:
+        arm = j.actuator.moment_arm(q[j.index], xp=ca)
+        arm = ca.if_else(ca.fabs(arm) < MOMENT_ARM_MIN, ca.if_else(arm < 0, -MOMENT_ARM_MIN, MOMENT_ARM_MIN), arm)
+        force = tau[j.index] / (j.actuator.n_cylinders * arm)
+        fc = ca.fmin(ca.fmax(force, f0), f1)
+        ratio = (f_hi - f_lo) / ca.fmax(fc - f_lo, 1e-12) - 1
+        d = d0 - ca.log(ca.fmax(ratio, 1e-300)) / k
+        duties.append(ca.fmin(ca.fmax(d, 0), 1))
+        sat.append(ca.logic_or(force > f1, force < f0))
+        forces.append(force)
+    return ca.vertcat(*duties), ca.sum1(ca.vertcat(*sat)) > 0, ca.vertcat(*forces)
+
+
+def torque_limits(robot: RobotDescription, q, f_lo, f_hi, k, d0):
+    """Largest joint torque magnitude per joint: n_cyl * min(|F(0)|, |F(1)|) * |r(q)| (24)."""
+    f0, f1 = curve_range(f_lo, f_hi, k, d0)
+    fmax = ca.fmin(ca.fabs(f0), ca.fabs(f1))
+    return ca.vertcat(*[j.actuator.n_cylinders * fmax * ca.fabs(j.actuator.moment_arm(q[j.index], xp=ca))
+                        for j in robot.joints])
+
+
+def make_torque_to_duty(robot: RobotDescription) -> ca.Function:
+    """CasADi Function ``torque_to_duty(q[24], tau[24], F_lo, F_hi, k, d0) -> (duty[24], saturated)``."""
+    q = ca.SX.sym("q", 24)
+    tau = ca.SX.sym("tau", 24)
+    c = ca.SX.sym("curve", 4)
+    d, s, _ = torque_to_duty(robot, q, tau, c[0], c[1], c[2], c[3])
+    return ca.Function("torque_to_duty", [q, tau, c], [d, s], ["q", "tau", "curve"], ["duty", "saturated"])

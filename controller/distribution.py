@@ -1,0 +1,146 @@
+"""Force distribution over the stance legs (paper eqs. 6-8 and 15-19, Appendix; DESIGN.md steps 4-7).
+
+Leg forces on the body, N orientation: f_l = Fz n_l (c_xl, c_yl, 1) (eqs. 6-7).
+
+* COP (eq. 16 as fixed in DESIGN.md): x_cop = (zbar Fx - My)/Fz, y_cop = (zbar Fy + Mx)/Fz.
+* Vertical load shares (eq. 17): min 1/2 sum (n_l - n*_l)^2 s.t. sum n = 1, sum n x = x_cop,
+  sum n y = y_cop (eqs. 6, 15), n_min w_l <= n_l <= w_l. The COP enters as a free variable with a large
+  weight RHO_COP, so an infeasible request is moved to the (weighted-)nearest feasible point; when the
+  request is feasible the hard problem (COP fixed) is solved exactly.
+* Horizontal directions (eq. 18-19): min 1/2 sum |c_l - c*_l|^2 s.t. rows Fx, Fy, Mz of eq. 8,
+  friction pyramid |c| <= mu/sqrt(2) soft (RHO_FRICTION), and the Appendix rows Mx, My with the true
+  z_l (soft through slack variables of weight RHO_APPENDIX; they vanish identically on flat ground).
+* c*_l: minimum (actuator-capacity weighted) joint torque of leg l for a unit vertical load, a 2x2
+  least-squares problem per leg.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from .qp import FREE, HARD, SOFT, box_eq_qp
+
+RHO_COP = 1e6  # 1/m^2: weight of the COP error against the load-share deviation in eq. (17)
+RHO_FRICTION = 1e6  # 1: weight of a friction-pyramid violation against the c deviation in eq. (18)
+RHO_APPENDIX = 1e6  # 1/m^2: weight of the Appendix Mx, My rows (uneven feet)
+COP_FEASIBLE_TOL = 1e-5  # m: a soft-COP shift below this means the request is feasible (hard re-solve)
+CSTAR_REG = 1e-9  # regularisation of the 2x2 c* least squares
+QP_REG = 1e-12  # Tikhonov term of the QP Schur complements
+
+VERTICAL_KINDS = (HARD,) * 6 + (FREE,) * 2
+VERTICAL_HARD_KINDS = (HARD,) * 6
+HORIZONTAL_KINDS = (SOFT,) * 12 + (FREE,) * 2
+
+
+def cop_from_wrench(force, moment, zbar):
+    """Eq. (16) as fixed in DESIGN.md: the COP (x, y) relative to the body, N orientation."""
+    return ca.vertcat((zbar * force[0] - moment[1]) / force[2], (zbar * force[1] + moment[0]) / force[2])
+
+
+def load_bounds(weight, n_min):
+    """Bounds n_min w_l <= n_l <= w_l; with sum w < 1 the upper bounds are scaled so sum n = 1 stays
+    feasible (FEW_STANCE_LEGS); with no stance weight at all, uniform placeholders (the caller zeroes n)."""
+    wsum = ca.sum1(weight)
+    w_eff = ca.if_else(wsum > 1e-9, weight, ca.DM.ones(6, 1))
+    hi = w_eff / ca.fmin(ca.sum1(w_eff), 1.0)
+    lo = n_min * hi
+    return lo, hi
+
+
+def vertical_qp_data(p, n_star, lo, hi, cop_req):
+    """Data (target, h, lo, hi, A, b) of the soft-COP vertical QP, variables (n[6], cop[2])."""
+    x = p[0, :]
+    y = p[1, :]
+    a = ca.vertcat(ca.horzcat(ca.DM.ones(1, 6), 0, 0), ca.horzcat(x, -1, 0), ca.horzcat(y, 0, -1))
+    b = ca.vertcat(1, 0, 0)
+    big = 1e9
+    target = ca.vertcat(n_star, cop_req)
+    h = ca.vertcat(ca.DM.ones(6, 1), RHO_COP * ca.DM.ones(2, 1))
+    return target, h, ca.vertcat(lo, -big, -big), ca.vertcat(hi, big, big), a, b
+
+
+def vertical_hard_qp_data(p, n_star, lo, hi, cop):
+    """Data of the hard vertical QP (COP fixed), variables n[6]: eq. (17) with eqs. (6), (15)."""
+    a = ca.vertcat(ca.DM.ones(1, 6), p[0, :], p[1, :])
+    return n_star, ca.DM.ones(6, 1), lo, hi, a, ca.vertcat(1, cop)
+
+
+def solve_vertical(p, n_star, lo, hi, cop_req, n_iter=10):
+    """Eq. (17): load shares n and the COP actually used. Returns (n, cop, cop_error, residual)."""
+    t, h, l, u, a, b = vertical_qp_data(p, n_star, lo, hi, cop_req)
+    soft = box_eq_qp(t, h, l, u, a, b, VERTICAL_KINDS, n_iter=n_iter, reg=QP_REG)
+    cop_soft = soft.x[6:8]
+    th, hh, lh, uh, ah, bh = vertical_hard_qp_data(p, n_star, lo, hi, cop_req)
+    hard = box_eq_qp(th, hh, lh, uh, ah, bh, VERTICAL_HARD_KINDS, n_iter=3, lam0=soft.lam, reg=QP_REG)
+    feasible = ca.logic_and(ca.norm_2(cop_soft - cop_req) < COP_FEASIBLE_TOL, hard.residual < 1e-10)
+    n = ca.if_else(feasible, hard.x, soft.x[:6])
+    cop = ca.if_else(feasible, cop_req, cop_soft)
+    return n, cop, ca.norm_2(cop - cop_req), ca.if_else(feasible, hard.residual, soft.residual)
+
+
+def c_star(jc_list, c_bn, tau_scale_list, cmax):
+    """c*_l: minimise |W (-J_l^T C_BN (c_x, c_y, 1))|^2 over (c_x, c_y), W = diag(1/tau_max): the
+    horizontal direction that needs the least (capacity-weighted) joint torque per unit vertical load."""
+    out = []
+    for jc, ts in zip(jc_list, tau_scale_list):
+        g = -ca.mtimes(jc.T, c_bn) / ca.repmat(ts, 1, 3)  # dof x 3: weighted torque per unit force
+        g2 = g[:, :2]
+        g3 = g[:, 2]
+        cs = -ca.solve(ca.mtimes(g2.T, g2) + CSTAR_REG * ca.DM.eye(2), ca.mtimes(g2.T, g3))
+        out.append(ca.fmin(ca.fmax(cs, -cmax), cmax))
+    return ca.vertcat(*out)
+
+
+def horizontal_qp_data(p, n, zbar, cstar, cmax, force, moment, fz):
+    """Data of the horizontal QP (eq. 18), variables (c_x1, c_y1, ..., c_x6, c_y6, s_x, s_y).
+
+    Rows: sum n c_x = Fx/Fz; sum n c_y = Fy/Fz; sum n (x c_y - y c_x) = Mz/Fz (eq. 8 rows 1, 2, 5);
+    Appendix: sum n (z_l - zbar) c_y + s_x = sum n y - (Mx + zbar Fy)/Fz (Mx row),
+              sum n (z_l - zbar) c_x + s_y = sum n x + (My - zbar Fx)/Fz (My row).
+    """
+    x, y, z = p[0, :].T, p[1, :].T, p[2, :].T
+    dz = z - zbar
+    rows = [[], [], [], [], []]
+    for l in range(6):
+        rows[0] += [n[l], 0]
+        rows[1] += [0, n[l]]
+        rows[2] += [-n[l] * y[l], n[l] * x[l]]
+        rows[3] += [0, n[l] * dz[l]]
+        rows[4] += [n[l] * dz[l], 0]
+    rows[0] += [0, 0]
+    rows[1] += [0, 0]
+    rows[2] += [0, 0]
+    rows[3] += [1, 0]
+    rows[4] += [0, 1]
+    a = ca.vertcat(*[ca.horzcat(*r) for r in rows])
+    b = ca.vertcat(force[0] / fz, force[1] / fz, moment[2] / fz,
+                   ca.dot(n, y) - (moment[0] + zbar * force[1]) / fz,
+                   ca.dot(n, x) + (moment[1] - zbar * force[0]) / fz)
+    target = ca.vertcat(cstar, 0, 0)
+    h = ca.vertcat(ca.DM.ones(12, 1), RHO_APPENDIX * ca.DM.ones(2, 1))
+    lo = ca.vertcat(-cmax * ca.DM.ones(12, 1), -1e9, -1e9)
+    hi = ca.vertcat(cmax * ca.DM.ones(12, 1), 1e9, 1e9)
+    return target, h, lo, hi, a, b
+
+
+def solve_horizontal(p, n, zbar, cstar, cmax, force, moment, fz, n_iter=8):
+    """Eq. (18): directions c (12) and the friction slack max(|c| - cmax, 0)."""
+    t, h, lo, hi, a, b = horizontal_qp_data(p, n, zbar, cstar, cmax, force, moment, fz)
+    res = box_eq_qp(t, h, lo, hi, a, b, HORIZONTAL_KINDS, rho=RHO_FRICTION, n_iter=n_iter, reg=QP_REG)
+    c = res.x[:12]
+    slack = ca.fmax(ca.mmax(ca.fabs(c)) - cmax, 0)
+    return c, slack, res.residual
+
+
+def leg_forces(n, c, fz):
+    """Eqs. (6)-(7): f_l = Fz n_l (c_xl, c_yl, 1), as a 3x6 matrix (N orientation, force on the body)."""
+    cols = [fz * n[l] * ca.vertcat(c[2 * l], c[2 * l + 1], 1) for l in range(6)]
+    return ca.horzcat(*cols)
+
+
+def wrench_of(p, f):
+    """Net force sum f_l and moment sum p_l x f_l about the body reference point (eq. 5 left side)."""
+    fs = ca.sum2(f)
+    ms = 0
+    for l in range(6):
+        ms = ms + ca.cross(p[:, l], f[:, l])
+    return fs, ms

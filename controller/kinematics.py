@@ -1,0 +1,108 @@
+"""Leg kinematics in CasADi (paper eqs. 1-4): foot position W_l(q_l) in B and J_l = dW_l/dq_l.
+
+An independent second implementation of the numpy reference in ``controller/description/model.py``:
+here each URDF joint is a 4x4 homogeneous transform built from the joint origin (xyz, rpy) and an
+axis-angle rotation written with CasADi SX, the chain is multiplied out symbolically (eq. 3,
+W_i = L_i + C_i,i+1 W_i+1), and the Jacobian is obtained by algorithmic differentiation
+(``casadi.jacobian``) instead of the geometric cross-product formula the numpy reference uses (eq. 4).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .description import Leg, RobotDescription
+
+
+def _rot_axis_angle(axis: np.ndarray, angle: ca.SX) -> ca.SX:
+    """Rotation matrix about a constant unit ``axis`` by symbolic ``angle`` (Rodrigues, SX)."""
+    k = ca.DM(axis.reshape(3, 1))
+    kx = ca.skew(k)
+    return ca.SX.eye(3) + ca.sin(angle) * kx + (1.0 - ca.cos(angle)) * ca.mtimes(kx, kx)
+
+
+def _homogeneous(rot, pos: np.ndarray) -> ca.SX:
+    """4x4 homogeneous transform from a 3x3 rotation and a constant position."""
+    top = ca.horzcat(ca.SX(rot), ca.SX(ca.DM(np.asarray(pos, dtype=float).reshape(3, 1))))
+    return ca.vertcat(top, ca.horzcat(ca.SX.zeros(1, 3), ca.SX.ones(1, 1)))
+
+
+@dataclass(frozen=True)
+class LegChain:
+    """Kinematics of one leg in the body frame B (SX expressions of the leg's joint angles)."""
+
+    foot: ca.SX  # 3 x 1, foot-sphere centre W_l
+    jacobian: ca.SX  # 3 x dof, dW_l/dq_l
+    axes: ca.SX  # 3 x dof, joint axes in B (angular Jacobian)
+    mass_moment: ca.SX  # 3 x 1, sum_k m_k c_k over the leg's links (c_k: link COM in B)
+    gravity_torque: ca.SX  # dof x 1, tau_g = -Q_g for the gravity acceleration g_B given to leg_chain
+
+
+def _chain_exprs(robot: RobotDescription, leg: Leg, q: ca.SX):
+    t = ca.SX.eye(4)
+    axes = []
+    mass_moment = ca.SX.zeros(3, 1)
+    for k, j in enumerate(leg.joints):
+        t_origin = _homogeneous(ca.DM(j.origin_rot), j.origin_xyz)
+        t_joint = _homogeneous(_rot_axis_angle(j.axis, q[k]), np.zeros(3))
+        t = ca.mtimes(ca.mtimes(t, t_origin), t_joint)
+        axes.append(ca.mtimes(t[:3, :3], ca.DM(j.axis.reshape(3, 1))))
+        link = robot.links[j.child]
+        com_h = ca.mtimes(t, ca.DM(np.r_[link.inertial.com, 1.0].reshape(4, 1)))
+        mass_moment = mass_moment + link.inertial.mass * com_h[:3]
+    foot = ca.mtimes(t, ca.DM(np.r_[leg.foot_offset, 1.0].reshape(4, 1)))[:3]
+    return foot, ca.horzcat(*axes), mass_moment
+
+
+_CACHE: dict[tuple[int, str], ca.Function] = {}
+
+
+def leg_function(robot: RobotDescription, leg: Leg) -> ca.Function:
+    """SX Function ``leg_<name>(q_l, g_B) -> (W, J, axes, mass_moment, tau_g)`` (eqs. 3-4).
+
+    J = dW/dq by algorithmic differentiation; tau_g = -grad_q (sum_k m_k g_B . c_k(q)) holds the leg's
+    links against the gravity acceleration g_B (expressed in B)."""
+    key = (id(robot), leg.name)
+    if key not in _CACHE:
+        q = ca.SX.sym(f"q_{leg.name}", leg.dof)
+        g_b = ca.SX.sym("g_B", 3)
+        foot, axes, mm = _chain_exprs(robot, leg, q)
+        tau_g = -ca.gradient(ca.dot(g_b, mm), q)
+        _CACHE[key] = ca.Function(f"leg_{leg.name}", [q, g_b], [foot, ca.jacobian(foot, q), axes, mm, tau_g],
+                                  ["q", "g_B"], ["W", "J", "axes", "mass_moment", "tau_g"])
+    return _CACHE[key]
+
+
+def leg_chain(robot: RobotDescription, leg: Leg, q, g_body=None) -> LegChain:
+    """Kinematics of ``leg`` at joint angles ``q`` (any SX/DM expression), gravity g_B (default 0)."""
+    g_body = ca.DM.zeros(3, 1) if g_body is None else g_body
+    w, j, ax, mm, tg = leg_function(robot, leg)(q, g_body)
+    return LegChain(foot=w, jacobian=j, axes=ax, mass_moment=mm, gravity_torque=tg)
+
+
+def make_leg_kinematics(robot: RobotDescription, leg_name: str) -> ca.Function:
+    """CasADi Function ``kin_<leg>(q_l) -> (W, J, axes)``: foot centre W_l in B (eq. 3), its Jacobian
+    J_l = dW_l/dq_l (eq. 4, by algorithmic differentiation) and the joint axes in B."""
+    leg = robot.leg(leg_name)
+    q = ca.SX.sym(f"q_{leg_name}", leg.dof)
+    ch = leg_chain(robot, leg, q)
+    return ca.Function(f"kin_{leg_name}", [q], [ch.foot, ch.jacobian, ch.axes], ["q"], ["W", "J", "axes"])
+
+
+def make_feet(robot: RobotDescription) -> ca.Function:
+    """CasADi Function ``feet(q[24]) -> (W[3x6], com[3])``: all foot centres in B (column per leg,
+    LEG_NAMES order) and the whole-robot centre of mass in B."""
+    q = ca.SX.sym("q", robot.n_joints)
+    chains = [leg_chain(robot, leg, q[leg.q_slice]) for leg in robot.legs]
+    return ca.Function("feet", [q], [ca.horzcat(*[c.foot for c in chains]), robot_com(robot, chains)],
+                       ["q"], ["W", "com"])
+
+
+def robot_com(robot: RobotDescription, chains) -> ca.SX:
+    """Whole-robot centre of mass in B from the body and the legs' mass moments."""
+    acc = robot.body.inertial.mass * ca.DM(robot.body.inertial.com.reshape(3, 1))
+    for ch in chains:
+        acc = acc + ch.mass_moment
+    return acc / robot.total_mass

@@ -1,0 +1,107 @@
+"""Body pose estimate from the feet (paper section "Body position and orientation", DESIGN.md section 2 step 2).
+
+Least-squares plane z = a x + b y + d through the stance contact points in B (3x3 normal equations);
+its normal n_B = (-a, -b, 1)/|.| gives pitch = -asin(n_Bx), roll = atan2(n_By, n_Bz) (ZYX angles).
+Height = stance-weighted mean of -p_lz (p_l = R W_l, eq. 11). x, y and yaw: all feet, regardless of
+state, against their nominal footprint (a 2-D Procrustes fit, exact for a rigid planar displacement).
+Rolling-foot compensation: the contact point is the foot centre minus r * ground normal (previous
+attitude). With fewer than three stance feet or a singular fit, the previous attitude is held
+(POSE_ESTIMATE_DEGRADED).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .description import RobotDescription
+
+STANCE_THRESHOLD = 0.5  # a leg with stance weight above this counts as a stance leg
+PLANE_DET_MIN = 1e-10  # m^4 (weights 1): determinant of the plane-fit matrix below which the fit is singular
+
+
+def rot_x(a):
+    """Rotation about x (SX)."""
+    c, s = ca.cos(a), ca.sin(a)
+    return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
+
+
+def rot_y(a):
+    """Rotation about y (SX)."""
+    c, s = ca.cos(a), ca.sin(a)
+    return ca.vertcat(ca.horzcat(c, 0, s), ca.horzcat(0, 1, 0), ca.horzcat(-s, 0, c))
+
+
+def rot_z(a):
+    """Rotation about z (SX)."""
+    c, s = ca.cos(a), ca.sin(a)
+    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+
+
+def ground_normal_in_body(roll, pitch):
+    """World z axis seen in B for ZYX angles: R^T e_z = (-sin p, sin r cos p, cos r cos p)."""
+    return ca.vertcat(-ca.sin(pitch), ca.sin(roll) * ca.cos(pitch), ca.cos(roll) * ca.cos(pitch))
+
+
+def nominal_footprint(robot: RobotDescription) -> np.ndarray:
+    """Nominal contact points (6 x 3) in B at the standing pose, level ground: foot centre - r e_z."""
+    w = robot.foot_positions(robot.nominal_q)
+    r = np.array([leg.foot_radius for leg in robot.legs])
+    return w - np.outer(r, [0.0, 0.0, 1.0])
+
+
+def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev):
+    """Pose estimate expressions.
+
+    feet_b: 3x6 foot-sphere centres W_l in B; weight: 6 stance weights; att_prev: (roll, pitch) held.
+    Returns dict with pose (6), R (3x3, B->N including yaw), contacts_b (3x6), p (3x6 = R contacts_b),
+    degraded (0/1), n_stance.
+    """
+    radius = ca.DM([leg.foot_radius for leg in robot.legs]).T
+    n_prev = ground_normal_in_body(att_prev[0], att_prev[1])
+    contacts = feet_b - ca.mtimes(n_prev, radius)  # rolling-foot compensation
+    x, y, z = contacts[0, :].T, contacts[1, :].T, contacts[2, :].T
+    ones = ca.DM.ones(6, 1)
+    phi = ca.horzcat(x, y, ones)
+    wphi = phi * ca.repmat(weight, 1, 3)
+    mat = ca.mtimes(wphi.T, phi)
+    rhs = ca.mtimes(wphi.T, z)
+    det = ca.det(mat)
+    n_stance = ca.sum1(weight > STANCE_THRESHOLD)
+    ok = ca.logic_and(n_stance >= 3, ca.fabs(det) > PLANE_DET_MIN)
+    mat_safe = ca.if_else(ok, mat, ca.DM.eye(3))
+    abd = ca.solve(mat_safe, ca.if_else(ok, rhs, ca.DM.zeros(3, 1)))
+    nb = ca.vertcat(-abd[0], -abd[1], 1)
+    nb = nb / ca.norm_2(nb)
+    pitch = ca.if_else(ok, -ca.asin(nb[0]), att_prev[1])
+    roll = ca.if_else(ok, ca.atan2(nb[1], nb[2]), att_prev[0])
+    r_rp = ca.mtimes(rot_y(pitch), rot_x(roll))
+    p_rp = ca.mtimes(r_rp, contacts)
+    wsum = ca.sum1(weight)
+    height = -ca.sum2(p_rp[2, :] * weight.T) / ca.fmax(wsum, 1e-9)
+    # x, y, yaw from all feet vs the nominal footprint (2-D Procrustes)
+    f_nom = nominal_footprint(robot)[:, :2]
+    f_bar = f_nom.mean(axis=0)
+    dn = ca.DM((f_nom - f_bar).T)  # 2 x 6
+    ph = p_rp[:2, :]
+    p_bar = ca.sum2(ph) / 6
+    dp = ph - ca.repmat(p_bar, 1, 6)
+    cross = ca.sum2(dn[0, :] * dp[1, :] - dn[1, :] * dp[0, :])
+    dot = ca.sum2(dn[0, :] * dp[0, :] + dn[1, :] * dp[1, :])
+    yaw = -ca.atan2(cross, dot)
+    rz = rot_z(yaw)
+    t_xy = ca.DM(f_bar.reshape(2, 1)) - ca.mtimes(rz[:2, :2], p_bar)
+    r_full = ca.mtimes(rz, r_rp)
+    pose = ca.vertcat(t_xy, height, roll, pitch, yaw)
+    return {"pose": pose, "R": r_full, "contacts_b": contacts, "p": ca.mtimes(r_full, contacts),
+            "degraded": ca.logic_not(ok), "n_stance": n_stance}
+
+
+def make_pose_estimate(robot: RobotDescription) -> ca.Function:
+    """CasADi Function ``pose_estimate(W[3x6], w[6], att_prev[2]) -> (pose[6], R[3x3], p[3x6], degraded)``
+    (paper: support-plane least squares for C_1N, height = mean -z of the feet, x/y/yaw by averaging)."""
+    w_b = ca.SX.sym("W", 3, 6)
+    wt = ca.SX.sym("w", 6)
+    att = ca.SX.sym("att_prev", 2)
+    e = pose_estimate(robot, w_b, wt, att)
+    return ca.Function("pose_estimate", [w_b, wt, att], [e["pose"], e["R"], e["p"], e["degraded"]],
+                       ["W", "w", "att_prev"], ["pose", "R", "p", "degraded"])

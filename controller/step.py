@@ -1,0 +1,371 @@
+"""The posture controller's step: DESIGN.md section 2, steps 1-11, as one CasADi Function.
+
+``make_posture_step(robot=None, qp_backend="unrolled")`` returns ``posture_step(u, p, m) -> (y, m_next)``
+with flat vectors in the order of ``interface.INPUTS``, ``interface.PARAMS``, ``interface.MEMORY`` and
+``interface.OUTPUTS`` / ``interface.MEMORY``. With the default backend everything is one SX Function
+(self-contained generated C, data-independent work); ``qp_backend="qrqp"`` solves the same QPs with
+CasADi's ``qrqp`` (MX) for comparison and benchmarking.
+
+Sign convention: f_l is the force leg l applies on the body (equal to the ground reaction on the foot,
+massless leg), in N orientation; joint torques tau (generalized forces of the actuators on the child
+links) that hold a static foot force are tau_l = -J_l^T C_BN f_l (virtual work: tau . dq = -f_B . J dq).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from . import interface as itf
+from .actuator import neutral_duty, torque_limits, torque_to_duty
+from .description import RobotDescription, load_robot
+from .distribution import (
+    VERTICAL_HARD_KINDS, VERTICAL_KINDS, HORIZONTAL_KINDS, RHO_FRICTION, COP_FEASIBLE_TOL, QP_REG,
+    c_star, cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, vertical_hard_qp_data,
+    vertical_qp_data, wrench_of,
+)
+from .kinematics import leg_chain, robot_com
+from .pose import pose_estimate
+from .qp import box_eq_qp, make_qrqp_solver
+
+S = itf.Status
+WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL
+FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
+VEL_REG = 1e-6  # regularisation of the body-velocity least squares
+NULL_REG = 1e-9  # regularisation of the null-space projector
+
+
+def _split(vec, signals):
+    lay = itf.layout(signals)
+    return {k: vec[s] for k, s in lay.items()}
+
+
+def _finite(x):
+    return ca.fabs(x) < ca.inf
+
+
+def _sanitize_params(p):
+    """Non-finite parameters -> default, out-of-range -> clamped; returns (p_safe, invalid)."""
+    out = []
+    bad = 0
+    k = 0
+    for s in itf.PARAMS:
+        start = s.start_vector()
+        for i in range(s.size):
+            v = p[k]
+            lo = -np.inf if s.min is None else s.min
+            hi = np.inf if s.max is None else s.max
+            fin = _finite(v)
+            vc = ca.fmin(ca.fmax(v, lo), hi)
+            bad = bad + ca.logic_or(ca.logic_not(fin), vc != v)
+            out.append(ca.if_else(fin, vc, start[i]))
+            k += 1
+    return ca.vertcat(*out), bad > 0
+
+
+def _sanitize_inputs(robot, u):
+    """Non-finite inputs -> safe values; returns (u_safe, invalid). Ranged inputs are clamped."""
+    safe = np.concatenate([robot.nominal_q, np.zeros(24), np.ones(6), np.zeros(6),
+                           robot.foot_positions(robot.nominal_q).ravel(), [0.0]])
+    out, bad = [], 0
+    k = 0
+    for s in itf.INPUTS:
+        for i in range(s.size):
+            v = u[k]
+            fin = _finite(v)
+            bad = bad + ca.logic_not(fin)
+            vs = ca.if_else(fin, v, safe[k])
+            if s.min is not None:
+                vs = ca.fmin(ca.fmax(vs, s.min), s.max)
+            out.append(vs)
+            k += 1
+    return ca.vertcat(*out), bad > 0
+
+
+def _cmd_prefilter(r, rd, cmd, omega, ts):
+    """Exact discretisation of the critically damped prefilter r'' = w^2 (cmd - r) - 2 w r'."""
+    e0 = r - cmd
+    ex = ca.exp(-omega * ts)
+    a = rd + omega * e0
+    e1 = (e0 + a * ts) * ex
+    rd1 = (rd - omega * a * ts) * ex
+    return cmd + e1, rd1
+
+
+def _wrap(a):
+    return ca.atan2(ca.sin(a), ca.cos(a))
+
+
+class _Stages:
+    """Expression-level stages of the step (shared by both QP backends)."""
+
+    def __init__(self, robot: RobotDescription):
+        self.robot = robot
+        self.g = robot.gravity
+
+    def stage_a(self, u, p, m):
+        """Up to the vertical QP: sanitising, clock, kinematics, pose, virtual model, COP (steps 1-4)."""
+        robot = self.robot
+        ctx = {}
+        ps, p_bad = _sanitize_params(p)
+        us, u_bad = _sanitize_inputs(robot, u)
+        U = _split(us, itf.INPUTS)
+        P = _split(ps, itf.PARAMS)
+        M = _split(m, itf.MEMORY)
+        ts = P["sample_period"]
+        # --- step 11: sample clock
+        clock = M["clock"] + U["dt"]
+        new = ca.logic_or(clock >= ts - 1e-12, M["started"] < 0.5)
+        after = clock - ts
+        clock_next = ca.if_else(new, ca.if_else(ca.logic_and(after < ts, after > 0), after, 0), clock)
+        # --- step 9: stance weight ramps
+        rate = ts / ca.fmax(P["transition_time"], ts)
+        w_prev = ca.if_else(M["started"] < 0.5, U["stance_weight"], M["w_ramp"])
+        w = w_prev + ca.fmin(ca.fmax(U["stance_weight"] - w_prev, -rate), rate)
+        # --- step 1: kinematics
+        q = U["q"]
+        qd = U["qd"]
+        chains = [leg_chain(robot, leg, q[leg.q_slice]) for leg in robot.legs]  # g_B set in stage_c
+        feet_b = ca.horzcat(*[ch.foot for ch in chains])
+        # --- step 2: pose estimate
+        pe = pose_estimate(robot, feet_b, w, M["att_prev"])
+        pose = pe["pose"]
+        R = pe["R"]
+        c_bn = R.T
+        pts = pe["p"]
+        normal_b = ca.mtimes(c_bn, ca.DM([0, 0, 1]))
+        jc = []
+        for leg, ch in zip(robot.legs, chains):
+            # Jacobian of the contact point as a point of the tibia: J + axes x (-r n_B)
+            delta = -leg.foot_radius * normal_b
+            cols = [ch.jacobian[:, k] + ca.cross(ch.axes[:, k], delta) for k in range(leg.dof)]
+            jc.append(ca.horzcat(*cols))
+        # body velocity (N) from stance legs: v - [p]x w = -R J qd (feet fixed on the ground)
+        ata = VEL_REG * ca.SX.eye(6)
+        atb = ca.SX.zeros(6, 1)
+        for l, leg in enumerate(robot.legs):
+            a_l = ca.horzcat(ca.SX.eye(3), -ca.skew(pts[:, l]))
+            rhs = -ca.mtimes(R, ca.mtimes(jc[l], qd[leg.q_slice]))
+            ata = ata + w[l] * ca.mtimes(a_l.T, a_l)
+            atb = atb + w[l] * ca.mtimes(a_l.T, rhs)
+        vel = ca.solve(ata, atb)
+        v_lin, omega = vel[:3], vel[3:]
+        # --- step 3: virtual model with prefilter and height integral
+        r_f = ca.if_else(M["started"] < 0.5, U["pose_cmd"], M["cmd_filt"])
+        rd_f = ca.if_else(M["started"] < 0.5, ca.DM.zeros(6, 1), M["cmd_rate"])
+        r_next, rd_next = _cmd_prefilter(r_f, rd_f, U["pose_cmd"], P["cmd_omega"], ts)
+        target = r_next + ca.DM([0, 0, robot.nominal_body_height, 0, 0, 0])
+        e_pos = target[:3] - pose[:3]
+        e_att = ca.vertcat(*[_wrap(target[3 + i] - pose[3 + i]) for i in range(3)])
+        zi = M["z_int"] + P["Ki_z"] * e_pos[2] * ts
+        zi_next = ca.fmin(ca.fmax(zi, -P["Fi_z_max"]), P["Fi_z_max"])
+        int_limited = ca.fabs(zi) > P["Fi_z_max"]
+        weight_force = P["m_est"] * self.g
+        force = P["Kp"] * e_pos - P["Kd"] * v_lin + ca.vertcat(0, 0, weight_force + zi_next)
+        # whole-robot COM moment feed-forward: sum p x f must balance the weight at the COM
+        com_b = robot_com(robot, chains)
+        m_ff = ca.cross(ca.mtimes(R, com_b), ca.vertcat(0, 0, weight_force))
+        moment = P["Kr"] * e_att - P["Cr"] * omega + P["gravity_comp"] * m_ff
+        fz_low = force[2] < P["Fz_min"]
+        fz = ca.fmax(force[2], P["Fz_min"])
+        force_c = ca.vertcat(force[0], force[1], fz)
+        # --- step 4: COP
+        wsum = ca.sum1(w)
+        zbar = ca.sum2(pts[2, :] * w.T) / ca.fmax(wsum, 1e-9)
+        cop_req = cop_from_wrench(force_c, moment, zbar)
+        # --- step 5 data
+        n_star_raw = P["n_star"] * w
+        ns_sum = ca.sum1(n_star_raw)
+        n_star = ca.if_else(ns_sum > 1e-9, n_star_raw / ns_sum, w / ca.fmax(wsum, 1e-9))
+        lo, hi = load_bounds(w, P["n_min"])
+        ctx.update(dict(us=us, ps=ps, m=m, p_bad=p_bad, u_bad=u_bad, new=new, clock_next=clock_next, w=w,
+                        pose=pose, R=R, pts=pts, degraded=pe["degraded"], n_stance=pe["n_stance"],
+                        v_lin=v_lin, omega=omega, r_next=r_next, rd_next=rd_next, zi_next=zi_next,
+                        int_limited=int_limited, force=force_c, moment=moment, fz_low=fz_low, zbar=zbar,
+                        cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
+                        jc=ca.horzcat(*jc)))
+        ctx["qp1"] = vertical_qp_data(pts, n_star, lo, hi, cop_req)
+        return ctx
+
+    def stage_b(self, ctx, x1, x1h):
+        """Vertical QP result -> n, COP; horizontal QP data with c* (steps 5-6)."""
+        robot = self.robot
+        P = _split(ctx["ps"], itf.PARAMS)
+        cop_soft = x1[6:8]
+        t, h, lo, hi, a, b = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
+        hard_res = ca.mmax(ca.fabs(ca.mtimes(a, x1h) - b))
+        hard_in = ca.logic_and(ca.mmin(x1h - lo) > -1e-12, ca.mmin(hi - x1h) > -1e-12)
+        feasible = ca.logic_and(ca.logic_and(ca.norm_2(cop_soft - ctx["cop_req"]) < COP_FEASIBLE_TOL,
+                                             hard_res < 1e-9), hard_in)
+        any_stance = ctx["wsum"] > 1e-9
+        n = ca.if_else(feasible, x1h, x1[:6]) * any_stance
+        cop = ca.if_else(feasible, ctx["cop_req"], cop_soft)
+        cop_err = ca.norm_2(cop - ctx["cop_req"])
+        cmax = P["mu"] / np.sqrt(2.0)
+        tau_lim = torque_limits(robot, _split(ctx["us"], itf.INPUTS)["q"], P["act_F_lo"], P["act_F_hi"],
+                                P["act_k"], P["act_d0"])
+        jcs, scales = [], []
+        k = 0
+        for leg in robot.legs:
+            jcs.append(ctx["jc"][:, k:k + leg.dof])
+            scales.append(ca.fmax(tau_lim[leg.q_slice], 1e-3))
+            k += leg.dof
+        cstar = c_star(jcs, ctx["R"].T, scales, cmax)
+        ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=ca.logic_not(feasible), cmax=cmax,
+                        cstar=cstar, tau_lim=tau_lim))
+        ctx["qp2"] = horizontal_qp_data(ctx["pts"], n, ctx["zbar"], cstar, cmax, ctx["force"], ctx["moment"],
+                                        ctx["force"][2])
+        return ctx
+
+    def stage_c(self, ctx, x2):
+        """Forces, torques, duties, status, sample-and-hold (steps 7-11)."""
+        robot = self.robot
+        U = _split(ctx["us"], itf.INPUTS)
+        P = _split(ctx["ps"], itf.PARAMS)
+        M = _split(ctx["m"], itf.MEMORY)
+        c = x2[:12] * (ctx["wsum"] > 1e-9) + ctx["cstar"] * (ctx["wsum"] <= 1e-9)
+        n = ctx["n"]
+        slack = ca.fmax(ca.mmax(ca.fabs(c)) - ctx["cmax"], 0)
+        fz = ctx["force"][2]
+        f = leg_forces(n, c, fz)
+        fsum, msum = wrench_of(ctx["pts"], f)
+        any_stance = ctx["wsum"] > 1e-9
+        res_f = ca.norm_2(fsum - ctx["force"]) * any_stance
+        res_m = ca.norm_2(msum - ctx["moment"]) * any_stance
+        # --- step 8: torques
+        R = ctx["R"]
+        c_bn = R.T
+        q, qd = U["q"], U["qd"]
+        g_b = ca.mtimes(c_bn, ca.DM([0, 0, -self.g]))
+        w = ctx["w"]
+        taus = []
+        k = 0
+        for l, leg in enumerate(robot.legs):
+            jc = ctx["jc"][:, k:k + leg.dof]
+            k += leg.dof
+            ql, qdl = q[leg.q_slice], qd[leg.q_slice]
+            tau = -ca.mtimes(jc.T, ca.mtimes(c_bn, f[:, l]))
+            ch = leg_chain(robot, leg, ql, g_b)
+            tau = tau + P["gravity_comp"] * ch.gravity_torque
+            if leg.dof > 3:
+                jjt = ca.mtimes(jc, jc.T) + NULL_REG * ca.SX.eye(3)
+                proj = ca.SX.eye(leg.dof) - ca.mtimes(jc.T, ca.solve(jjt, jc))
+                q_nom = ca.DM(robot.nominal_q[leg.q_slice])
+                tau = tau + ca.mtimes(proj, -P["null_Kp"] * (ql - q_nom) - P["null_Kd"] * qdl) * w[l]
+            # swing: Cartesian virtual spring on the foot centre, blended by (1 - w)
+            w_target = U["swing_target"][3 * l:3 * l + 3]
+            wdot = ca.mtimes(ch.jacobian, qdl)
+            f_sw = P["swing_Kp"] * (w_target - ch.foot) - P["swing_Kd"] * wdot
+            tau = tau + (1 - w[l]) * ca.mtimes(ch.jacobian.T, f_sw)
+            taus.append(tau)
+        tau = ca.vertcat(*taus)
+        duty, sat, _ = torque_to_duty(robot, q, tau, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
+        # --- status
+        few = ctx["n_stance"] < 3
+        collinear = ctx["degraded"] * (ctx["n_stance"] >= 3)
+        bits = (S.FEW_STANCE_LEGS * few + S.COP_CLAMPED * ctx["cop_clamped"] * any_stance
+                + S.FRICTION_SLACK * (slack > FRICTION_TOL) + S.FZ_CLAMPED * ctx["fz_low"]
+                + S.COLLINEAR_FEET * collinear + S.ACTUATOR_SATURATED * sat
+                + S.PARAM_INVALID * ctx["p_bad"] + S.NEW_SAMPLE + S.INTEGRATOR_LIMITED * ctx["int_limited"]
+                + S.WRENCH_RESIDUAL * ca.logic_or(res_f > WRENCH_TOL, res_m > WRENCH_TOL)
+                + S.POSE_ESTIMATE_DEGRADED * ctx["degraded"])
+        y_new = ca.vertcat(duty, tau, n, c, ctx["cop"], ctx["force"], ctx["moment"],
+                           ca.reshape(ctx["pts"], 18, 1), ctx["pose"], ctx["cop_err"], slack,
+                           ca.vertcat(res_f, res_m), bits)
+        # --- step 11: sample-and-hold, invalid input, final finiteness guard
+        ny = itf.total_size(itf.OUTPUTS)
+        lay = itf.layout(itf.OUTPUTS)
+        neutral = ca.SX.zeros(ny, 1)
+        neutral[lay["duty"]] = ca.repmat(neutral_duty(P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"]), 24, 1)
+        held = ca.if_else(M["started"] > 0.5, M["y_held"], neutral)
+        st = lay["status"].start
+        held_status = ca.floor(held[st] / (2 * S.NEW_SAMPLE)) * (2 * S.NEW_SAMPLE) + ca.fmod(held[st], S.NEW_SAMPLE)
+        y_ok = ca.mmin(_finite(y_new)) > 0
+        compute = ca.logic_and(ctx["new"], ca.logic_not(ctx["u_bad"]))
+        use_new = ca.logic_and(compute, y_ok)
+        y = ca.if_else(use_new, y_new, held)
+        y_status = ca.if_else(use_new, bits, held_status + S.INPUT_INVALID * ctx["u_bad"]
+                              + S.INPUT_INVALID * ca.logic_and(compute, ca.logic_not(y_ok))
+                              + S.PARAM_INVALID * ctx["p_bad"] * (1 - ca.fmod(ca.floor(held_status / S.PARAM_INVALID), 2)))
+        y[st] = y_status
+        m_new = ca.vertcat(ctx["clock_next"], 1, y, ctx["r_next"], ctx["rd_next"], ctx["zi_next"], w,
+                           ctx["pose"][3:5])
+        m_hold = ca.vertcat(ctx["clock_next"], M["started"], M["y_held"], M["cmd_filt"], M["cmd_rate"],
+                            M["z_int"], M["w_ramp"], M["att_prev"])
+        m_next = ca.if_else(use_new, m_new, m_hold)
+        return y, m_next
+
+
+def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = "unrolled") -> ca.Function:
+    """The controller step ``posture_step(u, p, m) -> (y, m_next)`` (DESIGN.md section 2, steps 1-11).
+
+    ``qp_backend``: "unrolled" (SX, fixed-iteration active-set QPs, self-contained C) or "qrqp"
+    (the same QPs by CasADi qpsol 'qrqp', MX).
+    """
+    robot = load_robot() if robot is None else robot
+    if qp_backend not in ("unrolled", "qrqp"):
+        raise ValueError(f"qp_backend must be 'unrolled' or 'qrqp', got {qp_backend!r}")
+    nu, npar, nm = (itf.total_size(s) for s in (itf.INPUTS, itf.PARAMS, itf.MEMORY))
+    st = _Stages(robot)
+    names_in, names_out = ["u", "p", "m"], ["y", "m_next"]
+    if qp_backend == "unrolled":
+        u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
+        ctx = st.stage_a(u, p, m)
+        t, h, lo, hi, a, b = ctx["qp1"]
+        soft = box_eq_qp(t, h, lo, hi, a, b, VERTICAL_KINDS, n_iter=10, reg=QP_REG)
+        th, hh, lh, uh, ah, bh = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"],
+                                                       ctx["cop_req"])
+        hard = box_eq_qp(th, hh, lh, uh, ah, bh, VERTICAL_HARD_KINDS, n_iter=3, lam0=soft.lam, reg=QP_REG)
+        ctx = st.stage_b(ctx, soft.x, hard.x)
+        t, h, lo, hi, a, b = ctx["qp2"]
+        hor = box_eq_qp(t, h, lo, hi, a, b, HORIZONTAL_KINDS, rho=RHO_FRICTION, n_iter=8, reg=QP_REG)
+        y, m_next = st.stage_c(ctx, hor.x)
+        return ca.Function("posture_step", [u, p, m], [y, m_next], names_in, names_out)
+    # qrqp backend: SX stages around MX qpsol calls
+    return _make_qrqp_step(robot, st, nu, npar, nm)
+
+
+def _pack(d):
+    keys = sorted(d)
+    return keys, ca.vertcat(*[ca.vec(d[k]) for k in keys]), [d[k].shape for k in keys]
+
+
+def _unpack(keys, shapes, vec):
+    out, k = {}, 0
+    for key, sh in zip(keys, shapes):
+        n = sh[0] * sh[1]
+        out[key] = ca.reshape(vec[k:k + n], sh[0], sh[1])
+        k += n
+    return out
+
+
+def _make_qrqp_step(robot, st, nu, npar, nm):
+    u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
+    ctx = st.stage_a(u, p, m)
+    qp1 = ctx.pop("qp1")
+    th, hh, lh, uh, ah, bh = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
+    ctx = {k: ca.SX(v) for k, v in ctx.items()}
+    keys_a, vec_a, shapes_a = _pack(ctx)
+    fa = ca.Function("stage_a", [u, p, m], [vec_a, *qp1, th, hh, lh, uh, ah, bh])
+    za = ca.SX.sym("za", vec_a.shape[0])
+    x1 = ca.SX.sym("x1", 8)
+    x1h = ca.SX.sym("x1h", 6)
+    ctx_b = st.stage_b(_unpack(keys_a, shapes_a, za), x1, x1h)
+    qp2 = ctx_b.pop("qp2")
+    ctx_b = {k: ca.SX(v) for k, v in ctx_b.items()}
+    keys_b, vec_b, shapes_b = _pack(ctx_b)
+    fb = ca.Function("stage_b", [za, x1, x1h], [vec_b, *qp2])
+    zb = ca.SX.sym("zb", vec_b.shape[0])
+    x2 = ca.SX.sym("x2", 14)
+    y, m_next = st.stage_c(_unpack(keys_b, shapes_b, zb), x2)
+    fc = ca.Function("stage_c", [zb, x2], [y, m_next])
+    s_v = make_qrqp_solver("vertical", VERTICAL_KINDS, 3)
+    s_vh = make_qrqp_solver("vertical_hard", VERTICAL_HARD_KINDS, 3)
+    s_h = make_qrqp_solver("horizontal", HORIZONTAL_KINDS, 5, rho=RHO_FRICTION)
+    U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
+    ra = fa(U, Pm, Mm)
+    xv = s_v(*ra[1:7])
+    xvh = s_vh(*ra[7:13])
+    rb = fb(ra[0], xv, xvh)
+    xh = s_h(*rb[1:7])
+    y, mn = fc(rb[0], xh)
+    return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])
