@@ -1,0 +1,239 @@
+"""Foxglove message builders (JSON encoding) for the run log: /tf, /scene, /log.
+
+Messages follow the official Foxglove JSON schemas ``foxglove.FrameTransform``, ``foxglove.SceneUpdate`` and
+``foxglove.Log`` (names exact, times as ``{sec, nsec}``, DESIGN.md section 6). The schema text written into
+each MCAP is the minimal declaration below (Foxglove selects its panels by the schema *name*); the tests
+validate every message against copies of the official schemas (tests/data/foxglove/).
+
+Poses use the robot description's frames: ``world`` (inertial N, z up), ``body`` and every URDF link, so
+Foxglove's URDF layer and 3D panel show the robot from the attached ``robot3.urdf``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from controller.description import RobotDescription
+
+WORLD_FRAME = "world"
+
+LOG_LEVEL = {"DEBUG": 1, "INFO": 2, "WARNING": 3, "ERROR": 4, "FATAL": 5}
+
+_TIME = {"type": "object", "properties": {"sec": {"type": "integer", "minimum": 0},
+                                           "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
+_XYZ = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
+
+#: Minimal JSON schemas registered in the MCAP under the official names.
+SCHEMAS: dict[str, dict] = {
+    "foxglove.FrameTransform": {
+        "title": "foxglove.FrameTransform", "type": "object",
+        "properties": {"timestamp": _TIME, "parent_frame_id": {"type": "string"},
+                       "child_frame_id": {"type": "string"}, "translation": _XYZ, "rotation": _QUAT}},
+    "foxglove.SceneUpdate": {
+        "title": "foxglove.SceneUpdate", "type": "object",
+        "properties": {"deletions": {"type": "array"}, "entities": {"type": "array"}}},
+    "foxglove.Log": {
+        "title": "foxglove.Log", "type": "object",
+        "properties": {"timestamp": _TIME, "level": {"type": "integer", "minimum": 0, "maximum": 5},
+                       "message": {"type": "string"}, "name": {"type": "string"},
+                       "file": {"type": "string"}, "line": {"type": "integer", "minimum": 0}}},
+}
+
+
+def stamp(t_ns: int) -> dict[str, int]:
+    """Foxglove time ``{sec, nsec}`` from integer nanoseconds."""
+    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    return {"sec": sec, "nsec": nsec}
+
+
+def _quat_from_matrix(r: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a rotation matrix (Shepperd's method, w >= 0)."""
+    tr = r[0, 0] + r[1, 1] + r[2, 2]
+    if tr > 0.0:
+        s = 2.0 * np.sqrt(tr + 1.0)
+        q = np.array([(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s])
+    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
+        q = np.array([0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s, (r[2, 1] - r[1, 2]) / s])
+    elif r[1, 1] > r[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
+        q = np.array([(r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s, (r[0, 2] - r[2, 0]) / s])
+    else:
+        s = 2.0 * np.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
+        q = np.array([(r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s, (r[1, 0] - r[0, 1]) / s])
+    if q[3] < 0.0:
+        q = -q
+    return q / np.linalg.norm(q)
+
+
+def quat_from_rpy(rpy: Sequence[float]) -> np.ndarray:
+    """Quaternion (x, y, z, w) of ZYX angles (roll, pitch, yaw): R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr = np.cos(rpy[0] / 2), np.sin(rpy[0] / 2)
+    cp, sp = np.cos(rpy[1] / 2), np.sin(rpy[1] / 2)
+    cy, sy = np.cos(rpy[2] / 2), np.sin(rpy[2] / 2)
+    return np.array([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                     cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy])
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products of quaternion arrays (..., 4) in (x, y, z, w) order."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def _xyz(v) -> dict[str, float]:
+    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def _quat(q) -> dict[str, float]:
+    return {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}
+
+
+@dataclass
+class TfTree:
+    """Precomputed parent -> child transforms of the URDF tree, evaluated for joint angles q.
+
+    For joint j: T_parent_child(q) = (origin_xyz, origin_rot) * Rot(axis_j, q_j), the same composition as
+    :meth:`RobotDescription.link_poses` (the paper's eq. 3) but per edge, vectorised over the 24 joints.
+    """
+
+    parents: tuple[str, ...]
+    children: tuple[str, ...]
+    index: np.ndarray  # q index per joint edge
+    origin: np.ndarray  # (24, 3)
+    q_origin: np.ndarray  # (24, 4)
+    axis: np.ndarray  # (24, 3)
+    fixed_parents: tuple[str, ...]  # foot edges (fixed joints)
+    fixed_children: tuple[str, ...]
+    fixed_offset: np.ndarray  # (6, 3)
+
+    def __post_init__(self) -> None:
+        self._edges = [(p, c, _xyz(o)) for p, c, o in zip(self.parents, self.children, self.origin)]
+        self._fixed = [(p, c, _xyz(o)) for p, c, o in zip(self.fixed_parents, self.fixed_children, self.fixed_offset)]
+
+    @classmethod
+    def from_robot(cls, robot: RobotDescription) -> "TfTree":
+        joints = robot.joints
+        return cls(
+            parents=tuple(j.parent for j in joints), children=tuple(j.child for j in joints),
+            index=np.array([j.index for j in joints]), origin=np.array([j.origin_xyz for j in joints]),
+            q_origin=np.array([_quat_from_matrix(j.origin_rot) for j in joints]),
+            axis=np.array([j.axis for j in joints]),
+            fixed_parents=tuple(leg.foot_parent for leg in robot.legs),
+            fixed_children=tuple(leg.foot_link for leg in robot.legs),
+            fixed_offset=np.array([leg.foot_offset for leg in robot.legs]))
+
+    def messages(self, t_ns: int, body_pos: np.ndarray, body_quat: np.ndarray, q: np.ndarray) -> list[dict]:
+        """FrameTransform messages: world -> body, then every joint edge and foot edge of the tree."""
+        ts = stamp(t_ns)
+        half = 0.5 * np.asarray(q, dtype=float)[self.index]
+        q_axis = np.concatenate([self.axis * np.sin(half)[:, None], np.cos(half)[:, None]], axis=1)
+        rot = _quat_mul(self.q_origin, q_axis).tolist()
+        bp = [float(v) for v in body_pos]
+        bq = [float(v) for v in body_quat]
+        out = [{"timestamp": ts, "parent_frame_id": WORLD_FRAME, "child_frame_id": "body",
+                "translation": {"x": bp[0], "y": bp[1], "z": bp[2]},
+                "rotation": {"x": bq[0], "y": bq[1], "z": bq[2], "w": bq[3]}}]
+        for k, (par, chi, tr) in enumerate(self._edges):
+            r = rot[k]
+            out.append({"timestamp": ts, "parent_frame_id": par, "child_frame_id": chi, "translation": tr,
+                        "rotation": {"x": r[0], "y": r[1], "z": r[2], "w": r[3]}})
+        for par, chi, tr in self._fixed:
+            out.append({"timestamp": ts, "parent_frame_id": par, "child_frame_id": chi, "translation": tr,
+                        "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}})
+        return out
+
+
+def _arrow_pose(tail, direction) -> dict:
+    """Pose of an arrow primitive: tail at ``tail``, +x rotated onto ``direction`` (shortest arc)."""
+    dx, dy, dz = (float(v) for v in direction)
+    n = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if n < 1e-12:
+        dx, dy, dz, n = 1.0, 0.0, 0.0, 1.0
+    dx, dy, dz = dx / n, dy / n, dz / n
+    # quaternion of the rotation e_x -> d: (e_x x d, 1 + e_x.d), normalised
+    w = 1.0 + dx
+    x, y, z = 0.0, -dz, dy
+    if w < 1e-9:  # d = -e_x: half turn about z
+        x, y, z, w = 0.0, 0.0, 1.0, 0.0
+    m = math.sqrt(x * x + y * y + z * z + w * w)
+    return {"position": {"x": float(tail[0]), "y": float(tail[1]), "z": float(tail[2])},
+            "orientation": {"x": x / m, "y": y / m, "z": z / m, "w": w / m}}
+
+
+def _convex_hull_xy(points: np.ndarray) -> np.ndarray:
+    """Indices of the 2-D convex hull (counter-clockwise, Andrew's monotone chain)."""
+    pts = np.asarray(points).tolist()
+    idx = sorted(range(len(pts)), key=lambda i: (pts[i][0], pts[i][1]))
+    if len(idx) <= 2:
+        return np.array(idx, dtype=int)
+
+    def cross(o, a, b):
+        return (pts[a][0] - pts[o][0]) * (pts[b][1] - pts[o][1]) - (pts[a][1] - pts[o][1]) * (pts[b][0] - pts[o][0])
+
+    lower: list[int] = []
+    for i in idx:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], i) <= 0:
+            lower.pop()
+        lower.append(i)
+    upper: list[int] = []
+    for i in reversed(idx):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], i) <= 0:
+            upper.pop()
+        upper.append(i)
+    return np.array(lower[:-1] + upper[:-1], dtype=int)
+
+
+FORCE_SCALE = 0.004  # m of arrow per N of foot force (a 22 N stance load draws as ~9 cm)
+
+
+def scene_update(t_ns: int, contact_point: np.ndarray, contact_force: np.ndarray, in_contact: np.ndarray,
+                 cop_world: np.ndarray | None) -> dict:
+    """SceneUpdate: one arrow per loaded foot (ground force on the foot), the COP sphere, the support polygon."""
+    ts = stamp(t_ns)
+    cp = np.asarray(contact_point, dtype=float).tolist()
+    cf = np.asarray(contact_force, dtype=float).tolist()
+    loaded = [bool(c) for c in in_contact]
+    arrows = []
+    for k in range(len(cp)):
+        fx, fy, fz = cf[k]
+        mag = math.sqrt(fx * fx + fy * fy + fz * fz)
+        if loaded[k] and mag > 1e-6:
+            length = FORCE_SCALE * mag
+            arrows.append({"pose": _arrow_pose(cp[k], cf[k]), "shaft_length": 0.8 * length,
+                           "shaft_diameter": 0.006, "head_length": 0.2 * length, "head_diameter": 0.014,
+                           "color": {"r": 1.0, "g": 0.45, "b": 0.0, "a": 1.0}})
+    stance = [k for k in range(len(cp)) if loaded[k]]
+    lines = []
+    if len(stance) >= 2:
+        pts = np.array([cp[k] for k in stance])
+        hull = _convex_hull_xy(pts)
+        lines.append({"type": 1, "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
+                                          "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+                      "thickness": 0.004, "scale_invariant": False,
+                      "points": [{"x": cp[stance[i]][0], "y": cp[stance[i]][1], "z": cp[stance[i]][2] + 0.001}
+                                 for i in hull],
+                      "color": {"r": 0.1, "g": 0.6, "b": 1.0, "a": 1.0}, "indices": []})
+    spheres = []
+    if cop_world is not None and all(math.isfinite(float(v)) for v in cop_world):
+        spheres.append({"pose": {"position": _xyz(cop_world), "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+                        "size": {"x": 0.025, "y": 0.025, "z": 0.025}, "color": {"r": 0.9, "g": 0.0, "b": 0.3, "a": 1.0}})
+    entity = {"timestamp": ts, "frame_id": WORLD_FRAME, "id": "support", "lifetime": {"sec": 0, "nsec": 0},
+              "frame_locked": False, "metadata": [], "arrows": arrows, "spheres": spheres, "lines": lines}
+    return {"deletions": [], "entities": [entity]}
+
+
+def log_message(t_ns: int, level: str, message: str, name: str = "robot3.cosim") -> dict:
+    """A foxglove.Log message; ``level`` one of DEBUG INFO WARNING ERROR FATAL."""
+    if level not in LOG_LEVEL:
+        raise ValueError(f"log level {level!r} is not one of {sorted(LOG_LEVEL)}")
+    return {"timestamp": stamp(t_ns), "level": LOG_LEVEL[level], "message": message, "name": name,
+            "file": "", "line": 0}

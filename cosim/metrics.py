@@ -1,0 +1,285 @@
+"""Pass criteria of the scenarios, evaluated on a run read back from its MCAP file.
+
+Each check is a :class:`Metric` (name, measured value, limit, comparison, pass). The quantities follow the
+paper's experiments: Fig. 4 (body y after lateral shoves and y_cop, eq. 16), Fig. 5 (summed vertical load
+shares n of the left legs, eq. 17), Fig. 6 (push-up height with a payload). Ground truth comes from the
+plant topic, the controller's internal quantities (n, cop, tau_cmd) from the controller topic.
+
+Contact slip excludes rolling: the slip of foot l is the integral of the velocity of the foot's material
+point at the contact, v_c + omega x (p_contact - c), with the foot-sphere centre c and the foot (tibia)
+rotation from the body attitude and the joint angles (forward kinematics of the robot description).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from controller.description import RobotDescription
+from controller.description.model import rpy_matrix
+from controller.interface import PARAMS
+from cosim.mcap_log import Run
+from cosim.scenario import Scenario, Schedule
+
+_PRE = 0.2  # s, baseline window before an event
+
+
+@dataclass
+class Metric:
+    """One pass criterion: ``value op limit``."""
+
+    name: str
+    value: float
+    limit: float
+    op: str  # "<=", ">=", "<", ">"
+    unit: str = ""
+    passed: bool = False
+
+    def __post_init__(self) -> None:
+        v = float(self.value)
+        self.value = v
+        ok = {"<=": v <= self.limit, ">=": v >= self.limit, "<": v < self.limit, ">": v > self.limit}[self.op]
+        self.passed = bool(ok) and math.isfinite(v)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _param_default(name: str) -> np.ndarray:
+    for s in PARAMS:
+        if s.name == name:
+            return s.start_vector()
+    raise KeyError(name)
+
+
+def param_value(name: str, overrides: Mapping[str, Any]) -> float:
+    """Effective scalar controller parameter: the run's override or the interface default."""
+    v = overrides.get(name, None)
+    return float(np.atleast_1d(v)[0]) if v is not None else float(_param_default(name)[0])
+
+
+def _window(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    return (t >= t0 - 1e-9) & (t < t1 - 1e-9)
+
+
+def contact_slip(robot: RobotDescription, plant: Mapping[str, np.ndarray], t0: float, t1: float,
+                 every: int = 10) -> np.ndarray:
+    """Largest horizontal slip (m) of each foot's contact over [t0, t1), rolling excluded (module docstring)."""
+    t = plant["t"]
+    idx = np.flatnonzero(_window(t, t0, t1))[::every]
+    n_legs = len(robot.legs)
+    if len(idx) < 2:
+        return np.zeros(n_legs)
+    foot_links = [leg.foot_link for leg in robot.legs]
+    rots = []
+    for i in idx:
+        r_wb = rpy_matrix(plant["body_rpy"][i])
+        poses = robot.link_poses(plant["q"][i])
+        rots.append([r_wb @ poses[f][0] for f in foot_links])
+    centre = plant["foot_pos"][idx].reshape(len(idx), n_legs, 3)
+    contact = plant["contact_point"][idx].reshape(len(idx), n_legs, 3)
+    loaded = plant["in_contact"][idx] > 0.5
+    acc = np.zeros((n_legs, 2))
+    worst = np.zeros(n_legs)
+    for k in range(len(idx) - 1):
+        for leg in range(n_legs):
+            if not (loaded[k, leg] and loaded[k + 1, leg]):
+                continue
+            dr = rots[k + 1][leg] @ rots[k][leg].T
+            phi = 0.5 * np.array([dr[2, 1] - dr[1, 2], dr[0, 2] - dr[2, 0], dr[1, 0] - dr[0, 1]])
+            arm = 0.5 * ((contact[k, leg] - centre[k, leg]) + (contact[k + 1, leg] - centre[k + 1, leg]))
+            d = centre[k + 1, leg] - centre[k, leg] + np.cross(phi, arm)
+            acc[leg] += d[:2]
+            worst[leg] = max(worst[leg], float(np.hypot(*acc[leg])))
+    return worst
+
+
+def _prefilter(t: np.ndarray, u: np.ndarray, omega: float) -> np.ndarray:
+    """Critically damped second-order prefilter omega^2 / (s + omega)^2 of a command (exact ZOH discretisation)."""
+    h = float(t[1] - t[0]) if len(t) > 1 else 1e-3
+    a = np.array([[0.0, 1.0], [-omega**2, -2.0 * omega]])
+    b = np.array([0.0, omega**2])
+    from scipy.linalg import expm
+
+    m = np.zeros((3, 3))
+    m[:2, :2], m[:2, 2] = a * h, b * h
+    e = expm(m)
+    ad, bd = e[:2, :2], e[:2, 2]
+    x = np.zeros(2)
+    y = np.empty_like(u)
+    for k, uk in enumerate(u):
+        y[k] = x[0]
+        x = ad @ x + bd * uk
+    return y
+
+
+# ------------------------------------------------------------------------------------------ per scenario
+def _normal_min(plant: Mapping[str, np.ndarray], t0: float) -> float:
+    on = plant["t"] >= t0
+    fz = plant["contact_force"][on].reshape(-1, 6, 3)[:, :, 2]
+    return float(np.min(fz)) if fz.size else float("nan")
+
+
+def eval_stand(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, params: Mapping) -> list[Metric]:
+    c = sc.criteria
+    p = run.signal("/plant")
+    t = p["t"]
+    on = t >= sc.settle
+    z_err = np.max(np.abs(p["body_pos"][on, 2] - robot.nominal_body_height)) if on.any() else np.nan
+    att = np.rad2deg(np.max(np.abs(p["body_rpy"][on, :2]))) if on.any() else np.nan
+    last = t >= t[-1] - 0.5
+    speed = float(np.max(np.linalg.norm(p["body_vel"][last], axis=1)))
+    return [Metric("height_error", z_err, c["height_error_max"], "<=", "m"),
+            Metric("attitude_error", att, c["attitude_error_max"], "<=", "deg"),
+            Metric("final_speed", speed, c["speed_max"], "<=", "m/s"),
+            Metric("normal_force_min", _normal_min(p, sc.settle), c["normal_force_min"], ">=", "N")]
+
+
+def eval_shove(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, params: Mapping) -> list[Metric]:
+    c = sc.criteria
+    p, ctl = run.signal("/plant"), run.signal("/controller")
+    t = p["t"]
+    t_end = t[-1] + sch.h
+    direction = np.asarray(sch.events["shove_direction"])
+    side = 1 if direction[1] >= 0 else -1
+    toward = [i for i, leg in enumerate(robot.legs) if leg.side == side]
+    period = sch.events["shove_period"]
+    out: list[Metric] = []
+    for i, (t0, dur, force) in enumerate(sch.events["shoves"]):
+        te = min(t0 + period, t_end)
+        if te - t0 < c["return_time"] - 1e-9:
+            continue  # the run was cut before this shove's recovery window ended: not evaluated
+        pre = _window(t, t0 - _PRE, t0)
+        win = _window(t, t0, te)
+        y = p["body_pos"][:, 1]
+        y_pre = float(np.mean(y[pre]))
+        dev = np.abs(y[win] - y_pre)
+        tw = t[win]
+        k_peak = int(np.argmax(dev))
+        outside = np.flatnonzero(dev >= c["return_tolerance"])
+        if not outside.size:
+            t_ret = 0.0
+        elif outside[-1] == len(tw) - 1:
+            t_ret = np.inf  # still displaced at the end of the window
+        else:
+            t_ret = float(tw[outside[-1] + 1] - t0)
+        i_peak = np.flatnonzero(win)[k_peak]
+        cop_pre = np.mean(ctl["cop"][pre], axis=0)
+        cop_shift = float(np.dot(ctl["cop"][i_peak] - cop_pre, direction[:2]))
+        n_toward = float(np.sum(ctl["n"][i_peak, toward]))
+        slip = float(np.max(contact_slip(robot, p, t0, te)))
+        tag = f"shove{i + 1}"
+        out += [Metric(f"{tag}.peak_displacement", dev[k_peak], np.inf, "<", "m"),
+                Metric(f"{tag}.return_time", t_ret, c["return_time"], "<=", "s"),
+                Metric(f"{tag}.cop_shift_towards_push", cop_shift, 0.0, ">", "m"),
+                Metric(f"{tag}.{'left' if side > 0 else 'right'}_n_at_peak", n_toward, c["left_n_min"], ">", "1"),
+                Metric(f"{tag}.slip_max", slip, c["slip_max"], "<=", "m")]
+    out.append(Metric("normal_force_min", _normal_min(p, sc.settle), c["normal_force_min"], ">=", "N"))
+    if not sch.events["shoves"] or not any(m.name.endswith("return_time") for m in out):
+        out.append(Metric("shoves_evaluated", 0, 1, ">=", "1"))
+    return out
+
+
+def eval_payload(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, params: Mapping) -> list[Metric]:
+    c = sc.criteria
+    p, act = run.signal("/plant"), run.signal("/actuators")
+    t = p["t"]
+    omega = param_value("cmd_omega", params)
+    ref = robot.nominal_body_height + _prefilter(t, sch.pose_cmd[: len(t), 2], omega)
+    on = t >= sc.settle
+    err = p["body_pos"][:, 2] - ref
+    rms = float(np.sqrt(np.mean(err[on] ** 2))) if on.any() else np.nan
+    pre = _window(t, sc.settle - 0.5, sc.settle)
+    sag = float(-np.mean(err[pre])) if pre.any() else np.nan
+    duty = act["duty"][on]
+    sat = (duty <= 1e-6) | (duty >= 1.0 - 1e-6)
+    frac = float(np.max(np.mean(sat, axis=0))) if duty.size else np.nan
+    return [Metric("height_rms_error", rms, c["height_rms_max"], "<", "m"),
+            Metric("sag_before_pushups", sag, np.inf, "<", "m"),
+            Metric("saturation_fraction_max", frac, c["saturation_fraction_max"], "<=", "1")]
+
+
+_AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+def eval_posture(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, params: Mapping) -> list[Metric]:
+    c = sc.criteria
+    p = run.signal("/plant")
+    t = p["t"]
+    t_end = t[-1] + sch.h
+    meas = np.concatenate([p["body_pos"], p["body_rpy"]], axis=1)
+    out: list[Metric] = []
+    for t0, axis, value, hold in sch.events["steps"]:
+        if t0 + hold > t_end + 1e-9:
+            continue
+        i = _AXES.index(axis)
+        base = float(np.mean(meas[_window(t, t0 - _PRE, t0), i]))
+        win = _window(t, t0, t0 + hold)
+        r = meas[win, i] - base
+        tw = t[win]
+        band = c["settling_band"] * abs(value)
+        outside = np.flatnonzero(np.abs(r - value) > band)
+        ts = (tw[outside[-1]] - t0 + sch.h) if outside.size else 0.0
+        last = tw >= t0 + hold - 0.25
+        sse = float(np.mean(np.abs(r[last] - value)) / abs(value))
+        slip = float(np.max(contact_slip(robot, p, t0, min(t0 + 2 * hold, t_end))))
+        out += [Metric(f"{axis}.settling_time", ts, c["settling_time_max"], "<=", "s"),
+                Metric(f"{axis}.steady_state_error", sse, c["steady_state_error_max"], "<", "1"),
+                Metric(f"{axis}.slip_max", slip, c["slip_max"], "<=", "m")]
+    if not out:
+        out.append(Metric("steps_evaluated", 0, 1, ">=", "1"))
+    return out
+
+
+def torque_ranges(robot: RobotDescription, params: Mapping) -> np.ndarray:
+    """Torque range (N m) of each joint at the nominal pose: n_cyl (F_hi - F_lo) |r(q_nom)| (actuator curve)."""
+    f_lo, f_hi = param_value("act_F_lo", params), param_value("act_F_hi", params)
+    return np.array([j.actuator.n_cylinders * (f_hi - f_lo) * abs(float(j.actuator.moment_arm(robot.nominal_q[j.index])))
+                     for j in robot.joints])
+
+
+def eval_leg_lift(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, params: Mapping) -> list[Metric]:
+    c = sc.criteria
+    p, ctl = run.signal("/plant"), run.signal("/controller")
+    t = p["t"]
+    on = t >= sc.settle
+    i0 = int(np.flatnonzero(on)[0]) if on.any() else 0
+    pos_ref = np.array([p["body_pos"][i0, 0], p["body_pos"][i0, 1], robot.nominal_body_height])
+    pos_err = float(np.max(np.linalg.norm(p["body_pos"][on] - pos_ref, axis=1)))
+    att = p["body_rpy"][on].copy()
+    att[:, 2] -= p["body_rpy"][i0, 2]
+    att_err = float(np.rad2deg(np.max(np.abs(att))))
+    valid = t >= 0.01
+    sum_n = float(np.max(np.abs(np.sum(ctl["n"][valid], axis=1) - 1.0)))
+    out = [Metric("position_error_max", pos_err, c["position_error_max"], "<", "m"),
+           Metric("attitude_error_max", att_err, c["attitude_error_max"], "<", "deg"),
+           Metric("sum_n_error", sum_n, c["sum_n_tolerance"], "<=", "1")]
+    names = [leg.name for leg in robot.legs]
+    radius = np.array([leg.foot_radius for leg in robot.legs])
+    for leg, ta, tb in sch.events["lifted"]:
+        if tb <= ta:
+            continue
+        k = names.index(leg)
+        win = _window(t, ta + 0.5 * (tb - ta), tb)
+        if not win.any():
+            continue
+        fp = p["foot_pos"][win].reshape(-1, 6, 3)[:, k, 2]
+        gz = p["contact_point"][win].reshape(-1, 6, 3)[:, k, 2]
+        out.append(Metric(f"{leg}.clearance_min", float(np.min(fp - radius[k] - gz)), c["clearance_min"], ">", "m"))
+    rng = torque_ranges(robot, params)
+    tau = ctl["tau_cmd"][on]
+    step = float(np.max(np.abs(np.diff(tau, axis=0)) / rng)) if len(tau) > 1 else 0.0
+    out.append(Metric("torque_step_max", step, c["torque_step_max"], "<=", "1"))
+    return out
+
+
+EVALUATORS = {"stand": eval_stand, "shove": eval_shove, "payload": eval_payload, "posture": eval_posture,
+              "leg_lift": eval_leg_lift}
+
+
+def evaluate(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule,
+             controller_params: Mapping[str, Any]) -> list[Metric]:
+    """All pass criteria of ``sc`` on ``run`` (a run that ended early is evaluated on what it logged)."""
+    return EVALUATORS[sc.kind](sc, robot, run, sch, controller_params)

@@ -1,0 +1,218 @@
+"""Run a scenario end to end: build what is missing, co-simulate, log to MCAP, evaluate, plot, summarise.
+
+``run_scenario("shove", fmi=3, out_dir="results/shove")`` writes ``run.mcap``, ``summary.json`` and the PNGs
+into ``out_dir`` and returns a :class:`RunResult`. Parameters are set per run with namespaced names
+(``controller.Kp[1]``, ``actuators.<name>``, ``plant.mu``, ``scenario.shove.force``, ``master.h``); the
+scenario file's own ``[controller]``/``[actuators]``/``[plant]`` tables apply first, ``--set`` values override.
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib.metadata as im
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+
+import numpy as np
+import orjson
+
+from controller.description import RobotDescription, load_robot
+from cosim.fmu import ConnectionTableError, CosimError
+from cosim.master import CoSimulation, RunOutcome, plant_config
+from cosim.mcap_log import RunLogger, read_run
+from cosim.metrics import evaluate
+from cosim.scenario import Scenario, ScenarioError, load_scenario, parse_value
+
+REPO = Path(__file__).resolve().parents[1]
+FMU_BUILD = REPO / "fmus" / "build"
+FMU_NAMES = {"controller": "PostureController", "actuators": "PneumaticActuators"}
+NAMESPACES = ("controller", "actuators", "plant", "scenario", "master")
+EXIT_OK, EXIT_CRITERIA, EXIT_ERROR = 0, 1, 2
+
+
+def fmu_paths(fmi: int | str = 3) -> dict[str, Path]:
+    """Where ``robot3 build`` puts the FMUs of FMI version ``fmi`` (2 or 3)."""
+    v = str(fmi)
+    if v not in ("2", "3"):
+        raise ScenarioError(f"--fmi must be 2 or 3, got {fmi!r}")
+    return {role: FMU_BUILD / f"fmi{v}" / f"{name}.fmu" for role, name in FMU_NAMES.items()}
+
+
+def ensure_fmus(fmi: int | str = 3, build: bool = True) -> dict[str, Path]:
+    """The FMU paths, running ``robot3 build`` first if any is missing (and ``build``)."""
+    paths = fmu_paths(fmi)
+    missing = [p for p in paths.values() if not p.exists()]
+    if missing and build:
+        from cosim.build import build_all
+
+        print(f"[robot3 run] FMUs missing ({', '.join(p.name for p in missing)}): running robot3 build", flush=True)
+        build_all(force=False, only=None)
+        missing = [p for p in paths.values() if not p.exists()]
+    if missing:
+        raise CosimError(f"FMUs not found: {', '.join(str(p) for p in missing)}; `robot3 build` did not produce "
+                         f"them (is the fmus build step in cosim/build.py?)", "build", "robot3 build")
+    return paths
+
+
+def parse_sets(items: Iterable[str]) -> dict[str, dict[str, Any]]:
+    """``["controller.Kp[1]=3000", "plant.mu=0.6"]`` -> ``{"controller": {"Kp[1]": 3000.0}, "plant": {"mu": 0.6}}``."""
+    out: dict[str, dict[str, Any]] = {ns: {} for ns in NAMESPACES}
+    for item in items:
+        if "=" not in item:
+            raise ScenarioError(f"--set {item!r}: expected NAME=VALUE, e.g. controller.Kp[1]=3000")
+        name, text = item.split("=", 1)
+        ns, _, key = name.strip().partition(".")
+        if ns not in NAMESPACES or not key:
+            raise ScenarioError(f"--set {item!r}: NAME must start with one of {', '.join(n + '.' for n in NAMESPACES)}")
+        out[ns][key] = parse_value(text.strip())
+    return out
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and the packages a run depends on (for the run's metadata)."""
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for pkg in ("robot3-posture", "numpy", "scipy", "fmpy", "exudyn", "casadi", "mcap", "orjson", "matplotlib"):
+        try:
+            out[pkg] = im.version(pkg)
+        except im.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+@dataclass
+class RunResult:
+    """Result of :func:`run_scenario`."""
+
+    summary: dict[str, Any]
+    out_dir: Path
+    mcap: Path
+    outcome: RunOutcome
+    plots: list[Path] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.summary["passed"])
+
+    @property
+    def exit_code(self) -> int:
+        if self.outcome.error is not None:
+            return EXIT_ERROR
+        return EXIT_OK if self.passed else EXIT_CRITERIA
+
+
+def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = None, duration: float | None = None,
+                 sets: Iterable[str] | Mapping[str, Mapping[str, Any]] = (), fmus: Mapping[str, Path] | None = None,
+                 build: bool = True, plots: bool = True, progress: Callable[[int, float, int], None] | None = None,
+                 plant_wrapper: Callable[[Any], Any] | None = None, fault: Mapping[str, float] | None = None,
+                 robot: RobotDescription | None = None, mcap_name: str = "run.mcap") -> RunResult:
+    """Run scenario ``name`` and write its MCAP log, summary.json and plots into ``out_dir``.
+
+    ``fault`` injects a real FMU error for tests: ``{"controller": t}`` makes the master call the
+    controller's DoStep with a negative step size from time ``t`` on (which the FMI standard forbids).
+    ``plant_wrapper`` wraps the plant object (fault injection of plant signals in tests).
+    """
+    from plant_exudyn import PlantConfig, Robot3Plant
+
+    sets_d = parse_sets(sets) if not isinstance(sets, Mapping) else {ns: dict(sets.get(ns, {})) for ns in NAMESPACES}
+    sc: Scenario = load_scenario(name, sets_d["scenario"])
+    robot = robot or load_robot()
+    master = {"h": 1e-3, "tf_rate": 100.0, "scene_rate": 50.0, "flush_period": 0.5}
+    for k, v in sets_d["master"].items():
+        if k not in master:
+            raise ScenarioError(f"--set master.{k}: unknown; master settings are {sorted(master)}")
+        master[k] = float(v)
+    h = master["h"]
+    params = {role: {**sc.part_overrides(role), **sets_d[role]} for role in ("controller", "actuators")}
+    plant_over = {**sc.part_overrides("plant"), **sets_d["plant"]}
+    out = Path(out_dir) if out_dir is not None else REPO / "results" / sc.name
+    out.mkdir(parents=True, exist_ok=True)
+    mcap_path = out / mcap_name
+    paths = dict(fmus) if fmus is not None else ensure_fmus(fmi, build)
+    schedule = sc.schedule(robot, h, duration)
+    cfg = plant_config(PlantConfig(step_size=h), plant_over)
+    t_wall = time.perf_counter()
+    with RunLogger(mcap_path, flush_period=master["flush_period"]) as log:
+        log.add_attachment("robot3.urdf", robot.urdf_text().encode(), "application/xml")
+        if sc.path is not None:
+            log.add_attachment(sc.path.name, sc.path.read_bytes(), "application/toml")
+        log.add_metadata("scenario", {"name": sc.name, "kind": sc.kind, "data": sc.data,
+                                      "duration": schedule.n_steps * h})
+        log.add_metadata("parameters", {"controller": params["controller"], "actuators": params["actuators"],
+                                        "plant": dataclasses.asdict(cfg), "master": master, "fmi": str(fmi)})
+        log.add_metadata("versions", package_versions())
+        outcome: RunOutcome
+        try:
+            plant = Robot3Plant(robot, cfg)
+            plant.reset()
+            if plant_wrapper is not None:
+                plant = plant_wrapper(plant)
+            sim = CoSimulation(robot, plant, paths["controller"], paths["actuators"], schedule,
+                               parameters=params, logger=log, tf_rate=master["tf_rate"],
+                               scene_rate=master["scene_rate"])
+            log.add_metadata("fmus", sim.fmu_info())
+            cb = None if progress is None else (lambda k, w: progress(k, w, schedule.n_steps))
+            outcome = sim.run(cb)
+        except ConnectionTableError as exc:
+            log.log(0, "FATAL", f"set-up failed: {exc}", name=f"robot3.{exc.component or 'cosim'}")
+            outcome = RunOutcome(steps=0, sim_time=0.0, error=exc, timing=_zero_timing())
+        if outcome.error is None:
+            log.log(schedule.n_steps * int(round(h * 1e9)), "INFO", f"run finished: {outcome.steps} steps")
+        counts = dict(log.counts)
+    wall = time.perf_counter() - t_wall
+    run = read_run(mcap_path)
+    metrics: list[dict] = []
+    if outcome.steps > 1:
+        try:
+            metrics = [m.as_dict() for m in evaluate(sc, robot, run, schedule, params["controller"])]
+        except (KeyError, IndexError, ValueError) as exc:
+            metrics = [{"name": "evaluation", "value": float("nan"), "limit": 0.0, "op": "==", "unit": "",
+                        "passed": False, "error": f"{type(exc).__name__}: {exc}"}]
+    passed = outcome.error is None and bool(metrics) and all(m["passed"] for m in metrics)
+    tm = outcome.timing
+    summary = {
+        "scenario": sc.name, "kind": sc.kind, "description": sc.data.get("description", ""),
+        "passed": passed, "error": None if outcome.error is None else str(outcome.error),
+        "error_component": None if outcome.error is None else outcome.error.component,
+        "error_call": None if outcome.error is None else outcome.error.call,
+        "error_time": None if outcome.error is None else outcome.error.time,
+        "fmi": str(fmi), "h": h, "steps": outcome.steps, "steps_planned": schedule.n_steps,
+        "sim_time": outcome.sim_time, "wall_time": wall,
+        "real_time_factor": outcome.sim_time / tm.total if tm.total > 0 else 0.0,
+        "timing": tm.as_dict(), "message_counts": counts, "metrics": metrics,
+        "parameters": {"controller": params["controller"], "actuators": params["actuators"], "plant": plant_over,
+                       "scenario": sets_d["scenario"], "master": master},
+        "mcap": str(mcap_path),
+    }
+    pngs: list[Path] = []
+    if plots and outcome.steps > 1:
+        from cosim.plots import plot_run
+
+        title = f"{sc.name}: {'PASS' if passed else 'FAIL'}" + ("" if outcome.error is None else " (run error)")
+        pngs = plot_run(run, robot, sc.kind, out, title, metrics)
+    summary["plots"] = [str(p) for p in pngs]
+    (out / "summary.json").write_bytes(orjson.dumps(summary, option=orjson.OPT_INDENT_2 | orjson.OPT_SERIALIZE_NUMPY))
+    return RunResult(summary=summary, out_dir=out, mcap=mcap_path, outcome=outcome, plots=pngs)
+
+
+def _zero_timing():
+    from cosim.master import Timing
+
+    return Timing()
+
+
+def format_summary(summary: Mapping[str, Any]) -> str:
+    """Human-readable summary for the terminal."""
+    lines = [f"scenario {summary['scenario']} ({summary['kind']}), FMI {summary['fmi']}, h = {summary['h']} s: "
+             f"{'PASS' if summary['passed'] else 'FAIL'}",
+             f"  simulated {summary['sim_time']:.3f} s of {summary['steps_planned'] * summary['h']:.3f} s, "
+             f"real-time factor {summary['real_time_factor']:.2f}"]
+    if summary["error"]:
+        lines.append(f"  ERROR: {summary['error']}")
+    for m in summary["metrics"]:
+        lines.append(f"  {'pass' if m['passed'] else 'FAIL'}  {m['name']:<36} {m['value']:>12.5g} {m['op']} "
+                     f"{m['limit']:.5g} {m['unit']}")
+    lines.append(f"  log: {summary['mcap']}")
+    return "\n".join(lines)

@@ -1,0 +1,231 @@
+"""Scenarios: the paper's experiments as data (``cosim/scenarios/*.toml``) turned into per-step command arrays.
+
+A scenario file holds its ``kind`` (which command builder and which metrics apply), timing, parameter
+overrides for the parts (``[controller]``, ``[actuators]``, ``[plant]`` tables) and its pass ``[criteria]``.
+:func:`load_scenario` applies ``--set scenario.KEY=VALUE`` overrides, then :meth:`Scenario.schedule` turns it into
+arrays sampled at the macro step: pose command (6), stance weights (6), swing targets (18, body frame), shove
+force (3, world frame) and event lists (shove onsets, posture steps, leg-lift phases) for the metrics.
+"""
+from __future__ import annotations
+
+import copy
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.description import LEG_NAMES, RobotDescription
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+SCENARIO_DIR = Path(__file__).with_name("scenarios")
+KINDS = ("stand", "shove", "payload", "posture", "leg_lift")
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override is invalid (the message names the key and the fix)."""
+
+
+def list_scenarios() -> dict[str, str]:
+    """Names and descriptions of the bundled scenarios."""
+    out = {}
+    for p in sorted(SCENARIO_DIR.glob("*.toml")):
+        out[p.stem] = tomllib.loads(p.read_text()).get("description", "")
+    return out
+
+
+def parse_value(text: str) -> Any:
+    """Parse a ``--set`` value as a TOML value (numbers, booleans, strings, arrays); bare words are strings."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def set_nested(data: dict, dotted: str, value: Any) -> None:
+    """Set ``data[a][b]... = value`` for the dotted key ``a.b...`` (tables are created as needed)."""
+    keys = dotted.split(".")
+    d = data
+    for k in keys[:-1]:
+        d = d.setdefault(k, {})
+        if not isinstance(d, dict):
+            raise ScenarioError(f"--set scenario.{dotted}: {k!r} is not a table in the scenario file")
+    d[keys[-1]] = value
+
+
+@dataclass
+class Schedule:
+    """Per-step commands of a scenario at macro step ``h`` (row k holds the values for t = k h)."""
+
+    h: float
+    n_steps: int
+    pose_cmd: np.ndarray  # (n, 6) m | rad, offset from nominal
+    stance_weight: np.ndarray  # (n, 6)
+    swing_target: np.ndarray  # (n, 18) m, body frame
+    shove: np.ndarray  # (n, 3) N, world frame
+    events: dict[str, list] = field(default_factory=dict)
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times (s)."""
+        return np.arange(self.n_steps) * self.h
+
+
+@dataclass
+class Scenario:
+    """A loaded scenario: its name, raw data (after overrides) and derived timing."""
+
+    name: str
+    data: dict[str, Any]
+    path: Path | None = None
+
+    @property
+    def kind(self) -> str:
+        return str(self.data["kind"])
+
+    @property
+    def settle(self) -> float:
+        return float(self.data.get("settle", 1.0))
+
+    @property
+    def criteria(self) -> dict[str, float]:
+        return dict(self.data.get("criteria", {}))
+
+    def part_overrides(self, part: str) -> dict[str, Any]:
+        """Parameter overrides the scenario file declares for ``controller``, ``actuators`` or ``plant``."""
+        return dict(self.data.get(part, {}))
+
+    def natural_duration(self) -> float:
+        """Length of the scenario as defined by its events (s)."""
+        d = self.data
+        if "duration" in d:
+            return float(d["duration"])
+        if self.kind == "shove":
+            s = d["shove"]
+            return self.settle + int(s["count"]) * float(s["period"])
+        if self.kind == "payload":
+            p = d["pushup"]
+            return self.settle + int(p["cycles"]) / float(p["frequency"])
+        if self.kind == "posture":
+            p = d["posture"]
+            return self.settle + 2.0 * float(p["hold"]) * len(p["axes"])
+        if self.kind == "leg_lift":
+            return self.settle + 4.0 * float(d["leg_lift"]["phase"])
+        raise ScenarioError(f"scenario {self.name!r}: set 'duration' (kind {self.kind!r} has no natural length)")
+
+    # ------------------------------------------------------------------------------------------- schedule
+    def schedule(self, robot: RobotDescription, h: float, duration: float | None = None) -> Schedule:
+        """Per-step command arrays for macro step ``h`` over ``duration`` (default: the natural length)."""
+        if h <= 0:
+            raise ScenarioError(f"macro step h must be > 0, got {h}")
+        dur = self.natural_duration() if duration is None else float(duration)
+        n = int(round(dur / h))
+        if n < 1:
+            raise ScenarioError(f"duration {dur} s is shorter than one macro step {h} s; use --duration > {h}")
+        t = np.arange(n) * h
+        nominal_feet = robot.foot_positions(robot.nominal_q)  # (6, 3) body frame
+        sch = Schedule(h=h, n_steps=n, pose_cmd=np.zeros((n, 6)), stance_weight=np.ones((n, 6)),
+                       swing_target=np.tile(nominal_feet.reshape(-1), (n, 1)), shove=np.zeros((n, 3)))
+        builder = {"stand": self._stand, "shove": self._shove, "payload": self._payload,
+                   "posture": self._posture, "leg_lift": self._leg_lift}.get(self.kind)
+        if builder is None:
+            raise ScenarioError(f"scenario {self.name!r}: kind {self.kind!r} is not one of {KINDS}")
+        builder(sch, t, dur)
+        return sch
+
+    def _stand(self, sch: Schedule, t: np.ndarray, dur: float) -> None:
+        sch.events["settle"] = [self.settle]
+
+    def _shove(self, sch: Schedule, t: np.ndarray, dur: float) -> None:
+        s = self.data["shove"]
+        direction = np.asarray(s.get("direction", [0.0, 1.0, 0.0]), dtype=float)
+        if direction.shape != (3,) or np.linalg.norm(direction) == 0:
+            raise ScenarioError("scenario.shove.direction must be a non-zero 3-vector, e.g. [0.0, 1.0, 0.0]")
+        direction = direction / np.linalg.norm(direction)
+        onsets = []
+        for k in range(int(s["count"])):
+            t0 = self.settle + k * float(s["period"])
+            if t0 >= dur:
+                break
+            on = (t >= t0 - 1e-12) & (t < t0 + float(s["duration"]) - 1e-12)
+            sch.shove[on] = float(s["force"]) * direction
+            onsets.append(t0)
+        sch.events["shoves"] = [(t0, float(s["duration"]), (float(s["force"]) * direction).tolist())
+                                for t0 in onsets]
+        sch.events["shove_direction"] = direction.tolist()
+        sch.events["shove_period"] = float(s["period"])
+
+    def _payload(self, sch: Schedule, t: np.ndarray, dur: float) -> None:
+        p = self.data["pushup"]
+        a, f = float(p["amplitude"]), float(p["frequency"])
+        on = t >= self.settle
+        sch.pose_cmd[on, 2] = a * np.sin(2 * np.pi * f * (t[on] - self.settle))
+        sch.events["pushup"] = [self.settle, a, f]
+
+    def _posture(self, sch: Schedule, t: np.ndarray, dur: float) -> None:
+        p = self.data["posture"]
+        hold = float(p["hold"])
+        steps = []
+        for k, axis in enumerate(p["axes"]):
+            if axis not in AXES:
+                raise ScenarioError(f"scenario.posture.axes: {axis!r} is not one of {AXES}")
+            i = AXES.index(axis)
+            value = float(p["linear_step"]) if i < 3 else np.deg2rad(float(p["angular_step"]))
+            t0 = self.settle + 2 * k * hold
+            if t0 >= dur:
+                break
+            on = (t >= t0 - 1e-12) & (t < t0 + hold - 1e-12)
+            sch.pose_cmd[on, i] = value
+            steps.append((t0, axis, value, hold))
+        sch.events["steps"] = steps
+
+    def _leg_lift(self, sch: Schedule, t: np.ndarray, dur: float) -> None:
+        p = self.data["leg_lift"]
+        phase, ramp, lift = float(p["phase"]), float(p["ramp"]), float(p["lift_height"])
+        order = list(p["order"])
+        for leg in order:
+            if leg not in LEG_NAMES:
+                raise ScenarioError(f"scenario.leg_lift.order: {leg!r} is not one of {LEG_NAMES}")
+        if 2 * ramp > phase:
+            raise ScenarioError(f"scenario.leg_lift.ramp {ramp} s: two ramps must fit in one phase ({phase} s)")
+
+        def ramp_up(t0: float) -> np.ndarray:
+            return np.clip((t - t0) / ramp, 0.0, 1.0) if ramp > 0 else (t >= t0).astype(float)
+
+        t_down = self.settle + len(order) * phase
+        lifted = []
+        for k, leg in enumerate(order):
+            i = LEG_NAMES.index(leg)
+            t0 = self.settle + k * phase
+            # lift: load ramps 1 -> 0 over [t0, t0+ramp], then the swing target rises over [t0+ramp, t0+2 ramp]
+            # touch-down at t_down: the target lowers over [t_down, t_down+ramp], then the load ramps back
+            w = 1.0 - ramp_up(t0) + ramp_up(t_down + ramp)
+            s = ramp_up(t0 + ramp) - ramp_up(t_down)
+            sch.stance_weight[:, i] = np.clip(w, 0.0, 1.0)
+            sch.swing_target[:, 3 * i + 2] += lift * np.clip(s, 0.0, 1.0)
+            if t0 < dur:
+                lifted.append((leg, t0 + 2 * ramp, min(t_down, dur)))  # fully lifted interval
+        sch.events["lifted"] = lifted
+        sch.events["touchdown"] = [t_down]
+
+
+def load_scenario(name: str, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Load a bundled scenario by name (or a TOML file by path) and apply ``scenario.*`` overrides."""
+    path = Path(name)
+    if not path.suffix:
+        path = SCENARIO_DIR / f"{name}.toml"
+    if not path.exists():
+        raise ScenarioError(f"scenario {name!r} not found; available: {', '.join(list_scenarios())}")
+    data = tomllib.loads(path.read_text())
+    data = copy.deepcopy(data)
+    for k, v in (overrides or {}).items():
+        set_nested(data, k, v)
+    if data.get("kind") not in KINDS:
+        raise ScenarioError(f"{path}: 'kind' must be one of {KINDS}, got {data.get('kind')!r}")
+    return Scenario(name=path.stem, data=data, path=path)
