@@ -1,7 +1,7 @@
 """Fixed-step discretisation of the explicit joint-actuator ODE and the 24-joint functions.
 
-Integration method: classical explicit RK4 with a fixed sub-step (default 0.1 ms averaged, 0.05 ms
-switching). The measured stiffness (``stiffness_report``) decides it: the largest eigenvalue magnitude of
+Integration method: classical explicit RK4 with a fixed sub-step (default 0.1 ms in both drive modes; the
+PWM signal is sampled at each sub-step's midpoint, see ``rk4_substep``). The measured stiffness (``stiffness_report``) decides it: the largest eigenvalue magnitude of
 the pressure dynamics is a few thousand 1/s (time constant ~0.2-0.4 ms, set by the laminar patch of the
 ISO 6358 flow near pressure ratio 1 in small volumes), so RK4 (stability limit |lambda h| < 2.78) is stable
 with margin at 0.1 ms, while the chamber fill time is ~10 ms. A semi-implicit method would allow larger
@@ -78,14 +78,19 @@ def joint_function(ode: ExplicitOde, robot: RobotDescription | None = None) -> t
 
 
 def rk4_substep(f: ca.Function) -> ca.Function:
-    """One classical RK4 step of the joint ODE with q advanced linearly by qd over the step."""
+    """One classical RK4 step of the joint ODE with q advanced linearly by qd over the step.
+
+    Model time enters the ODE only through the PWM carrier; all four stages see the carrier at the
+    sub-step midpoint t + h/2, i.e. the PWM signal is sampled once per sub-step. The RK4 stages then
+    never straddle a PWM edge (4th order between edges); an edge inside a sub-step is rounded to the
+    nearer sub-step boundary (timing error <= h/2, unbiased)."""
     t, h, duty, q, qd = (ca.SX.sym(n) for n in ("t", "h", "duty", "q", "qd"))
     x = ca.SX.sym("x", 6)
     pj = ca.SX.sym("pj", f.size1_in(3))
     pr = ca.SX.sym("pr", f.size1_in(4))
 
     def rhs(dt, xx):
-        return f(t + dt, xx, ca.vertcat(duty, q + qd * dt, qd), pj, pr)[0]
+        return f(t + h / 2, xx, ca.vertcat(duty, q + qd * dt, qd), pj, pr)[0]
 
     k1 = rhs(0.0, x)
     k2 = rhs(h / 2, x + h / 2 * k1)

@@ -52,6 +52,7 @@ class ExplicitOde:
     """Explicit ODE ``xdot = f(t, x, u, p)``, outputs ``y = g(t, x, u, p)`` as one CasADi function."""
 
     f: ca.Function  # (t, x, u, p) -> (xdot, y)
+    alg: ca.Function  # (t, x, u, p) -> z: the algebraic variables of the DAE (ImplicitDae.alg order)
     state_names: list[str]
     input_names: list[str]
     param_names: list[str]
@@ -201,5 +202,7 @@ def causalise(dae: ImplicitDae) -> ExplicitOde:
     y = ca.vertcat(*[sol[n] for n in dae.output_names])
     f = ca.Function("joint_ode", [dae.t, ca.vertcat(*dae.x), ca.vertcat(*dae.u), ca.vertcat(*dae.p)], [xdot, y],
                     ["t", "x", "u", "p"], ["xdot", "y"])
-    return ExplicitOde(f=f, state_names=list(dae.state_names), input_names=list(dae.input_names),
+    alg = ca.Function("joint_alg", [dae.t, ca.vertcat(*dae.x), ca.vertcat(*dae.u), ca.vertcat(*dae.p)],
+                      [ca.vertcat(*[sol[s.name()] for s in dae.alg])], ["t", "x", "u", "p"], ["z"])
+    return ExplicitOde(f=f, alg=alg, state_names=list(dae.state_names), input_names=list(dae.input_names),
                        param_names=list(dae.param_names), output_names=list(dae.output_names))
