@@ -14,9 +14,19 @@
         if (!r3fmu_valid(R3FMU_INST(c))) return fmi2Error;                                                      \
     } while (0)
 
+/* The FMI 2 logger's message is a printf format. Importers differ: some expand it (C masters), some print
+   it verbatim (fmpy's ctypes logger). Passing the text itself as the format with every '%' doubled and
+   no arguments reads correctly in both (only a literal '%' shows as "%%" in the verbatim ones). */
 static void r3fmu2_logger(const r3fmu_instance *inst, int status, const char *category, const char *message) {
     fmi2CallbackLogger cb = (fmi2CallbackLogger)inst->cb;
-    cb((fmi2ComponentEnvironment)inst->env, inst->name, (fmi2Status)status, category, "%s", message);
+    char fmt[2 * sizeof inst->msg + 1];
+    size_t i = 0, k = 0;
+    while (message[i] != '\0' && k + 2 < sizeof fmt) {
+        if (message[i] == '%') fmt[k++] = '%';
+        fmt[k++] = message[i++];
+    }
+    fmt[k] = '\0';
+    cb((fmi2ComponentEnvironment)inst->env, inst->name, (fmi2Status)status, category, fmt);
 }
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
