@@ -1,0 +1,127 @@
+"""Shared helpers of the pneumatics tests: the exported C library and an independent CVODES reference.
+
+The reference integrates the pymoca DAE of ``JointActuator`` made explicit by the causalisation (which
+test_pneumatics_modelica checks against the implicit pymoca residual) with CVODES at tight tolerance in
+CasADi's virtual machine, independent of the RK4 discretisation and of the generated C. (IDAS on the
+implicit residual was tried: its corrector fails on the if-switched ISO 6358 algebraic equations.) To avoid stepping
+over PWM edges, the run is cut into intervals on which the PWM level is constant and the PWM carrier is
+evaluated at each interval's midpoint; the joint angle follows q(t) = q0 + qd t exactly.
+"""
+from __future__ import annotations
+
+import functools
+
+import casadi as ca
+import numpy as np
+
+from controller.description import load_robot
+from pneumatics_modelica_export import clib
+from pneumatics_modelica_export.codegen import export
+from pneumatics_modelica_export.frontend import causalise, load_dae
+from pneumatics_modelica_export.modelica_data import global_params, joint_params
+
+ROBOT = load_robot()
+Q_MID = np.array([j.actuator.q_mid for j in ROBOT.joints])
+
+
+@functools.lru_cache(maxsize=1)
+def library():
+    """The exported shared library (built once per process; cached on disk by input hash)."""
+    return clib.load(export().shared_lib)
+
+
+@functools.lru_cache(maxsize=1)
+def _dae():
+    return load_dae()
+
+
+@functools.lru_cache(maxsize=1)
+def _ode():
+    return causalise(_dae())
+
+
+@functools.lru_cache(maxsize=4)
+def _reference_integrator(reltol: float):
+    """CVODES (BDF, Newton, tight tolerance) on the causalised ODE of the pymoca DAE, in normalised
+    interval time s in [0, 1]; t_pwm is the time at which the PWM carrier is evaluated."""
+    dae = _dae()
+    ode = _ode()
+    s = ca.SX.sym("s")
+    t_off, dt, t_pwm, duty, q0, qd = (ca.SX.sym(n) for n in ("t_off", "dt", "t_pwm", "duty", "q0", "qd"))
+    x = ca.SX.sym("x", len(dae.x))
+    p_model = ca.SX.sym("pm", len(dae.p))
+    u = {"duty": duty, "q": q0 + qd * (t_off + dt * s), "qd": qd}
+    xdot = ode.f(t_pwm, x, ca.vertcat(*[u[n] for n in dae.input_names]), p_model)[0]
+    p = ca.vertcat(t_off, dt, t_pwm, duty, q0, qd, p_model)
+    opts = {"abstol": 1e-12, "reltol": reltol, "max_num_steps": 100000}
+    return ca.integrator("ref", "cvodes", {"x": x, "p": p, "t": s, "ode": dt * xdot}, 0.0, 1.0, opts)
+
+
+def model_params(joint: int, **overrides: float) -> dict[str, float]:
+    """All JointActuator parameters of one joint from the description, with overrides."""
+    p = {**global_params(ROBOT), **joint_params(ROBOT)[joint]}
+    p.update(overrides)
+    return p
+
+
+def reference_run(joint: int, x0: np.ndarray, segments, q0: float, qd: float, switching: bool,
+                  reltol: float = 1e-10, **overrides: float) -> tuple[np.ndarray, np.ndarray]:
+    """CVODES run of the DAE from state x0 (C order p_a m_a p_b m_b s_a s_b) over duty ``segments``
+    [(t_end, duty), ...] sampled every 1 ms. Returns times (s) and states (n x 6, C order)."""
+    dae = _dae()
+    I = _reference_integrator(reltol)
+    par = model_params(joint, switching=1.0 if switching else 0.0, **overrides)
+    pm = np.array([par[n] for n in dae.param_names])
+    c_order = ("cylinder.chamberA.p", "cylinder.chamberA.m_in", "cylinder.chamberB.p", "cylinder.chamberB.m_in",
+               "valveA.s", "valveB.s")
+    perm = [dae.state_names.index(n) for n in c_order]
+    x = np.zeros(6)
+    x[perm] = x0
+    f_pwm = par["f_pwm"]
+    t, ts, xs = 0.0, [0.0], [x0.copy()]
+    for t_end, duty in segments:
+        # interval ends: every 1 ms and every PWM edge
+        n_ms = int(round((t_end - t) / 1e-3))
+        grid = [t + k * 1e-3 for k in range(1, n_ms + 1)]
+        cuts = {round(g, 12) for g in grid}
+        if switching:
+            k0, k1 = int(np.floor(t * f_pwm)), int(np.ceil(t_end * f_pwm)) + 1
+            for k in range(k0, k1):
+                for e in (k / f_pwm, (k + duty) / f_pwm):
+                    if t + 1e-12 < e < t_end - 1e-12:
+                        cuts.add(round(e, 12))
+        for t1 in sorted(cuts):
+            r = I(x0=x, p=np.concatenate([[t, t1 - t, 0.5 * (t + t1), duty, q0, qd], pm]))
+            x = np.array(r["xf"]).ravel()
+            if any(abs(t1 - g) < 1e-12 for g in grid):
+                ts.append(t1)
+                xs.append(x[perm].copy())
+            t = t1
+        t = t_end
+    return np.array(ts), np.array(xs)
+
+
+def c_run(joint: int, segments, q0: float, qd: float, mode: int, substep: float | None = None,
+          **overrides: float) -> tuple[np.ndarray, np.ndarray, clib.Actuators]:
+    """The generated C over the same duty segments with 1 ms macro steps; all joints get the same duty,
+    joint ``joint`` is returned (times, states n x 6). Joint angles: q0 + qd t for ``joint``, q_mid else."""
+    kw = dict(overrides)
+    if substep is not None:
+        kw["substep"] = substep
+    act = clib.Actuators(library(), drive_mode=mode, **kw)
+    q = Q_MID.copy()
+    qdv = np.zeros(clib.N)
+    qdv[joint] = qd
+    ts, xs = [0.0], [act.x[joint]]
+    t = 0.0
+    k = 0
+    for t_end, duty in segments:
+        n_ms = int(round((t_end - t) / 1e-3))
+        for _ in range(n_ms):
+            q[joint] = q0 + qd * k * 1e-3
+            act.step(duty, q, qdv, 1e-3)
+            k += 1
+            ts.append(k * 1e-3)
+            xs.append(act.x[joint])
+        t = t_end
+    return np.array(ts), np.array(xs), act

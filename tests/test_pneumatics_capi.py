@@ -1,0 +1,148 @@
+"""The r3pn_ C API: parameter validation, input sanitising flags, finite state, reentrancy, snapshots,
+exported symbols, and a pure-C program linked against the static library (no Python)."""
+from __future__ import annotations
+
+import ctypes as ct
+import math
+import subprocess
+
+import numpy as np
+import pytest
+
+from _pneumatics_support import Q_MID, library
+from pneumatics_modelica_export import clib
+from pneumatics_modelica_export.codegen import C_DIR, CC, STRICT, export
+from pneumatics_modelica_export.errors import PneumaticsParameterError
+from _pneumatics_support import ROBOT
+
+SUP_ATM, SUP_PS = ROBOT.supply.atmosphere, ROBOT.supply.pressure_abs
+
+
+@pytest.mark.parametrize("field,value", [("dead_volume", -1e-6), ("dead_volume", 0.0), ("supply_pressure", 5e4),
+                                         ("temperature", float("nan")), ("substep", 0.0), ("substep", 2e-3),
+                                         ("sonic_conductance", -1.0), ("pwm_frequency", 0.0),
+                                         ("heat_capacity_ratio", 2.0), ("drive_mode", 3)])
+def test_bad_parameters_fail_at_init_with_a_named_message(field, value):
+    with pytest.raises(PneumaticsParameterError, match=f"r3pn_params.{field}"):
+        clib.Actuators(library(), **{field: value})
+    lib = library()
+    p = clib.Params()
+    lib.r3pn_params_default(ct.byref(p))
+    setattr(p, field, value)
+    s = clib.State()
+    assert lib.r3pn_init(ct.byref(s), ct.byref(p)) == -2  # R3PN_ERR_PARAM
+    assert s.initialized == 0
+
+
+def test_defaults_come_from_the_description():
+    p = clib.Actuators(library()).params
+    assert p.supply_pressure == ROBOT.supply.pressure_abs and p.dead_volume == ROBOT.cylinder.dead_volume
+    assert p.pwm_frequency == ROBOT.valve.pwm_frequency and p.valve_delay_open == ROBOT.valve.delay_open
+
+
+def test_init_is_the_duty_half_equilibrium():
+    act = clib.Actuators(library())
+    x0 = act.x
+    out = act.step(0.5, Q_MID, 0.0, 1e-3)
+    # all chambers at one pressure (the flows of the half-open supply and exhaust paths balance) ...
+    assert np.allclose(x0[:, 0], x0[0, 0], rtol=1e-4) and np.allclose(x0[:, 2], x0[:, 0], rtol=1e-4)
+    assert SUP_ATM < x0[0, 0] < SUP_PS
+    assert np.allclose(out.p_a[:], x0[:, 0], rtol=1e-4)  # ... and already at rest
+
+
+def test_duty_outside_range_is_clamped_and_flagged():
+    a, b = clib.Actuators(library()), clib.Actuators(library())
+    for _ in range(50):
+        oa = a.step(1.7, Q_MID, 0.0, 1e-3)
+        assert oa.flags & clib.FLAG_DUTY_CLAMPED
+        ob = b.step(1.0, Q_MID, 0.0, 1e-3)
+        assert not ob.flags & clib.FLAG_DUTY_CLAMPED
+    assert np.array_equal(a.x, b.x)
+    assert a.step(-0.3, Q_MID, 0.0, 1e-3).flags & clib.FLAG_DUTY_CLAMPED
+
+
+@pytest.mark.parametrize("mode", [clib.MODE_AVERAGED, clib.MODE_SWITCHING])
+def test_nan_inputs_are_flagged_and_the_state_stays_finite(mode):
+    act = clib.Actuators(library(), drive_mode=mode)
+    rng = np.random.default_rng(5)
+    for k in range(200):
+        duty, q, qd = rng.uniform(0, 1, 24), Q_MID.copy(), np.zeros(24)
+        bad = rng.integers(0, 24)
+        [duty, q, qd][k % 3][bad] = [math.nan, math.inf, -math.inf][k % 3]
+        out = act.step(duty, q, qd, 1e-3)
+        assert out.flags & clib.FLAG_NAN_INPUT
+        assert np.all(np.isfinite(act.x)) and np.all(np.isfinite(out.tau[:])) and np.all(np.isfinite(out.p_a[:]))
+
+
+def test_bad_step_arguments_are_rejected_without_state_change():
+    lib = library()
+    act = clib.Actuators(lib)
+    x0 = act.x.copy()
+    for h in (0.0, -1e-3, math.nan, math.inf):
+        assert lib.r3pn_step(ct.byref(act.state), ct.byref(act.inp), h, ct.byref(act.out)) == -3
+    assert np.array_equal(act.x, x0)
+    s = clib.State()
+    assert lib.r3pn_step(ct.byref(s), ct.byref(act.inp), 1e-3, ct.byref(act.out)) == -4  # not initialised
+    assert lib.r3pn_step(None, ct.byref(act.inp), 1e-3, ct.byref(act.out)) == -1
+
+
+def test_instances_are_independent_and_state_is_a_memcpy_snapshot():
+    lib = library()
+    a, b, c = (clib.Actuators(lib, drive_mode=clib.MODE_SWITCHING) for _ in range(3))
+    for k in range(100):  # interleave a and c with b on a different input
+        a.step(0.8, Q_MID, 0.0, 1e-3)
+        b.step(0.1, Q_MID, 0.0, 1e-3)
+    for k in range(100):
+        c.step(0.8, Q_MID, 0.0, 1e-3)
+    assert np.array_equal(a.x, c.x)
+    snap = clib.State()
+    ct.memmove(ct.byref(snap), ct.byref(a.state), ct.sizeof(clib.State))
+    ref = [a.step(0.2, Q_MID, 0.0, 1e-3).force[J] for J in [3] * 30]
+    ct.memmove(ct.byref(a.state), ct.byref(snap), ct.sizeof(clib.State))
+    again = [a.step(0.2, Q_MID, 0.0, 1e-3).force[J] for J in [3] * 30]
+    assert ref == again
+
+
+def test_only_r3pn_symbols_are_exported():
+    so = export().shared_lib
+    out = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True, check=True).stdout
+    names = [line.split()[-1] for line in out.splitlines() if line.strip()]
+    assert names and all(n.startswith("r3pn_") for n in names), names
+    assert "r3pn_step" in names and not any(n.startswith("r3pn_gen_") for n in names)
+
+
+C_PROGRAM = r"""
+#include <math.h>
+#include <stdio.h>
+#include "pneumatic_actuators.h"
+int main(void) {
+    static r3pn_state s;
+    r3pn_params p;
+    r3pn_input in;
+    r3pn_output out;
+    int i, k;
+    r3pn_params_default(&p);
+    p.drive_mode = R3PN_MODE_SWITCHING;
+    if (r3pn_init(&s, &p) != R3PN_OK) return 2;
+    for (i = 0; i < R3PN_N_JOINTS; ++i) { in.duty[i] = 1.0; in.q[i] = 0.0; in.qd[i] = 0.0; }
+    for (k = 0; k < 300; ++k) if (r3pn_step(&s, &in, 1e-3, &out) != R3PN_OK) return 3;
+    printf("%.6f %.3f %.3f\n", r3pn_time(&s), out.p_a[0], out.p_b[0]);
+    p.dead_volume = -1.0;
+    return r3pn_init(&s, &p) == R3PN_ERR_PARAM ? 0 : 4;
+}
+"""
+
+
+def test_pure_c_program_links_the_static_library(tmp_path):
+    res = export()
+    src = tmp_path / "main.c"
+    src.write_text(C_PROGRAM)
+    exe = tmp_path / "main"
+    subprocess.run([CC, *STRICT, "-I", str(C_DIR), str(src), str(res.static_lib), "-lm", "-o", str(exe)],
+                   check=True, capture_output=True, text=True)
+    r = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert r.returncode == 0, r
+    t, pa, pb = (float(v) for v in r.stdout.split())
+    assert t == pytest.approx(0.3)
+    assert pa == pytest.approx(ROBOT.supply.pressure_abs, rel=1e-6)
+    assert pb == pytest.approx(ROBOT.supply.atmosphere, rel=1e-6)
