@@ -68,6 +68,8 @@ class PlantConfig:
     spectral_radius: float = 0.8  # generalized-alpha rho_infinity
     newton_tolerance: float = 1e-8  # relative
     max_newton_iterations: int = 20
+    adaptive_fallback: bool = True  # halve the step on Newton failure instead of raising
+    record_solver_contact: bool = False  # keep GeneralContact's generalized contact forces (slower; checks)
     fast_sensors: bool = False  # True: skip foot/contact sensors (filled with NaN) for speed
 
     def validate(self) -> "PlantConfig":

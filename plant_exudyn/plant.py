@@ -57,6 +57,10 @@ class Robot3Plant:
         self._shove_point = np.zeros(3)
         self._applied_shove = False
         self._stops = np.zeros(self.n_joints, dtype=np.int8)  # -1 lower engaged, +1 upper, 0 none
+        self._servo_kp = np.zeros(self.n_joints)
+        self._servo_kd = np.zeros(self.n_joints)
+        self._servo_ref = np.zeros(self.n_joints)
+        self._servo_changed = True
         self.timing = {"exchange": 0.0, "sensors": 0.0, "apply": 0.0, "run": 0.0, "steps": 0}
         self._build()
         self.reset()
@@ -113,11 +117,12 @@ class Robot3Plant:
             for k, m in enumerate(self._foot_markers):
                 gc.AddSphereWithMarker(m, radius=float(lay.foot_radius[k]), contactStiffness=k2,
                                        contactDamping=d2, frictionMaterialIndex=0)
+            gc.computeContactForces = bool(cfg.record_solver_contact)
             self._gcontact = gc
         self._payload_node = None
         if cfg.payload_mass > 0:
             self._payload_node = mbs.AddNode(ei.NodePoint(referenceCoordinates=[0.0, 0.0, 0.0]))
-            body = mbs.AddObject(ei.ObjectMassPoint(physicsMass=cfg.payload_mass, nodeNumber=self._payload_node,
+            body = mbs.AddObject(ei.ObjectMassPoint(mass=cfg.payload_mass, nodeNumber=self._payload_node,
                                                     visualization=ei.VObjectMassPoint(show=False)))
             m_pay = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=self._payload_node))
             m_mass = mbs.AddMarker(ei.MarkerBodyMass(bodyNumber=body))
@@ -162,7 +167,11 @@ class Robot3Plant:
         s.timeIntegration.newton.useModifiedNewton = True
         s.timeIntegration.newton.relativeTolerance = cfg.newton_tolerance
         s.timeIntegration.newton.maxIterations = cfg.max_newton_iterations
-        s.timeIntegration.adaptiveStep = False
+        # fixed step h; on a Newton failure (stick-slip transitions of the feet) the
+        # solver halves the step and recovers (DESIGN.md section 5 measured the fixed step)
+        s.timeIntegration.adaptiveStep = cfg.adaptive_fallback
+        s.timeIntegration.minimumStepSize = cfg.step_size * 1e-3
+        s.timeIntegration.adaptiveStepRecoverySteps = 10
         s.solution.file.write = False
         s.solution.sensors.active = False
         s.show.computationTime = False
@@ -229,6 +238,9 @@ class Robot3Plant:
         self._shove_force[:] = 0.0
         self._shove_point[:] = 0.0
         self._stops[:] = 0
+        self._servo_kp[:] = 0.0
+        self._servo_kd[:] = 0.0
+        self._servo_changed = True
         self._apply_controls(x, v)
         if self._gcontact is not None:
             self._gcontact.UpdateContacts(self.mbs)  # refresh its marker data for sensors() at t = 0
@@ -246,6 +258,21 @@ class Robot3Plant:
             raise PlantConfigError(f"set_torques: tau must be {self.n_joints} finite values (N m), got {tau!r}")
         self._tau[:] = tau
 
+    def set_joint_servo(self, kp, kd, q_ref: Optional[Sequence[float]] = None) -> None:
+        """An implicit joint PD, tau = kp (q_ref - q) - kd qdot, added to the
+        torques (kp in N m/rad, kd in N m s/rad, scalars or 24-vectors; q_ref
+        default the description's nominal_q).  Integrated implicitly, so it is
+        stable at any stiffness (unlike a PD closed over the macro step);
+        meant for tests and for locked legs, not as the posture controller.
+        ``set_joint_servo(0, 0)`` removes it."""
+        kp_v = np.broadcast_to(np.asarray(kp, dtype=float), (self.n_joints,)).copy()
+        kd_v = np.broadcast_to(np.asarray(kd, dtype=float), (self.n_joints,)).copy()
+        ref = np.array(self.robot.nominal_q if q_ref is None else q_ref, dtype=float)
+        if np.any(kp_v < 0) or np.any(kd_v < 0) or ref.shape != (self.n_joints,):
+            raise PlantConfigError("set_joint_servo: kp, kd must be >= 0 and q_ref must have 24 entries")
+        self._servo_kp, self._servo_kd, self._servo_ref = kp_v, kd_v, ref
+        self._servo_changed = True
+
     def set_shove(self, force_xyz_world: Sequence[float], point_body: Optional[Sequence[float]] = None) -> None:
         """A force (N, world frame) on the body at ``point_body`` (m, body frame;
         default the body reference point), held until changed; zeros end it."""
@@ -262,21 +289,26 @@ class Robot3Plant:
         tvec = np.zeros(lay.n)
         tvec[n0:] = self._tau
         mbs.SetObjectParameter(self._tree, "jointForceVector", tvec)
+        q = x[n0:lay.n]
         if cfg.limit_stiffness > 0:
-            q = x[n0:lay.n]
             stops = np.where(q > lay.upper, 1, np.where(q < lay.lower, -1, 0)).astype(np.int8)
-            if np.any(stops != self._stops):
-                # soft stops implicit within the step: P control towards the violated limit
-                self._stops = stops
-                kp = np.zeros(lay.n)
-                kp[n0:] = np.where(stops != 0, cfg.limit_stiffness, 0.0)
-                off = np.zeros(lay.n)
-                off[n0:] = np.where(stops > 0, lay.upper, np.where(stops < 0, lay.lower, 0.0))
-                kd = self._damping.copy()
-                kd[n0:] += np.where(stops != 0, cfg.limit_damping, 0.0)
-                mbs.SetObjectParameter(self._tree, "jointPControlVector", kp)
-                mbs.SetObjectParameter(self._tree, "jointPositionOffsetVector", off)
-                mbs.SetObjectParameter(self._tree, "jointDControlVector", kd)
+        else:
+            stops = self._stops
+        if self._servo_changed or np.any(stops != self._stops):
+            # soft stops and the optional servo act implicitly within the step, as
+            # Exudyn's joint P(D) control: f = P (u_off - q) + D (0 - qdot)
+            self._stops, self._servo_changed = stops, False
+            ks = np.where(stops != 0, cfg.limit_stiffness, 0.0)
+            lim = np.where(stops > 0, lay.upper, np.where(stops < 0, lay.lower, 0.0))
+            p_tot = ks + self._servo_kp
+            kp, off, kd = np.zeros(lay.n), np.zeros(lay.n), self._damping.copy()
+            kp[n0:] = p_tot
+            with np.errstate(invalid="ignore", divide="ignore"):
+                off[n0:] = np.where(p_tot > 0, (ks * lim + self._servo_kp * self._servo_ref) / p_tot, 0.0)
+            kd[n0:] += np.where(stops != 0, cfg.limit_damping, 0.0) + self._servo_kd
+            mbs.SetObjectParameter(self._tree, "jointPControlVector", kp)
+            mbs.SetObjectParameter(self._tree, "jointPositionOffsetVector", off)
+            mbs.SetObjectParameter(self._tree, "jointDControlVector", kd)
         if np.any(self._shove_force) or self._applied_shove:
             r_nb = body_rotation(x[5:2:-1])
             torque = np.cross(r_nb @ self._shove_point, self._shove_force)
@@ -338,25 +370,42 @@ class Robot3Plant:
         w = np.array([mbs.GetMarkerOutput(m, ovt.AngularVelocity) for m in self._foot_markers])
         return pos, vel, w
 
+    def solver_contact_base_forces(self) -> np.ndarray:
+        """GeneralContact's own generalized contact forces on the 6 base
+        coordinates at the last evaluation (needs ``record_solver_contact``):
+        entries 0-2 are the total contact force in N (prismatic x y z), 3-5
+        the moments (N m) about the yaw, pitch and roll axes through the body
+        reference point.  An independent check of ``Sensors.contact_force``."""
+        if self._gcontact is None or not self.config.record_solver_contact:
+            raise PlantConfigError("solver_contact_base_forces needs PlantConfig(contact=True, "
+                                   "record_solver_contact=True)")
+        return np.array(self._gcontact.GetSystemODE2RhsContactForces(copy=True))[:N_BASE]
+
     # ------------------------------------------------------------------ stepping
     def _pre_step_function(self, mbs, t_next: float) -> bool:
-        """Exudyn calls this before each step with the step's END time; the
-        current state (and so the sensors) belongs to t = t_next - h."""
+        """Exudyn calls this before each (sub)step with the step's END time;
+        the current state (and so the sensors) belongs to the step's start.
+        The exchange runs at the first (sub)step starting at or after the next
+        macro-step time, so step reductions of the adaptive fallback never
+        call it in between."""
         ps = self._pre_step
         if ps is None:
             return True
-        k = ps["k"]
-        ps["k"] = k + 1
-        t = self._t + k * self.config.step_size  # == t_next - h, without round-off drift
+        ps["k"] += 1
+        t = float(mbs.systemData.GetTime(exu.ConfigurationType.StartOfStep))  # start time of the coming step
         try:
             sd = mbs.systemData
             x = np.asarray(sd.GetODE2Coordinates())
             v = np.asarray(sd.GetODE2Coordinates_t())
-            if ps["exchange"] is not None and k % ps["every"] == 0:
+            if ps["exchange"] is not None and t >= ps["next"] - 1e-6 * self.config.step_size:
+                n = ps["n"]
+                ps["n"] = n + 1
+                ps["next"] = ps["t0"] + (n + 1) * ps["macro"]
+                t_macro = ps["t0"] + n * ps["macro"]  # nominal macro time (== t unless the step was cut)
                 t0 = time.perf_counter()
-                s = self._sensors(t, x, v)
+                s = self._sensors(t if abs(t - t_macro) > 1e-9 else t_macro, x, v)
                 t1 = time.perf_counter()
-                ps["exchange"](t, s)
+                ps["exchange"](s.t, s)
                 t2 = time.perf_counter()
                 self.timing["sensors"] += t1 - t0
                 self.timing["exchange"] += t2 - t1
@@ -384,17 +433,19 @@ class Robot3Plant:
             raise PlantConfigError(f"run: t_end - t = {t_end - self._t} s must be a multiple of step_size = {h} s")
         if n_steps <= 0:
             return
-        every = 1
+        macro = h
         if macro_step is not None:
             every = int(round(macro_step / h))
             if every < 1 or abs(every * h - macro_step) > 1e-9:
                 raise PlantConfigError(f"run: macro_step = {macro_step} s must be a positive multiple of "
                                        f"step_size = {h} s")
+            macro = every * h
         s = self._sim
         s.timeIntegration.startTime = self._t
         s.timeIntegration.endTime = self._t + n_steps * h
         s.timeIntegration.numberOfSteps = n_steps
-        self._pre_step = {"exchange": exchange, "every": every, "k": 0, "error": None}
+        self._pre_step = {"exchange": exchange, "macro": macro, "t0": self._t, "next": self._t, "n": 0, "k": 0,
+                          "error": None}
         t0 = time.perf_counter()
         ok, err_text = True, ""
         try:
