@@ -6,7 +6,8 @@ Leg forces on the body, N orientation: f_l = Fz n_l (c_xl, c_yl, 1) (eqs. 6-7).
 * Vertical load shares (eq. 17): min 1/2 sum (n_l - n*_l)^2 s.t. sum n = 1, sum n x = x_cop,
   sum n y = y_cop (eqs. 6, 15), n_min w_l <= n_l <= w_l. The COP enters as a free variable with a large
   weight RHO_COP, so an infeasible request is moved to the (weighted-)nearest feasible point; when the
-  request is feasible the hard problem (COP fixed) is solved exactly.
+  request is feasible the hard problem (COP fixed) is re-solved on the same working set and certified
+  (KKT), so the paper's identities then hold to rounding.
 * Horizontal directions (eq. 18-19): min 1/2 sum |c_l - c*_l|^2 s.t. rows Fx, Fy, Mz of eq. 8,
   friction pyramid |c| <= mu/sqrt(2) soft (RHO_FRICTION), and the Appendix rows Mx, My with the true
   z_l (soft through slack variables of weight RHO_APPENDIX; they vanish identically on flat ground).
@@ -17,13 +18,16 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .qp import FREE, HARD, SOFT, box_eq_qp
+from .qp import FREE, HARD, SOFT, piecewise_active_set_qp, polish_fixed_set, primal_active_set_qp
 
 RHO_COP = 1e6  # 1/m^2: weight of the COP error against the load-share deviation in eq. (17)
-RHO_FRICTION = 1e6  # 1: weight of a friction-pyramid violation against the c deviation in eq. (18)
+RHO_FRICTION = 1e2  # 1: weight of a friction-pyramid violation against the c deviation in eq. (18)
 RHO_APPENDIX = 1e6  # 1/m^2: weight of the Appendix Mx, My rows (uneven feet)
-COP_FEASIBLE_TOL = 1e-5  # m: a soft-COP shift below this means the request is feasible (hard re-solve)
+COP_FEASIBLE_TOL = 1e-4  # m: a soft-COP shift below this means the request may be feasible (hard re-solve)
+VERTICAL_ITER = 8  # primal active-set iterations of the vertical QP (fixed: data-independent work)
+HORIZONTAL_ITER = 10  # active-piece iterations of the horizontal QP
 CSTAR_REG = 1e-9  # regularisation of the 2x2 c* least squares
+CSTAR_MARGIN = 0.9  # c* is clamped to this fraction of the friction-pyramid half-width mu/sqrt(2)
 QP_REG = 1e-12  # Tikhonov term of the QP Schur complements
 
 VERTICAL_KINDS = (HARD,) * 6 + (FREE,) * 2
@@ -64,17 +68,22 @@ def vertical_hard_qp_data(p, n_star, lo, hi, cop):
     return n_star, ca.DM.ones(6, 1), lo, hi, a, ca.vertcat(1, cop)
 
 
-def solve_vertical(p, n_star, lo, hi, cop_req, n_iter=10):
-    """Eq. (17): load shares n and the COP actually used. Returns (n, cop, cop_error, residual)."""
+def vertical_start(lo, hi, p):
+    """A point feasible for the soft vertical QP: n0 = lo + (hi - lo)(1 - sum lo)/sum(hi - lo), cop0 = X n0."""
+    n0 = lo + (hi - lo) * (1 - ca.sum1(lo)) / ca.fmax(ca.sum1(hi - lo), 1e-12)
+    return ca.vertcat(n0, ca.mtimes(p[0, :], n0), ca.mtimes(p[1, :], n0))
+
+
+def solve_vertical(p, n_star, lo, hi, cop_req):
+    """Eq. (17) with bounds: returns (n_soft_and_cop[8], n_hard[6], hard_ok). The soft-COP problem is
+    solved by the unrolled primal active-set method; its working set is then re-solved with the COP fixed
+    (``hard_ok`` certifies that answer as the exact solution of the hard problem)."""
     t, h, l, u, a, b = vertical_qp_data(p, n_star, lo, hi, cop_req)
-    soft = box_eq_qp(t, h, l, u, a, b, VERTICAL_KINDS, n_iter=n_iter, reg=QP_REG)
-    cop_soft = soft.x[6:8]
+    soft = primal_active_set_qp(t, h, l, u, a, b, VERTICAL_KINDS, vertical_start(lo, hi, p),
+                                n_iter=VERTICAL_ITER, reg=QP_REG)
     th, hh, lh, uh, ah, bh = vertical_hard_qp_data(p, n_star, lo, hi, cop_req)
-    hard = box_eq_qp(th, hh, lh, uh, ah, bh, VERTICAL_HARD_KINDS, n_iter=3, lam0=soft.lam, reg=QP_REG)
-    feasible = ca.logic_and(ca.norm_2(cop_soft - cop_req) < COP_FEASIBLE_TOL, hard.residual < 1e-10)
-    n = ca.if_else(feasible, hard.x, soft.x[:6])
-    cop = ca.if_else(feasible, cop_req, cop_soft)
-    return n, cop, ca.norm_2(cop - cop_req), ca.if_else(feasible, hard.residual, soft.residual)
+    xh, ok = polish_fixed_set(th, hh, lh, uh, ah, bh, soft.at_lo[:6], soft.at_hi[:6], reg=QP_REG)
+    return soft.x, xh, ok
 
 
 def c_star(jc_list, c_bn, tau_scale_list, cmax):
@@ -86,7 +95,7 @@ def c_star(jc_list, c_bn, tau_scale_list, cmax):
         g2 = g[:, :2]
         g3 = g[:, 2]
         cs = -ca.solve(ca.mtimes(g2.T, g2) + CSTAR_REG * ca.DM.eye(2), ca.mtimes(g2.T, g3))
-        out.append(ca.fmin(ca.fmax(cs, -cmax), cmax))
+        out.append(ca.fmin(ca.fmax(cs, -CSTAR_MARGIN * cmax), CSTAR_MARGIN * cmax))
     return ca.vertcat(*out)
 
 
@@ -122,13 +131,11 @@ def horizontal_qp_data(p, n, zbar, cstar, cmax, force, moment, fz):
     return target, h, lo, hi, a, b
 
 
-def solve_horizontal(p, n, zbar, cstar, cmax, force, moment, fz, n_iter=8):
-    """Eq. (18): directions c (12) and the friction slack max(|c| - cmax, 0)."""
-    t, h, lo, hi, a, b = horizontal_qp_data(p, n, zbar, cstar, cmax, force, moment, fz)
-    res = box_eq_qp(t, h, lo, hi, a, b, HORIZONTAL_KINDS, rho=RHO_FRICTION, n_iter=n_iter, reg=QP_REG)
-    c = res.x[:12]
-    slack = ca.fmax(ca.mmax(ca.fabs(c)) - cmax, 0)
-    return c, slack, res.residual
+def solve_horizontal(qp2):
+    """Eq. (18) with the soft friction pyramid: the unrolled active-piece solve of ``horizontal_qp_data``."""
+    t, h, lo, hi, a, b = qp2
+    return piecewise_active_set_qp(t, h, lo, hi, a, b, HORIZONTAL_KINDS, RHO_FRICTION, n_iter=HORIZONTAL_ITER,
+                                   reg=QP_REG).x
 
 
 def leg_forces(n, c, fz):

@@ -33,6 +33,8 @@ class QPResult:
     x: ca.SX  # n x 1 primal solution (inside the hard bounds)
     lam: ca.SX  # m x 1 equality multipliers: h (x - x*) + penalty' = A^T lam + bound multipliers
     residual: ca.SX  # max |A x - b| of the returned x (0 up to rounding once converged)
+    at_lo: ca.SX | None = None  # n x 1 (0/1) working set: variable held at its lower bound
+    at_hi: ca.SX | None = None  # n x 1 (0/1) working set: variable held at its upper bound
 
 
 def _primal(target, h, lo, hi, g, kinds, rho, eps=0.0):
@@ -147,3 +149,151 @@ def make_qrqp_solver(name: str, kinds: Sequence[str], m: int, rho: float = 0.0) 
                  lbx=lbx, ubx=ubx)
     return ca.Function(name, [target, h, lo, hi, a, b], [sol["x"][:n]], ["target", "h", "lo", "hi", "A", "b"],
                        ["x"])
+
+
+def _eqp(target, h, a, b, x, fixed, m, reg):
+    """Equality-constrained QP on the free variables, fixed ones held at ``x``: returns (x_hat, lam)."""
+    free = 1 - fixed
+    hinv = free / h
+    tgt = fixed * x + free * target
+    s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
+    lam = ca.solve(s, b - ca.mtimes(a, tgt))
+    xh = tgt + hinv * ca.mtimes(a.T, lam)
+    # one step of iterative refinement removes the O(reg |lam|) row residual of the regularised solve
+    dl = ca.solve(s, b - ca.mtimes(a, xh))
+    return xh + hinv * ca.mtimes(a.T, dl), lam + dl
+
+
+def primal_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX,
+                         kinds: Sequence[str], x0: ca.SX, n_iter: int = 10, reg: float = 1e-12,
+                         tol: float = 1e-12) -> QPResult:
+    """Primal active-set method (hard boxes and free variables), unrolled for ``n_iter`` iterations.
+
+    Starts from a point ``x0`` that satisfies A x0 = b and the bounds; every iterate stays feasible and
+    the cost never increases, so a truncated run still returns a feasible, improved answer. Each
+    iteration solves the equality QP on the free variables (one m x m closed-form solve), steps toward
+    it up to the first blocking bound (which joins the working set) or, after a full step, releases the
+    working-set bound with the most negative multiplier. Converged answers are the exact KKT point.
+    """
+    n = target.shape[0]
+    m = a.shape[0]
+    hard = ca.DM([1.0 if k == HARD else 0.0 for k in kinds])
+    x = x0
+    at_lo = ca.SX.zeros(n, 1)
+    at_hi = ca.SX.zeros(n, 1)
+    lam = ca.SX.zeros(m, 1)
+    big = 1e300
+    for _ in range(n_iter):
+        fixed = at_lo + at_hi
+        xh, lam = _eqp(target, h, a, b, x, fixed, m, reg)
+        d = xh - x
+        # ratio test over free hard variables
+        ratios = []
+        for i in range(n):
+            if kinds[i] != HARD:
+                ratios.append(ca.SX(big))
+                continue
+            r_up = ca.if_else(d[i] > tol, (hi[i] - x[i]) / d[i], big)
+            r_dn = ca.if_else(d[i] < -tol, (lo[i] - x[i]) / d[i], big)
+            ratios.append(ca.if_else(fixed[i] > 0.5, big, ca.fmin(r_up, r_dn)))
+        ratios = ca.vertcat(*ratios)
+        alpha = ca.fmax(ca.fmin(ca.mmin(ratios), 1.0), 0.0)
+        blocked = alpha < 1.0
+        x = x + alpha * d
+        # newly blocking variables join the working set
+        hit = ca.logic_and(ratios <= alpha * (1 + 1e-12) + 1e-15, blocked)
+        new_hi = ca.logic_and(hit, d > 0)
+        new_lo = ca.logic_and(hit, d < 0)
+        # full step: bound multipliers of the working set; release the most negative
+        atl = ca.mtimes(a.T, lam)
+        mu = at_hi * (atl - h * (x - target)) + at_lo * (h * (x - target) - atl)
+        mu_m = ca.if_else(fixed > 0.5, mu, big)
+        mu_min = ca.mmin(mu_m)
+        release = ca.logic_and(ca.logic_and(mu_m <= mu_min, mu_min < -1e-13), ca.logic_not(blocked))
+        at_hi = ca.if_else(blocked, ca.fmax(at_hi, new_hi), at_hi * (1 - release)) * hard
+        at_lo = ca.if_else(blocked, ca.fmax(at_lo, new_lo), at_lo * (1 - release)) * hard
+        # snap working-set variables exactly onto their bounds
+        x = at_lo * lo + at_hi * hi + (1 - at_lo - at_hi) * x
+    res = ca.mmax(ca.fabs(ca.mtimes(a, x) - b))
+    return QPResult(x=x, lam=lam, residual=res, at_lo=at_lo, at_hi=at_hi)
+
+
+def polish_fixed_set(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX, at_lo: ca.SX,
+                     at_hi: ca.SX, reg: float = 1e-12, tol: float = 1e-12):
+    """Solve the equality QP with a given working set (hard boxes) and certify it: returns (x, ok) with
+    ok = 1 when x is within the bounds, satisfies A x = b, and the bound multipliers are >= 0, i.e.
+    x is the exact KKT point of the hard QP."""
+    m = a.shape[0]
+    fixed = at_lo + at_hi
+    x0 = at_lo * lo + at_hi * hi
+    x, lam = _eqp(target, h, a, b, x0, fixed, m, reg)
+    atl = ca.mtimes(a.T, lam)
+    mu = at_hi * (atl - h * (x - target)) + at_lo * (h * (x - target) - atl)
+    scale = 1 + ca.mmax(ca.fabs(atl))
+    ok = ca.logic_and(ca.logic_and(ca.mmin(x - lo) > -tol, ca.mmin(hi - x) > -tol),
+                      ca.logic_and(ca.mmin(mu) > -1e-9 * scale, ca.mmax(ca.fabs(ca.mtimes(a, x) - b)) < 1e-9))
+    return x, ok
+
+
+def piecewise_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX,
+                            kinds: Sequence[str], rho: ca.SX | float, n_iter: int = 8,
+                            reg: float = 1e-12) -> QPResult:
+    """Primal active-piece method for soft boxes (and free variables), unrolled for ``n_iter`` iterations.
+
+    The cost is convex piecewise quadratic (a soft variable is 'inside', 'above' or 'below' its box,
+    with curvature h or h + rho). Start from the equality QP with every variable inside (feasible for
+    A x = b); each iteration solves the equality QP of the current pieces and steps toward it up to the
+    first breakpoint crossing (that variable changes piece) or takes the full step (generalised Newton,
+    pieces re-read from the new position), whichever costs less. Iterates stay on A x = b and the cost
+    never increases; once no breakpoint blocks the full step, the answer is the exact minimiser.
+    """
+    n = target.shape[0]
+    m = a.shape[0]
+    soft = ca.DM([1.0 if k == SOFT else 0.0 for k in kinds])
+    big = 1e300
+    tol = 1e-15
+
+    def eqp(above, below, x_anchor):
+        out = above + below
+        hh = h + rho * out
+        tgt = (h * target + rho * (above * hi + below * lo)) / hh
+        hinv = 1 / hh
+        s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
+        lam = ca.solve(s, b - ca.mtimes(a, tgt))
+        xh = tgt + hinv * ca.mtimes(a.T, lam)
+        dl = ca.solve(s, b - ca.mtimes(a, xh))
+        return xh + hinv * ca.mtimes(a.T, dl), lam + dl
+
+    def cost(x):
+        over = ca.fmax(x - hi, 0) + ca.fmax(lo - x, 0)
+        return 0.5 * ca.sum1(h * (x - target) ** 2) + 0.5 * rho * ca.sum1(soft * over ** 2)
+
+    zero = ca.SX.zeros(n, 1)
+    x, lam = eqp(zero, zero, None)
+    above = (x > hi) * soft
+    below = (x < lo) * soft
+    for _ in range(n_iter):
+        xh, lam = eqp(above, below, x)
+        d = xh - x
+        inside = 1 - above - below
+        r_in_up = ca.if_else(d > tol, (hi - x) / d, big)
+        r_in_dn = ca.if_else(d < -tol, (lo - x) / d, big)
+        r_ab = ca.if_else(d < -tol, (hi - x) / d, big)
+        r_be = ca.if_else(d > tol, (lo - x) / d, big)
+        ratio = inside * ca.fmin(r_in_up, r_in_dn) + above * r_ab + below * r_be
+        ratio = ca.if_else(soft > 0.5, ca.fmax(ratio, 0), big)
+        alpha = ca.fmin(ca.mmin(ratio), 1.0)
+        blocked = alpha < 1.0
+        # candidate 1: step to the first breakpoint, the blocking variable changes piece
+        x_lim = x + alpha * d
+        hit = ca.logic_and(ratio <= alpha * (1 + 1e-12) + 1e-15, blocked)
+        ab_lim = ca.if_else(hit, inside * (d > 0), above) * soft
+        be_lim = ca.if_else(hit, inside * (d < 0), below) * soft
+        # candidate 2: the full (generalised Newton) step, pieces from the new position
+        ab_full = (xh > hi) * soft
+        be_full = (xh < lo) * soft
+        take_full = cost(xh) <= cost(x_lim)
+        x = ca.if_else(take_full, xh, x_lim)
+        above = ca.if_else(take_full, ab_full, ab_lim)
+        below = ca.if_else(take_full, be_full, be_lim)
+    return QPResult(x=x, lam=lam, residual=ca.mmax(ca.fabs(ca.mtimes(a, x) - b)))

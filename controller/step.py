@@ -19,13 +19,13 @@ from . import interface as itf
 from .actuator import neutral_duty, torque_limits, torque_to_duty
 from .description import RobotDescription, load_robot
 from .distribution import (
-    VERTICAL_HARD_KINDS, VERTICAL_KINDS, HORIZONTAL_KINDS, RHO_FRICTION, COP_FEASIBLE_TOL, QP_REG,
-    c_star, cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, vertical_hard_qp_data,
-    vertical_qp_data, wrench_of,
+    COP_FEASIBLE_TOL, HORIZONTAL_KINDS, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_KINDS, c_star,
+    cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, solve_horizontal, solve_vertical,
+    vertical_hard_qp_data, vertical_qp_data, wrench_of,
 )
 from .kinematics import leg_chain, robot_com
 from .pose import pose_estimate
-from .qp import box_eq_qp, make_qrqp_solver
+from .qp import make_qrqp_solver
 
 S = itf.Status
 WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL
@@ -186,7 +186,7 @@ class _Stages:
         ctx["qp1"] = vertical_qp_data(pts, n_star, lo, hi, cop_req)
         return ctx
 
-    def stage_b(self, ctx, x1, x1h):
+    def stage_b(self, ctx, x1, x1h, hard_ok=1):
         """Vertical QP result -> n, COP; horizontal QP data with c* (steps 5-6)."""
         robot = self.robot
         P = _split(ctx["ps"], itf.PARAMS)
@@ -195,7 +195,7 @@ class _Stages:
         hard_res = ca.mmax(ca.fabs(ca.mtimes(a, x1h) - b))
         hard_in = ca.logic_and(ca.mmin(x1h - lo) > -1e-12, ca.mmin(hi - x1h) > -1e-12)
         feasible = ca.logic_and(ca.logic_and(ca.norm_2(cop_soft - ctx["cop_req"]) < COP_FEASIBLE_TOL,
-                                             hard_res < 1e-9), hard_in)
+                                             hard_res < 1e-9), ca.logic_and(hard_in, hard_ok))
         any_stance = ctx["wsum"] > 1e-9
         n = ca.if_else(feasible, x1h, x1[:6]) * any_stance
         cop = ca.if_else(feasible, ctx["cop_req"], cop_soft)
@@ -310,15 +310,9 @@ def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = "
     if qp_backend == "unrolled":
         u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
         ctx = st.stage_a(u, p, m)
-        t, h, lo, hi, a, b = ctx["qp1"]
-        soft = box_eq_qp(t, h, lo, hi, a, b, VERTICAL_KINDS, n_iter=10, reg=QP_REG)
-        th, hh, lh, uh, ah, bh = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"],
-                                                       ctx["cop_req"])
-        hard = box_eq_qp(th, hh, lh, uh, ah, bh, VERTICAL_HARD_KINDS, n_iter=3, lam0=soft.lam, reg=QP_REG)
-        ctx = st.stage_b(ctx, soft.x, hard.x)
-        t, h, lo, hi, a, b = ctx["qp2"]
-        hor = box_eq_qp(t, h, lo, hi, a, b, HORIZONTAL_KINDS, rho=RHO_FRICTION, n_iter=8, reg=QP_REG)
-        y, m_next = st.stage_c(ctx, hor.x)
+        x1, x1h, ok = solve_vertical(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
+        ctx = st.stage_b(ctx, x1, x1h, ok)
+        y, m_next = st.stage_c(ctx, solve_horizontal(ctx["qp2"]))
         return ca.Function("posture_step", [u, p, m], [y, m_next], names_in, names_out)
     # qrqp backend: SX stages around MX qpsol calls
     return _make_qrqp_step(robot, st, nu, npar, nm)
