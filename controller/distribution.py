@@ -17,6 +17,7 @@ Leg forces on the body, N orientation: f_l = Fz n_l (c_xl, c_yl, 1) (eqs. 6-7).
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from .qp import FREE, HARD, SOFT, piecewise_active_set_qp, polish_fixed_set, primal_active_set_qp
 
@@ -86,6 +87,20 @@ def solve_vertical(p, n_star, lo, hi, cop_req):
     return soft.x, xh, ok
 
 
+def select_vertical(x_soft, n_hard, hard_ok, p, n_star, lo, hi, cop_req, any_stance):
+    """Pick the hard solution (COP as requested) when it is certified, else the soft one (COP moved).
+    Returns (n, cop, cop_error, cop_clamped)."""
+    t, h, l, u, a, b = vertical_hard_qp_data(p, n_star, lo, hi, cop_req)
+    hard_res = ca.mmax(ca.fabs(ca.mtimes(a, n_hard) - b))
+    hard_in = ca.logic_and(ca.mmin(n_hard - lo) > -1e-12, ca.mmin(hi - n_hard) > -1e-12)
+    cop_soft = x_soft[6:8]
+    feasible = ca.logic_and(ca.logic_and(ca.norm_2(cop_soft - cop_req) < COP_FEASIBLE_TOL, hard_res < 1e-9),
+                            ca.logic_and(hard_in, hard_ok))
+    n = ca.if_else(feasible, n_hard, x_soft[:6]) * any_stance
+    cop = ca.if_else(feasible, cop_req, cop_soft)
+    return n, cop, ca.norm_2(cop - cop_req), ca.logic_and(ca.logic_not(feasible), any_stance)
+
+
 def c_star(jc_list, c_bn, tau_scale_list, cmax):
     """c*_l: minimise |W (-J_l^T C_BN (c_x, c_y, 1))|^2 over (c_x, c_y), W = diag(1/tau_max): the
     horizontal direction that needs the least (capacity-weighted) joint torque per unit vertical load."""
@@ -151,3 +166,36 @@ def wrench_of(p, f):
     for l in range(6):
         ms = ms + ca.cross(p[:, l], f[:, l])
     return fs, ms
+
+
+def make_distribution() -> ca.Function:
+    """CasADi Function ``distribution(p[3x6], w[6], F[3], M[3], n_star[6], n_min, mu, c_star[12])`` ->
+    ``(n[6], c[12], cop[2], cop_req[2], cop_error, f[3x6], residual[2], friction_slack, cop_clamped)``:
+    steps 4-7 exactly as the posture step runs them (eqs. 6-8, 15-18 and the Appendix), for tests.
+    ``n_star`` is normalised over the stance weights here as in the step; Fz must be > 0."""
+    p = ca.SX.sym("p", 3, 6)
+    w = ca.SX.sym("w", 6)
+    force = ca.SX.sym("F", 3)
+    moment = ca.SX.sym("M", 3)
+    ns_raw = ca.SX.sym("n_star", 6)
+    n_min = ca.SX.sym("n_min")
+    mu = ca.SX.sym("mu")
+    cstar = ca.SX.sym("c_star", 12)
+    wsum = ca.sum1(w)
+    nsw = ns_raw * w
+    n_star = ca.if_else(ca.sum1(nsw) > 1e-9, nsw / ca.sum1(nsw), w / ca.fmax(wsum, 1e-9))
+    zbar = ca.sum2(p[2, :] * w.T) / ca.fmax(wsum, 1e-9)
+    cop_req = cop_from_wrench(force, moment, zbar)
+    lo, hi = load_bounds(w, n_min)
+    x1, x1h, ok = solve_vertical(p, n_star, lo, hi, cop_req)
+    n, cop, cop_err, clamped = select_vertical(x1, x1h, ok, p, n_star, lo, hi, cop_req, wsum > 1e-9)
+    cmax = mu / np.sqrt(2.0)
+    c = solve_horizontal(horizontal_qp_data(p, n, zbar, cstar, cmax, force, moment, force[2]))[:12]
+    f = leg_forces(n, c, force[2])
+    fs, ms = wrench_of(p, f)
+    res = ca.vertcat(ca.norm_2(fs - force), ca.norm_2(ms - moment))
+    slack = ca.fmax(ca.mmax(ca.fabs(c)) - cmax, 0)
+    return ca.Function("distribution", [p, w, force, moment, ns_raw, n_min, mu, cstar],
+                       [n, c, cop, cop_req, cop_err, f, res, slack, clamped],
+                       ["p", "w", "F", "M", "n_star", "n_min", "mu", "c_star"],
+                       ["n", "c", "cop", "cop_req", "cop_error", "f", "residual", "friction_slack", "cop_clamped"])

@@ -19,8 +19,8 @@ from . import interface as itf
 from .actuator import neutral_duty, torque_limits, torque_to_duty
 from .description import RobotDescription, load_robot
 from .distribution import (
-    COP_FEASIBLE_TOL, HORIZONTAL_KINDS, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_KINDS, c_star,
-    cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, solve_horizontal, solve_vertical,
+    HORIZONTAL_KINDS, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_KINDS, c_star, cop_from_wrench,
+    horizontal_qp_data, leg_forces, load_bounds, select_vertical, solve_horizontal, solve_vertical,
     vertical_hard_qp_data, vertical_qp_data, wrench_of,
 )
 from .kinematics import leg_chain, robot_com
@@ -190,16 +190,9 @@ class _Stages:
         """Vertical QP result -> n, COP; horizontal QP data with c* (steps 5-6)."""
         robot = self.robot
         P = _split(ctx["ps"], itf.PARAMS)
-        cop_soft = x1[6:8]
-        t, h, lo, hi, a, b = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
-        hard_res = ca.mmax(ca.fabs(ca.mtimes(a, x1h) - b))
-        hard_in = ca.logic_and(ca.mmin(x1h - lo) > -1e-12, ca.mmin(hi - x1h) > -1e-12)
-        feasible = ca.logic_and(ca.logic_and(ca.norm_2(cop_soft - ctx["cop_req"]) < COP_FEASIBLE_TOL,
-                                             hard_res < 1e-9), ca.logic_and(hard_in, hard_ok))
         any_stance = ctx["wsum"] > 1e-9
-        n = ca.if_else(feasible, x1h, x1[:6]) * any_stance
-        cop = ca.if_else(feasible, ctx["cop_req"], cop_soft)
-        cop_err = ca.norm_2(cop - ctx["cop_req"])
+        n, cop, cop_err, clamped = select_vertical(x1, x1h, hard_ok, ctx["pts"], ctx["n_star"], ctx["lo"],
+                                                   ctx["hi"], ctx["cop_req"], any_stance)
         cmax = P["mu"] / np.sqrt(2.0)
         tau_lim = torque_limits(robot, _split(ctx["us"], itf.INPUTS)["q"], P["act_F_lo"], P["act_F_hi"],
                                 P["act_k"], P["act_d0"])
@@ -210,7 +203,7 @@ class _Stages:
             scales.append(ca.fmax(tau_lim[leg.q_slice], 1e-3))
             k += leg.dof
         cstar = c_star(jcs, ctx["R"].T, scales, cmax)
-        ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=ca.logic_not(feasible), cmax=cmax,
+        ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=clamped, cmax=cmax,
                         cstar=cstar, tau_lim=tau_lim))
         ctx["qp2"] = horizontal_qp_data(ctx["pts"], n, ctx["zbar"], cstar, cmax, ctx["force"], ctx["moment"],
                                         ctx["force"][2])
@@ -262,7 +255,7 @@ class _Stages:
         # --- status
         few = ctx["n_stance"] < 3
         collinear = ctx["degraded"] * (ctx["n_stance"] >= 3)
-        bits = (S.FEW_STANCE_LEGS * few + S.COP_CLAMPED * ctx["cop_clamped"] * any_stance
+        bits = (S.FEW_STANCE_LEGS * few + S.COP_CLAMPED * ctx["cop_clamped"]
                 + S.FRICTION_SLACK * (slack > FRICTION_TOL) + S.FZ_CLAMPED * ctx["fz_low"]
                 + S.COLLINEAR_FEET * collinear + S.ACTUATOR_SATURATED * sat
                 + S.PARAM_INVALID * ctx["p_bad"] + S.NEW_SAMPLE + S.INTEGRATOR_LIMITED * ctx["int_limited"]
