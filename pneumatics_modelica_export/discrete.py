@@ -29,6 +29,7 @@ STATE_ORDER = ("cylinder.chamberA.p", "cylinder.chamberA.m_in", "cylinder.chambe
 STATE_SHORT = ("p_a", "m_a", "p_b", "m_b", "s_a", "s_b")
 OUTPUT_ORDER = ("tau", "p_a", "p_b", "F", "x", "mdot_a", "mdot_b", "V_a", "V_b")
 N_JOINTS = 24
+PWM_SUBSAMPLES = 8  # PWM samples per RK4 stage (see rk4_substep)
 
 
 @dataclass(frozen=True)
@@ -80,17 +81,23 @@ def joint_function(ode: ExplicitOde, robot: RobotDescription | None = None) -> t
 def rk4_substep(f: ca.Function) -> ca.Function:
     """One classical RK4 step of the joint ODE with q advanced linearly by qd over the step.
 
-    Model time enters the ODE only through the PWM carrier; all four stages see the carrier at the
-    sub-step midpoint t + h/2, i.e. the PWM signal is sampled once per sub-step. The RK4 stages then
-    never straddle a PWM edge (4th order between edges); an edge inside a sub-step is rounded to the
-    nearer sub-step boundary (timing error <= h/2, unbiased)."""
+    Model time enters the ODE only through the PWM carrier. Each RK4 stage uses the mean of the model's
+    right-hand side over ``PWM_SUBSAMPLES`` instants spread evenly over the sub-step, i.e. the PWM signal
+    is averaged over the sub-step with a resolution of h / PWM_SUBSAMPLES: the stages never see a PWM
+    edge as a discontinuity (4th order between edges), and an edge inside a sub-step is resolved to
+    h / PWM_SUBSAMPLES (the parts of the right-hand side that do not depend on time are shared by
+    common-subexpression elimination, so only the PWM/valve part is evaluated several times)."""
     t, h, duty, q, qd = (ca.SX.sym(n) for n in ("t", "h", "duty", "q", "qd"))
     x = ca.SX.sym("x", 6)
     pj = ca.SX.sym("pj", f.size1_in(3))
     pr = ca.SX.sym("pr", f.size1_in(4))
 
     def rhs(dt, xx):
-        return f(t + h / 2, xx, ca.vertcat(duty, q + qd * dt, qd), pj, pr)[0]
+        u = ca.vertcat(duty, q + qd * dt, qd)
+        acc = 0
+        for k in range(PWM_SUBSAMPLES):
+            acc = acc + f(t + (k + 0.5) * h / PWM_SUBSAMPLES, xx, u, pj, pr)[0]
+        return acc / PWM_SUBSAMPLES
 
     k1 = rhs(0.0, x)
     k2 = rhs(h / 2, x + h / 2 * k1)
@@ -98,7 +105,7 @@ def rk4_substep(f: ca.Function) -> ca.Function:
     k4 = rhs(h, x + h * k3)
     xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ca.Function("joint_substep", [t, x, duty, q, qd, h, pj, pr], [xn],
-                       ["t", "x", "duty", "q", "qd", "h", "pj", "pr"], ["x_next"])
+                       ["t", "x", "duty", "q", "qd", "h", "pj", "pr"], ["x_next"], {"cse": True})
 
 
 def build_discrete(ode: ExplicitOde, robot: RobotDescription | None = None) -> DiscreteModel:
@@ -124,10 +131,10 @@ def build_discrete(ode: ExplicitOde, robot: RobotDescription | None = None) -> D
                          pr_default=pr_default)
 
 
-def stiffness_report(model: DiscreteModel, n_samples: int = 200, seed: int = 0) -> dict[str, float]:
+def stiffness_report(model: DiscreteModel, n_samples: int = 400, seed: int = 0) -> dict[str, float]:
     """Eigenvalues of df/dx of one joint over random operating points (pressures in [P_atm, P_s],
     piston over the stroke, duty in [0, 1]); returns the largest |lambda| (1/s), the implied RK4
-    stability limit on the sub-step (s) and the slowest pressure time constant (s)."""
+    stability limit on the sub-step (s) and the fastest time constant 1/|lambda|_max (s)."""
     f = model.joint_ode
     x = ca.SX.sym("x", 6)
     u = ca.SX.sym("u", 3)
@@ -138,17 +145,22 @@ def stiffness_report(model: DiscreteModel, n_samples: int = 200, seed: int = 0) 
     rng = np.random.default_rng(seed)
     pr = model.pr_default
     p_lo, p_hi = pr[1], pr[0]
-    lam_max, lam_min = 0.0, np.inf
+    lam_max = 0.0
     for _ in range(n_samples):
         j = rng.integers(0, model.pj.shape[1])
         pj = model.pj[:, j]
         qmid = (np.pi / 2 - pj[3]) / pj[4]
-        xs = [rng.uniform(p_lo, p_hi), 0.0, rng.uniform(p_lo, p_hi), 0.0, rng.uniform(0, 1), rng.uniform(0, 1)]
-        us = [rng.uniform(0, 1), qmid + rng.uniform(-0.5, 0.5), 0.0]
+        # half of the samples near the supply/atmosphere pressures, where the laminar patch of the
+        # ISO 6358 flow (pressure ratio near 1) gives the fastest pressure dynamics
+        def pressure():
+            if rng.uniform() < 0.5:
+                return rng.uniform(p_lo, p_hi)
+            return p_hi * (1 - rng.uniform(0, 2e-3)) if rng.uniform() < 0.5 else p_lo * (1 + rng.uniform(0, 2e-3))
+        s_a = rng.choice([0.0, 1.0, rng.uniform(0, 1)])
+        xs = [pressure(), 0.0, pressure(), 0.0, s_a, 1.0 - s_a]
+        us = [rng.uniform(0, 1), qmid + rng.uniform(-0.6, 0.6), 0.0]
         ev = np.linalg.eigvals(np.array(jac(0.0, xs, us, pj, pr)))
         ev = ev[np.abs(ev) > 1e-9]
         if ev.size:
             lam_max = max(lam_max, float(np.max(np.abs(ev))))
-            lam_min = min(lam_min, float(np.min(np.abs(ev))))
-    return {"lambda_max": lam_max, "rk4_h_limit": 2.78 / lam_max, "tau_fast": 1.0 / lam_max,
-            "tau_slow": 1.0 / lam_min}
+    return {"lambda_max": lam_max, "rk4_h_limit": 2.78 / lam_max, "tau_fast": 1.0 / lam_max}
