@@ -33,3 +33,12 @@ def test_c_matches_cvodes_moving_piston(mode):
     # LF_ft swings 0.26 rad through mid-stroke: volume change and dV/dt enter the chamber equation
     err, _ = _max_rel_error(4, mode, Q_MID[4] - 0.13, 1.0)
     assert err < 5e-3
+
+
+def test_c_matches_cvodes_pwm_edges_off_the_substep_grid():
+    """Duties whose PWM edges fall between sub-steps (the controller's general case)."""
+    segs = [(0.04, 0.0), (0.10, 0.3337), (0.16, 0.7123), (0.22, 0.0481)]
+    tc, xc, _ = c_run(3, segs, Q_MID[3], 0.0, clib.MODE_SWITCHING)
+    tr, xr = reference_run(3, xc[0], segs, Q_MID[3], 0.0, switching=True)
+    err = np.max(np.abs(xc[:, [0, 2]] - xr[:, [0, 2]]) / xr[:, [0, 2]])
+    assert err < 5e-3
