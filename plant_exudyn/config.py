@@ -66,7 +66,7 @@ class PlantConfig:
     cable_stiffness: float = 2.0e4  # N/m per cable
     cable_damping: float = 100.0  # N s/m per cable
     spectral_radius: float = 0.8  # generalized-alpha rho_infinity
-    newton_tolerance: float = 1e-8  # relative
+    newton_tolerance: float = 1e-6  # relative (1e-8 costs ~20 % more time; the tests pass with both)
     max_newton_iterations: int = 20
     adaptive_fallback: bool = True  # halve the step on Newton failure instead of raising
     record_solver_contact: bool = False  # keep GeneralContact's generalized contact forces (slower; checks)

@@ -38,15 +38,18 @@ def contact_forces(ground: Ground, centres: np.ndarray, velocities: np.ndarray, 
     in-contact flags (K,) and gaps (K,) (m, negative = penetration) for sphere
     ``centres``, centre ``velocities`` and world angular velocities ``omegas``."""
     p, dist = ground.closest(centres)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        n = (centres - p) / dist[:, None]
-    n = np.where(np.isfinite(n), n, np.array([0.0, 0.0, 1.0]))
+    rel = centres - p
+    n = rel / np.maximum(dist, 1e-12)[:, None]  # a centre exactly on the ground has no normal: n = 0
     gap = dist - radius
-    gd = np.einsum("ij,ij->i", velocities, n)
-    fn = np.where(gap < 0.0, np.maximum(0.0, -(k * gap + d * gd)), 0.0)
-    vp = velocities + np.cross(omegas, p - centres)
+    gd = (velocities * n).sum(axis=1)
+    fn = np.maximum(-(k * gap + d * gd), 0.0) * (gap < 0.0)
+    lever = p - centres  # omega x lever, written out (np.cross is slow for 6 rows)
+    w = omegas
+    vp = velocities + np.stack([w[:, 1] * lever[:, 2] - w[:, 2] * lever[:, 1],
+                                w[:, 2] * lever[:, 0] - w[:, 0] * lever[:, 2],
+                                w[:, 0] * lever[:, 1] - w[:, 1] * lever[:, 0]], axis=1)
     vt = vp - gd[:, None] * n
-    speed = np.linalg.norm(vt, axis=1)
+    speed = np.sqrt((vt * vt).sum(axis=1))
     ft = -(mu * fn / np.maximum(speed, v_reg))[:, None] * vt
     force = fn[:, None] * n + ft
     return force, p, fn > 0.0, gap

@@ -167,6 +167,7 @@ class Robot3Plant:
         s.timeIntegration.newton.useModifiedNewton = True
         s.timeIntegration.newton.relativeTolerance = cfg.newton_tolerance
         s.timeIntegration.newton.maxIterations = cfg.max_newton_iterations
+        s.timeIntegration.newton.modifiedNewtonContractivity = 0.2  # refresh the Jacobian earlier: fewer iterations
         # fixed step h; on a Newton failure (stick-slip transitions of the feet) the
         # solver halves the step and recovers (DESIGN.md section 5 measured the fixed step)
         s.timeIntegration.adaptiveStep = cfg.adaptive_fallback
