@@ -109,6 +109,27 @@ def test_only_r3pn_symbols_are_exported():
     names = [line.split()[-1] for line in out.splitlines() if line.strip()]
     assert names and all(n.startswith("r3pn_") for n in names), names
     assert "r3pn_step" in names and not any(n.startswith("r3pn_gen_") for n in names)
+    out = subprocess.run(["nm", "-g", "--defined-only", str(export().static_lib)], capture_output=True, text=True,
+                         check=True).stdout
+    glob = [line.split()[-1] for line in out.splitlines() if len(line.split()) == 3]
+    assert glob and all(n.startswith("r3pn_") for n in glob), glob  # generated code prefixed too
+
+
+def test_end_stop_is_flagged_and_pushes_back():
+    from _pneumatics_support import ROBOT
+
+    j = 4  # LF_ft
+    act = ROBOT.joints[j].actuator
+    q = Q_MID.copy()
+    q_out = act.q_mid + 1.2  # beyond the stroke of the cylinder
+    assert act.piston_position(q_out) > ROBOT.cylinder.stroke
+    q[j] = q_out
+    a = clib.Actuators(library())
+    out = a.step(0.5, q, 0.0, 1e-3)
+    assert out.flags & clib.FLAG_END_STOP
+    assert out.x[j] == pytest.approx(act.piston_position(q_out), abs=1e-12)
+    assert out.force[j] < -1000.0  # stiff end stop against the extension
+    assert not a.step(0.5, Q_MID, 0.0, 1e-3).flags & clib.FLAG_END_STOP
 
 
 C_PROGRAM = r"""
