@@ -189,8 +189,8 @@ class Robot3Plant:
 
         ``q0``: 24 joint angles (default the description's ``nominal_q``);
         ``body_pose``: (x, y, z, roll, pitch, yaw) of the body frame in N
-        (default: level, x = y = 0, z such that the lowest foot sphere just
-        touches the ground); ``body_twist``: (v_xyz, omega_xyz) in N (default 0);
+        (default: x = y = 0, the body parallel to a flat or inclined ground, level
+        on a step, and z such that the lowest foot sphere just touches it); ``body_twist``: (v_xyz, omega_xyz) in N (default 0);
         ``qd0``: 24 joint rates (default 0).  ``preload=True`` (only with the
         default body pose) lowers the body by the mean static penetration
         (robot + payload weight) / (n_feet k), so the contacts already carry the
@@ -205,11 +205,18 @@ class Robot3Plant:
             raise PlantConfigError(f"reset: q0 must have {self.n_joints} entries, got shape {q.shape}")
         if body_pose is None:
             feet = self.robot.foot_positions(q)
-            z = max(self.ground.height(f[0], f[1]) + lay.foot_radius[k] - f[2] for k, f in enumerate(feet))
+            sink = 0.0
             if preload and self._gcontact is not None:
-                weight = (lay.total_mass + self.config.payload_mass) * self.g
-                z -= weight / (len(feet) * self.config.contact_stiffness)
-            pose = np.array([0.0, 0.0, z, 0.0, 0.0, 0.0])
+                sink = (lay.total_mass + self.config.payload_mass) * self.g / (len(feet) * self.config.contact_stiffness)
+            if self.ground.plane is not None:  # flat or incline: body parallel to the plane, lowest foot touching
+                n, p0 = self.ground.plane
+                pitch = -np.arctan2(-n[0], n[2])  # slope rising along +x -> nose up
+                w = feet @ body_rotation(np.array([0.0, pitch, 0.0])).T
+                z = max((lay.foot_radius[k] + n @ p0 - n @ w[k]) / n[2] for k in range(len(feet)))
+                pose = np.array([0.0, 0.0, z - sink / n[2], 0.0, pitch, 0.0])
+            else:  # step: level body, the highest-standing foot touching
+                z = max(self.ground.height(f[0], f[1]) + lay.foot_radius[k] - f[2] for k, f in enumerate(feet))
+                pose = np.array([0.0, 0.0, z - sink, 0.0, 0.0, 0.0])
         else:
             pose = np.array(body_pose, dtype=float)
             if pose.shape != (6,):
