@@ -29,7 +29,7 @@ STATE_ORDER = ("cylinder.chamberA.p", "cylinder.chamberA.m_in", "cylinder.chambe
 STATE_SHORT = ("p_a", "m_a", "p_b", "m_b", "s_a", "s_b")
 OUTPUT_ORDER = ("tau", "p_a", "p_b", "F", "x", "mdot_a", "mdot_b", "V_a", "V_b")
 N_JOINTS = 24
-PWM_SUBSAMPLES = 8  # PWM samples per RK4 stage (see rk4_substep)
+PWM_SUBSAMPLES = 4  # PWM samples per RK4 stage (see rk4_substep)
 
 
 @dataclass(frozen=True)
