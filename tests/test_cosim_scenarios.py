@@ -1,0 +1,174 @@
+"""Scenario files -> schedules, --set parsing, and the metric building blocks against closed forms."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from controller.description import LEG_NAMES, load_robot
+from cosim.connections import CONNECTIONS, Connection, check_table
+from cosim.metrics import Metric, _prefilter, contact_slip, torque_ranges
+from cosim.run import parse_sets
+from cosim.scenario import ScenarioError, list_scenarios, load_scenario
+
+H = 1e-3
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot()
+
+
+def test_bundled_scenarios_are_listed():
+    assert set(list_scenarios()) == {"stand", "shove", "payload", "posture", "leg_lift"}
+
+
+def test_shove_schedule_is_the_papers_experiment(robot):
+    sc = load_scenario("shove")
+    sch = sc.schedule(robot, H)
+    assert sch.n_steps == int(round((1.0 + 5 * 3.0) / H))
+    # five pushes of 40 N for 0.25 s, from the robot's right towards its left (+y): 10 N s each
+    np.testing.assert_allclose(sch.shove[:, 1].sum() * H, 5 * 40.0 * 0.25, rtol=1e-9)
+    assert np.all(sch.shove[:, [0, 2]] == 0) and np.all(sch.shove[:, 1] >= 0)
+    assert [round(e[0], 9) for e in sch.events["shoves"]] == [1.0, 4.0, 7.0, 10.0, 13.0]
+    on = np.flatnonzero(np.diff((sch.shove[:, 1] > 0).astype(int)) == 1) + 1
+    np.testing.assert_allclose(on * H, [1.0, 4.0, 7.0, 10.0, 13.0])
+
+
+def test_overrides_and_duration_cut(robot):
+    sc = load_scenario("shove", {"shove.count": 2, "shove.force": 30.0})
+    sch = sc.schedule(robot, H)
+    assert len(sch.events["shoves"]) == 2 and sch.shove.max() == 30.0
+    sch = load_scenario("shove").schedule(robot, H, duration=5.0)
+    assert len(sch.events["shoves"]) == 2 and sch.n_steps == 5000
+    with pytest.raises(ScenarioError, match="not a table"):
+        load_scenario("shove", {"kind.x": 1})
+    with pytest.raises(ScenarioError, match="not found"):
+        load_scenario("no_such_scenario")
+
+
+def test_posture_steps(robot):
+    sch = load_scenario("posture").schedule(robot, H)
+    steps = sch.events["steps"]
+    assert [s[1] for s in steps] == ["x", "y", "z", "roll", "pitch", "yaw"]
+    for t0, axis, value, hold in steps:
+        i = ["x", "y", "z", "roll", "pitch", "yaw"].index(axis)
+        k = int(round((t0 + 0.5) / H))
+        assert sch.pose_cmd[k, i] == pytest.approx(0.03 if i < 3 else np.deg2rad(5.0))
+        assert np.count_nonzero(sch.pose_cmd[k]) == 1
+        assert sch.pose_cmd[int(round((t0 + hold + 0.5) / H)), i] == 0.0
+
+
+def test_leg_lift_reaches_the_tripod_and_back(robot):
+    sc = load_scenario("leg_lift")
+    sch = sc.schedule(robot, H)
+    p = sc.data["leg_lift"]
+    t_tripod = sc.settle + 2 * p["phase"] + 2 * p["ramp"] + 0.1
+    w = sch.stance_weight[int(round(t_tripod / H))]
+    stance = {LEG_NAMES[i] for i in np.flatnonzero(w == 1.0)}
+    assert stance == {"LF", "RM", "LR"} and np.all(w[[LEG_NAMES.index(x) for x in ("RF", "LM", "RR")]] == 0)
+    # lifted feet are targeted lift_height above their nominal position, stance feet at it
+    nominal = robot.foot_positions(robot.nominal_q)
+    tgt = sch.swing_target[int(round(t_tripod / H))].reshape(6, 3)
+    for i, leg in enumerate(LEG_NAMES):
+        dz = p["lift_height"] if leg in ("RF", "LM", "RR") else 0.0
+        np.testing.assert_allclose(tgt[i], nominal[i] + [0, 0, dz], atol=1e-12)
+    np.testing.assert_array_equal(sch.stance_weight[-1], np.ones(6))
+    # stance counts 6 -> 5 -> 4 -> 3 -> 6 over the phases
+    counts = [int(np.sum(sch.stance_weight[int(round((sc.settle + k * p["phase"] + 1.0) / H))] == 1.0))
+              for k in range(4)]
+    assert counts == [5, 4, 3, 6]
+    # the load ramps are continuous: no jump larger than h / ramp per step
+    assert np.max(np.abs(np.diff(sch.stance_weight, axis=0))) <= H / p["ramp"] + 1e-12
+
+
+def test_payload_pushups(robot):
+    sc = load_scenario("payload")
+    sch = sc.schedule(robot, H)
+    z = sch.pose_cmd[:, 2]
+    assert np.all(z[: int(sc.settle / H)] == 0)
+    assert z.max() == pytest.approx(0.02, abs=1e-6) and z.min() == pytest.approx(-0.02, abs=1e-6)
+    assert sc.part_overrides("plant") == {"payload_mass": 13.6}
+
+
+def test_parse_sets():
+    s = parse_sets(["controller.Kp[1]=3000", "plant.mu=0.6", "scenario.posture.axes=['z']", "actuators.mode=pwm"])
+    assert s["controller"] == {"Kp[1]": 3000} and s["plant"] == {"mu": 0.6}
+    assert s["scenario"] == {"posture.axes": ["z"]} and s["actuators"] == {"mode": "pwm"}
+    with pytest.raises(ScenarioError, match="NAME=VALUE"):
+        parse_sets(["controller.Kp"])
+    with pytest.raises(ScenarioError, match="must start with"):
+        parse_sets(["gains.Kp=1"])
+
+
+def test_connection_table_is_gauss_seidel_and_complete():
+    check_table()
+    targets = {(c.target, c.input) for c in CONNECTIONS}
+    assert {("controller", "q"), ("controller", "qd"), ("actuators", "duty"), ("plant", "tau")} <= targets
+    with pytest.raises(ValueError, match="Gauss-Seidel"):
+        check_table(CONNECTIONS + (Connection("actuators", "tau", "controller", "pose_cmd2", 24),))
+    with pytest.raises(ValueError, match="fed twice"):
+        check_table(CONNECTIONS + (Connection("plant", "q", "controller", "q", 24),))
+
+
+def test_prefilter_matches_scipy_lsim():
+    t = np.arange(0, 3, H)
+    u = np.where(t > 0.5, 0.03, 0.0) + 0.01 * np.sin(3 * t)
+    omega = 8.0
+    y = _prefilter(t, u, omega)
+    _, y_ref, _ = signal.lsim(([omega**2], [1, 2 * omega, omega**2]), u, t, interp=False)
+    np.testing.assert_allclose(y, y_ref, atol=1e-9)
+
+
+def _standing_plant(robot, n=200):
+    feet = robot.foot_positions(robot.nominal_q) + [0, 0, 0.23]
+    r = np.array([leg.foot_radius for leg in robot.legs])
+    return {"t": np.arange(n) * H, "body_rpy": np.zeros((n, 3)), "q": np.tile(robot.nominal_q, (n, 1)),
+            "foot_pos": np.tile(feet.reshape(-1), (n, 1)),
+            "contact_point": np.tile((feet - np.c_[np.zeros((6, 2)), r]).reshape(-1), (n, 1)),
+            "in_contact": np.ones((n, 6))}
+
+
+def test_slip_zero_standing_and_exact_for_sliding(robot):
+    p = _standing_plant(robot)
+    assert np.max(contact_slip(robot, p, 0.0, 0.2, every=1)) < 1e-12
+    slide = np.linspace(0.0, 0.003, 200)
+    p["foot_pos"] = p["foot_pos"].copy()
+    p["contact_point"] = p["contact_point"].copy()
+    p["foot_pos"][:, 0] += slide  # foot 1 slides 3 mm in x without rotating
+    p["contact_point"][:, 0] += slide
+    s = contact_slip(robot, p, 0.0, 0.2, every=1)
+    assert s[0] == pytest.approx(0.003, rel=1e-9) and np.all(s[1:] < 1e-12)
+
+
+def test_rolling_is_not_slip(robot):
+    """The body (and so every foot) rolls by theta about x while each centre moves by -r theta in y: pure rolling."""
+    n = 200
+    p = _standing_plant(robot, n)
+    theta = np.linspace(0.0, 0.1, n)  # rad; the contact point moves 2 mm on the ground
+    p["body_rpy"] = np.c_[theta, np.zeros((n, 2))]
+    r = robot.legs[0].foot_radius
+    fp = p["foot_pos"].reshape(n, 6, 3).copy()
+    fp[:, :, 1] -= (r * theta)[:, None]
+    p["foot_pos"] = fp.reshape(n, -1)
+    cp = fp.copy()
+    cp[:, :, 2] -= r
+    p["contact_point"] = cp.reshape(n, -1)
+    s = contact_slip(robot, p, 0.0, 0.2, every=1)
+    assert np.max(s) < 2e-6  # second order in the step; the contact point itself moved r theta = 2 mm
+    assert r * 0.1 == pytest.approx(0.002)
+
+
+def test_metric_comparisons():
+    assert Metric("a", 1.0, 2.0, "<").passed and not Metric("a", 2.0, 2.0, "<").passed
+    assert Metric("a", 2.0, 2.0, "<=").passed and Metric("a", 3.0, 2.0, ">").passed
+    assert not Metric("a", float("nan"), 2.0, "<").passed and not Metric("a", np.inf, 1.0, ">=").passed
+
+
+def test_torque_ranges_from_actuator_curve(robot):
+    rng = torque_ranges(robot, {})
+    j = robot.joints[0]
+    from controller.interface import PARAMS
+    p = {s.name: s.start_vector()[0] for s in PARAMS}
+    expected = j.actuator.n_cylinders * (p["act_F_hi"] - p["act_F_lo"]) * abs(j.actuator.moment_arm(robot.nominal_q[0]))
+    assert rng[0] == pytest.approx(expected) and np.all(rng > 0)
