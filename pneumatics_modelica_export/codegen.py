@@ -106,6 +106,9 @@ def _defaults_header(model: DiscreteModel) -> str:
         lines.append(f"#define R3PN_GEN_DEFAULT_{names[n]} {g[n]!r}")
         lines.append(f"#define R3PN_GEN_PR_{names[n]} {i}")
     lines.append(f"#define R3PN_GEN_N_PR {len(RUNTIME_PARAMS)}")
+    lam = stiffness_report(model)["lambda_max"]
+    lines.append("/* largest |eigenvalue| of the joint ODE at the defaults (1/s); scales ~ C kappa sqrt(T) / V_dead */")
+    lines.append(f"#define R3PN_GEN_LAMBDA_MAX {lam!r}")
     lines.append(f"#define R3PN_GEN_DEFAULT_SUBSTEP {DEFAULT_SUBSTEP!r}")
     lines.append(f"#define R3PN_GEN_STROKE {g['stroke']!r}")
     lines.append(f"#define R3PN_GEN_N_OUT {model.output.size1_out(0)}")
@@ -169,7 +172,7 @@ def export(force: bool = False) -> ExportResult:
             compile_library(out / "gen", out)
             t_cc = time.perf_counter() - t0
             meta = {"hash": key, "t_modelica_to_discrete_s": t_export, "t_codegen_s": t_gen,
-                    "t_compile_s": t_cc, "stiffness": stiffness_report(model), "substep_default_s": DEFAULT_SUBSTEP}
+                    "t_compile_s": t_cc, "substep_default_s": DEFAULT_SUBSTEP}
             meta_file.write_text(json.dumps(meta, indent=2))
         meta = json.loads(meta_file.read_text())
     return ExportResult(build_dir=out, shared_lib=out / "libr3pn.so", static_lib=out / "libr3pn.a",

@@ -21,7 +21,8 @@ SUP_ATM, SUP_PS = ROBOT.supply.atmosphere, ROBOT.supply.pressure_abs
 @pytest.mark.parametrize("field,value", [("dead_volume", -1e-6), ("dead_volume", 0.0), ("supply_pressure", 5e4),
                                          ("temperature", float("nan")), ("substep", 0.0), ("substep", 2e-3),
                                          ("sonic_conductance", -1.0), ("pwm_frequency", 0.0),
-                                         ("heat_capacity_ratio", 2.0), ("drive_mode", 3)])
+                                         ("heat_capacity_ratio", 2.0), ("drive_mode", 3),
+                                         ("valve_delay_open", 1e-5), ("valve_delay_close", 0.0)])
 def test_bad_parameters_fail_at_init_with_a_named_message(field, value):
     with pytest.raises(PneumaticsParameterError, match=f"r3pn_params.{field}"):
         clib.Actuators(library(), **{field: value})
@@ -32,6 +33,21 @@ def test_bad_parameters_fail_at_init_with_a_named_message(field, value):
     s = clib.State()
     assert lib.r3pn_init(ct.byref(s), ct.byref(p)) == -2  # R3PN_ERR_PARAM
     assert s.initialized == 0
+
+
+def test_substep_too_large_for_the_pressure_dynamics_is_rejected():
+    with pytest.raises(PneumaticsParameterError, match="r3pn_params.substep.*dead_volume"):
+        clib.Actuators(library(), dead_volume=1e-7)
+    clib.Actuators(library(), dead_volume=1e-7, substep=1e-5)  # small enough sub-step
+
+
+def test_non_finite_state_is_rolled_back_and_flagged():
+    act = clib.Actuators(library())
+    act.set_pressures(1.7e308, 1.7e308)  # finite but absurd: the flows overflow
+    x0 = act.x
+    out = act.step(0.5, Q_MID, 0.0, 1e-3)
+    assert out.flags & clib.FLAG_STATE_RESET
+    assert np.array_equal(act.x, x0) and np.all(np.isfinite(act.x))
 
 
 def test_defaults_come_from_the_description():

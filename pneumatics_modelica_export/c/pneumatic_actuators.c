@@ -70,6 +70,25 @@ int r3pn_param_error(const r3pn_params *p, char *msg, unsigned long len)
         return r3pn_fail(msg, len, "dead_volume", p->dead_volume, "finite and > 0 m^3");
     if (!(r3pn_finite(p->substep) && p->substep > 0.0 && p->substep <= 1e-3))
         return r3pn_fail(msg, len, "substep", p->substep, "in (0, 1e-3] s");
+    if (p->valve_delay_open < p->substep)
+        return r3pn_fail(msg, len, "valve_delay_open", p->valve_delay_open, ">= substep (RK4 stability of the spool lag)");
+    if (p->valve_delay_close < p->substep)
+        return r3pn_fail(msg, len, "valve_delay_close", p->valve_delay_close, ">= substep (RK4 stability of the spool lag)");
+    {
+        /* fastest pressure eigenvalue, scaled from the value measured at export (laminar patch of ISO 6358) */
+        double lam = R3PN_GEN_LAMBDA_MAX * (p->sonic_conductance / R3PN_GEN_DEFAULT_SONIC_CONDUCTANCE) *
+                     (p->heat_capacity_ratio / R3PN_GEN_DEFAULT_HEAT_CAPACITY_RATIO) *
+                     sqrt(p->temperature / R3PN_GEN_DEFAULT_TEMPERATURE) *
+                     (R3PN_GEN_DEFAULT_DEAD_VOLUME / p->dead_volume);
+        if (lam * p->substep > 2.0) {
+            if (msg && len > 0) {
+                snprintf(msg, (size_t)len, "r3pn_params.substep = %g is invalid: must be <= %g s for this "
+                         "dead_volume/sonic_conductance (RK4 stability, fastest pressure eigenvalue about %g 1/s)",
+                         p->substep, 2.0 / lam, lam);
+            }
+            return R3PN_ERR_PARAM;
+        }
+    }
     if (p->drive_mode != R3PN_MODE_AVERAGED && p->drive_mode != R3PN_MODE_SWITCHING)
         return r3pn_fail(msg, len, "drive_mode", (double)p->drive_mode, "0 (averaged) or 1 (switching)");
     return R3PN_OK;

@@ -63,11 +63,13 @@ typedef struct {
     double temperature;         /* K, > 0 */
     double heat_capacity_ratio; /* 1, in [1, 1.67] (1 = isothermal) */
     double sonic_conductance;   /* m^3/(s Pa), >= 0 (0 = valves closed) */
-    double valve_delay_open;    /* s, > 0: time constant of the spool moving to supply */
-    double valve_delay_close;   /* s, > 0: time constant of the spool moving to exhaust */
+    double valve_delay_open;    /* s, >= substep: time constant of the spool moving to supply */
+    double valve_delay_close;   /* s, >= substep: time constant of the spool moving to exhaust */
     double pwm_frequency;       /* Hz, > 0 */
     double dead_volume;         /* m^3 per chamber, > 0 */
-    double substep;             /* s, internal fixed RK4 sub-step, in (0, 1e-3] */
+    double substep;             /* s, internal fixed RK4 sub-step, in (0, 1e-3]; also bounded by RK4 stability:
+                                   substep * |lambda|max <= 2, |lambda|max ~ 5e3 1/s at the defaults, scaling
+                                   with sonic_conductance * heat_capacity_ratio * sqrt(temperature) / dead_volume */
     int drive_mode;             /* R3PN_MODE_AVERAGED or R3PN_MODE_SWITCHING */
 } r3pn_params;
 
