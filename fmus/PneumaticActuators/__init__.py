@@ -82,12 +82,16 @@ MODEL_FILES = (HERE / "r3fmu_model.h", HERE / "pneumatic_model.c")
 
 
 def model_sources(force: bool = False) -> tuple[list[Path], list[Path]]:
-    """Run the pneumatics export (cached) and return (plain C + headers, generated C)."""
+    """Run the pneumatics export (cached) and return (plain C + headers, generated C), copied into
+    ``fmus/build/deps/PneumaticActuators/`` under the export's build lock."""
     from pneumatics_modelica_export import codegen
 
+    from fmus import snapshot
+
     res = codegen.export(force=force)
-    gen = Path(res.gen_dir)
-    headers = sorted(set(codegen.C_DIR.glob("*.h")) | set(gen.glob("*.h")))
-    plain = list(MODEL_FILES) + sorted(codegen.C_DIR.glob("*.c")) + headers
-    generated = sorted(gen.glob("*.c"))
-    return plain, generated
+    with codegen.build_lock():
+        gen = Path(res.gen_dir)
+        headers = sorted(set(codegen.C_DIR.glob("*.h")) | set(gen.glob("*.h")))
+        plain = snapshot.copy("PneumaticActuators", sorted(codegen.C_DIR.glob("*.c")) + headers)
+        generated = snapshot.copy("PneumaticActuators", sorted(gen.glob("*.c")))
+    return list(MODEL_FILES) + plain, generated

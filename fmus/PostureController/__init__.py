@@ -45,11 +45,23 @@ MODEL_FILES = (HERE / "r3fmu_model.h", HERE / "posture_model.c")
 
 
 def model_sources(force: bool = False) -> tuple[list[Path], list[Path]]:
-    """Build the controller's C (``controller.codegen.build``) and return (plain C + headers, generated C)."""
+    """Build the controller's C (``controller.codegen.build``) and return (plain C + headers, generated C).
+
+    The files are copied into ``fmus/build/deps/PostureController/`` while holding the controller build's
+    file lock, so a concurrent controller rebuild cannot remove them under the FMU build.
+    """
     from controller import codegen
 
-    build_dir = codegen.build(force=force)
-    src = codegen.sources(build_dir)
-    headers = sorted({h for d in src.include_dirs for h in Path(d).glob("*.h")})
-    plain = list(MODEL_FILES) + list(src.handwritten) + headers
-    return plain, list(src.generated)
+    from fmus import snapshot
+
+    for _ in range(3):  # another process may rebuild between build() and taking the lock
+        build_dir = codegen.build(force=force)
+        with snapshot.locked(build_dir / ".lock"):
+            src = codegen.sources(build_dir)
+            if not all(Path(f).is_file() for f in (*src.handwritten, *src.generated)):
+                continue
+            headers = sorted({h for d in src.include_dirs for h in Path(d).glob("*.h")})
+            plain = snapshot.copy("PostureController", list(src.handwritten) + headers)
+            generated = snapshot.copy("PostureController", list(src.generated))
+            return list(MODEL_FILES) + plain, generated
+    raise FileNotFoundError(f"controller C sources missing under {codegen.BUILD_DIR} after 3 builds")

@@ -1,0 +1,43 @@
+"""Snapshots of a dependency's C sources for the FMU build, taken under the dependency's build lock.
+
+The controller and pneumatics builds may regenerate (delete and rewrite) their outputs at any time when
+another process builds them; the FMU build copies what it needs into ``fmus/build/deps/<FMU>/`` while
+holding that build's file lock, then stages from the copies.
+"""
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import shutil
+from pathlib import Path
+from typing import Iterator, Sequence
+
+DEPS_DIR = Path(__file__).resolve().parent / "build" / "deps"
+
+
+@contextlib.contextmanager
+def locked(lock_file: Path) -> Iterator[None]:
+    """Exclusive flock on ``lock_file`` (the same protocol as the dependency's own build)."""
+    lock_file.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_file, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def copy(fmu: str, files: Sequence[Path]) -> list[Path]:
+    """Copy ``files`` into ``DEPS_DIR/fmu/`` (atomic per file); returns the copies in the same order."""
+    dest = DEPS_DIR / fmu
+    dest.mkdir(parents=True, exist_ok=True)
+    out = []
+    for f in files:
+        f = Path(f)
+        target = dest / f.name
+        tmp = dest / f".{f.name}.{os.getpid()}.tmp"
+        shutil.copyfile(f, tmp)
+        os.replace(tmp, target)
+        out.append(target)
+    return out

@@ -1,0 +1,124 @@
+"""ctypes views of the two wrapped C APIs, built by their own packages (independent of the FMU binaries):
+``libr3pc.so`` from ``controller.codegen.build()`` and ``libr3pn.so`` from the pneumatics export."""
+from __future__ import annotations
+
+import ctypes
+import functools
+
+import numpy as np
+
+from controller import interface as itf
+
+_D = ctypes.c_double
+_vp = ctypes.c_void_p
+N_IN = itf.total_size(itf.INPUTS)
+N_OUT = itf.total_size(itf.OUTPUTS)
+N_PAR = itf.total_size(itf.PARAMS)
+
+
+class Controller:
+    """r3pc_ through ctypes: flat parameter, input and output vectors (interface order)."""
+
+    def __init__(self):
+        from controller import codegen
+
+        self.dll = ctypes.CDLL(str(codegen.build() / "host" / "libr3pc.so"))
+        for name, res, args in [("r3pc_memory_size", ctypes.c_size_t, []), ("r3pc_init", ctypes.c_int, [_vp, _vp]),
+                                ("r3pc_set_params", ctypes.c_int, [_vp, _vp]),
+                                ("r3pc_step_flat", ctypes.c_int, [_vp, _vp, _vp]),
+                                ("r3pc_params_default", None, [_vp])]:
+            f = getattr(self.dll, name)
+            f.restype, f.argtypes = res, args
+        self.mem = (_D * ((self.dll.r3pc_memory_size() + 7) // 8))()
+        self.u = (_D * N_IN)()
+        self.y = (_D * N_OUT)()
+
+    def default_params(self) -> np.ndarray:
+        b = (_D * N_PAR)()
+        self.dll.r3pc_params_default(b)  # r3pc_params is a struct of doubles in PARAMS order
+        return np.frombuffer(b, dtype=float).copy()
+
+    def init(self, p: np.ndarray) -> int:
+        return self.dll.r3pc_init(self.mem, (_D * N_PAR)(*p))
+
+    def set_params(self, p: np.ndarray) -> int:
+        return self.dll.r3pc_set_params(self.mem, (_D * N_PAR)(*p))
+
+    def step(self, u_without_dt: np.ndarray, dt: float) -> tuple[int, np.ndarray]:
+        self.u[:N_IN - 1] = list(u_without_dt)
+        self.u[N_IN - 1] = dt
+        rc = self.dll.r3pc_step_flat(self.mem, self.u, self.y)
+        return rc, np.frombuffer(self.y, dtype=float).copy()
+
+
+J = 24
+PN_PARAM_FIELDS = ("supply_pressure", "atmosphere", "temperature", "heat_capacity_ratio", "sonic_conductance",
+                   "valve_delay_open", "valve_delay_close", "pwm_frequency", "dead_volume", "substep")
+
+
+class PnParams(ctypes.Structure):
+    _fields_ = [(n, _D) for n in PN_PARAM_FIELDS] + [("drive_mode", ctypes.c_int)]
+
+
+class PnInput(ctypes.Structure):
+    _fields_ = [("duty", _D * J), ("q", _D * J), ("qd", _D * J)]
+
+
+class PnOutput(ctypes.Structure):
+    _fields_ = [("tau", _D * J), ("p_a", _D * J), ("p_b", _D * J), ("force", _D * J), ("x", _D * J),
+                ("flags", ctypes.c_uint)]
+
+
+PN_OUTPUTS = ("tau", "p_a", "p_b", "force", "x")
+
+
+class Pneumatics:
+    """r3pn_ through ctypes (the state is an opaque, generously sized, 8-byte aligned buffer)."""
+
+    STATE_DOUBLES = 1 << 15  # > sizeof(r3pn_state) / 8 (about 4.5k doubles); r3pn_ writes only its struct
+
+    def __init__(self):
+        from pneumatics_modelica_export import codegen
+
+        self.dll = ctypes.CDLL(str(codegen.export().shared_lib))
+        for name, res, args in [("r3pn_params_default", None, [_vp]), ("r3pn_init", ctypes.c_int, [_vp, _vp]),
+                                ("r3pn_step", ctypes.c_int, [_vp, _vp, _D, _vp]),
+                                ("r3pn_outputs", ctypes.c_int, [_vp, _vp, _vp])]:
+            f = getattr(self.dll, name)
+            f.restype, f.argtypes = res, args
+        self.state = (_D * self.STATE_DOUBLES)()
+        self.inp = PnInput()
+        self.out = PnOutput()
+
+    def default_params(self) -> PnParams:
+        p = PnParams()
+        self.dll.r3pn_params_default(ctypes.byref(p))
+        return p
+
+    def init(self, p: PnParams) -> int:
+        return self.dll.r3pn_init(self.state, ctypes.byref(p))
+
+    def _set(self, duty, q, qd) -> None:
+        self.inp.duty[:] = list(duty)
+        self.inp.q[:] = list(q)
+        self.inp.qd[:] = list(qd)
+
+    def _read(self) -> dict[str, np.ndarray]:
+        d = {n: np.array(getattr(self.out, n)[:]) for n in PN_OUTPUTS}
+        d["flags"] = np.array([float(self.out.flags)])
+        return d
+
+    def outputs(self, duty, q, qd) -> tuple[int, dict[str, np.ndarray]]:
+        self._set(duty, q, qd)
+        rc = self.dll.r3pn_outputs(self.state, ctypes.byref(self.inp), ctypes.byref(self.out))
+        return rc, self._read()
+
+    def step(self, duty, q, qd, h: float) -> tuple[int, dict[str, np.ndarray]]:
+        self._set(duty, q, qd)
+        rc = self.dll.r3pn_step(self.state, ctypes.byref(self.inp), h, ctypes.byref(self.out))
+        return rc, self._read()
+
+
+@functools.cache
+def controller_lib() -> Controller:
+    return Controller()

@@ -1,0 +1,133 @@
+"""Bad use never crashes: NaN/inf inputs, out-of-range parameters, calls in the wrong state, zero/negative
+step sizes, wrong GUID/token, unknown value references, wrong types -> Error with a log message naming the
+variable or the call (FMI 2.0 and 3.0); the rejected call changes nothing and the instance keeps working."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from _fmu_support import FMICallException, FMU_NAMES, Instance, status_of
+
+ERROR = 3
+SAMPLE = {"PostureController": ("q[3]", "Kp[2]", "m_est"), "PneumaticActuators": ("qd[3]", "supply_pressure", "substep")}
+
+
+def _expect_error(inst: Instance, fn, *args, match: str) -> None:
+    inst.log.clear()
+    with pytest.raises(FMICallException) as e:
+        fn(*args)
+    assert status_of(e.value) == ERROR
+    msgs = inst.log.errors()
+    assert msgs and any(match in m for m in msgs), (match, msgs)
+
+
+def _set_real(inst: Instance):
+    return inst.fmu.setReal if inst.version == 2 else inst.fmu.setFloat64
+
+
+def _get_real(inst: Instance):
+    return inst.fmu.getReal if inst.version == 2 else inst.fmu.getFloat64
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_bad_values_are_rejected_with_the_variable_named(name, version):
+    inp, par, par2 = SAMPLE[name]
+    inst = Instance(name, version)
+    vr_in, vr_par, vr_par2 = inst.vr[inp], inst.vr[par], inst.vr[par2]
+    sr = _set_real(inst)
+    for bad in (math.nan, math.inf, -math.inf):
+        _expect_error(inst, sr, [vr_in], [bad], match=inp)
+        _expect_error(inst, sr, [vr_par], [bad], match=par)
+    var = inst.var[par2]
+    too_big = float(var.max) * 2 + 1 if var.max is not None else None
+    too_small = float(var.min) - 1 - abs(float(var.min)) if var.min is not None else None
+    for v in (too_big, too_small):
+        if v is not None:
+            _expect_error(inst, sr, [vr_par2], [v], match=par2)
+    # a rejected multi-value call changes nothing, even the valid entries before the bad one
+    inst.init()
+    before = np.array(_get_real(inst)([vr_in, vr_par]))
+    _expect_error(inst, sr, [vr_in, vr_par], [0.123, math.nan], match=par)
+    np.testing.assert_array_equal(np.array(_get_real(inst)([vr_in, vr_par])), before)
+    # outputs cannot be set; unknown value references and wrong types are named
+    out = next(v.name for v in inst.md.modelVariables if v.causality == "output" and v.type in ("Real", "Float64"))
+    _expect_error(inst, sr, [inst.vr[out]], [1.0], match=out)
+    _expect_error(inst, sr, [99999], [1.0], match="99999")
+    iname = next(v.name for v in inst.md.modelVariables if v.type in ("Integer", "Int32"))
+    _expect_error(inst, _get_real(inst), [inst.vr[iname]], match=iname)
+    # the instance still works
+    inst.step(1e-3)
+    assert np.all(np.isfinite(_get_real(inst)([inst.vr[out]])))
+    inst.free()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_fixed_parameters_cannot_change_after_initialisation(name, version):
+    inst = Instance(name, version)
+    inst.init()
+    fixed = [v for v in inst.md.modelVariables if v.causality == "parameter" and v.variability == "fixed"]
+    tunable = [v for v in inst.md.modelVariables if v.causality == "parameter" and v.variability == "tunable"]
+    for v in fixed[:2]:
+        setter = inst.fmu.setReal if inst.version == 2 else inst.fmu.setFloat64
+        if v.type in ("Integer", "Int32"):
+            setter = inst.fmu.setInteger if inst.version == 2 else inst.fmu.setInt32
+            _expect_error(inst, setter, [v.valueReference], [int(float(v.start))], match=v.name)
+        else:
+            _expect_error(inst, setter, [v.valueReference], [float(v.start)], match=v.name)
+    for v in tunable[:2]:  # tunable ones can
+        _set_real(inst)([v.valueReference], [float(v.start)])
+    inst.step(1e-3)
+    inst.free()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_wrong_call_order_and_step_sizes(name, version):
+    inst = Instance(name, version)
+    fmu = inst.fmu
+    out = next(v for v in inst.md.modelVariables if v.causality == "output")
+    # Instantiated: no doStep, no getReal, no exitInitializationMode
+    _expect_error(inst, fmu.doStep, 0.0, 1e-3, match="DoStep: not allowed in state Instantiated")
+    _expect_error(inst, _get_real(inst), [out.valueReference], match="not allowed in state Instantiated")
+    _expect_error(inst, fmu.exitInitializationMode, match="ExitInitializationMode: not allowed in state Instantiated")
+    inst.init()
+    # Step Mode: no second initialisation
+    _expect_error(inst, fmu.enterInitializationMode, match="EnterInitializationMode: not allowed in state StepMode")
+    # zero, negative and non-finite step sizes; a communication point that is not the FMU's time
+    for h in (0.0, -1e-3, math.nan):
+        _expect_error(inst, fmu.doStep, 0.0, h, match="communicationStepSize")
+    _expect_error(inst, fmu.doStep, 0.5, 1e-3, match="currentCommunicationPoint")
+    inst.step(1e-3)  # still fine
+    fmu.terminate()
+    _expect_error(inst, fmu.doStep, inst.time, 1e-3, match="DoStep: not allowed in state Terminated")
+    _expect_error(inst, _set_real(inst), [1], [0.0], match="not allowed in state Terminated")
+    # unsupported functions answer Error with a message, they are never missing
+    if version == 2:
+        _expect_error(inst, fmu.cancelStep, match="fmi2CancelStep: not supported")
+    else:
+        _expect_error(inst, fmu.enterEventMode, match="fmi3EnterEventMode: not supported")
+    fmu.reset()  # back to Instantiated: usable again
+    inst.init()
+    inst.step(1e-3)
+    inst.free()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_wrong_guid_or_token_fails_instantiate_with_a_message(name, version):
+    inst = Instance(name, version)  # a valid instance in the same process keeps working
+    inst.init()
+    log_holder = {}
+    with pytest.raises(Exception, match="instantiate|Instantiate"):
+        bad = Instance.__new__(Instance)
+        log_holder["bad"] = bad
+        Instance.__init__(bad, name, version, "bad", guid="{00000000-1111-2222-3333-444444444444}")
+    msgs = log_holder["bad"].log.errors()
+    key = "fmuGUID" if version == 2 else "instantiationToken"
+    assert any(key in m and "00000000-1111" in m for m in msgs), msgs
+    inst.step(1e-3)
+    inst.free()
