@@ -296,4 +296,8 @@ def piecewise_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca
         x = ca.if_else(take_full, xh, x_lim)
         above = ca.if_else(take_full, ab_full, ab_lim)
         below = ca.if_else(take_full, be_full, be_lim)
+    # final correction onto A x = b with the last pieces (removes accumulated rounding of the steps)
+    hinv = 1 / (h + rho * (above + below))
+    s_fin = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
+    x = x + hinv * ca.mtimes(a.T, ca.solve(s_fin, b - ca.mtimes(a, x)))
     return QPResult(x=x, lam=lam, residual=ca.mmax(ca.fabs(ca.mtimes(a, x) - b)))

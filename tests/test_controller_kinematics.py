@@ -1,0 +1,86 @@
+"""CasADi kinematics (eqs. 3-4) against the numpy reference of the description and finite differences."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from controller.kinematics import leg_function, make_feet, make_leg_kinematics
+from tests._controller_support import robot
+
+
+def _random_q(rng, n):
+    r = robot()
+    lo, hi = r.lower, r.upper
+    return lo + (hi - lo) * rng.uniform(size=(n, r.n_joints))
+
+
+def test_feet_and_com_match_numpy_reference():
+    r = robot()
+    f = make_feet(r)
+    rng = np.random.default_rng(1)
+    for q in _random_q(rng, 200):
+        w, com = f(q)
+        np.testing.assert_allclose(np.array(w).T, r.foot_positions(q), atol=1e-14)
+        np.testing.assert_allclose(np.array(com).ravel(), r.com(q), atol=1e-14)
+
+
+@pytest.mark.parametrize("leg_name", ["LF", "LM", "LR", "RF", "RM", "RR"])
+def test_jacobian_matches_geometric_reference_and_finite_differences(leg_name):
+    r = robot()
+    leg = r.leg(leg_name)
+    kin = make_leg_kinematics(r, leg_name)
+    rng = np.random.default_rng(2)
+    for q in _random_q(rng, 50):
+        ql = q[leg.q_slice]
+        w, jac, axes = (np.array(v) for v in kin(ql))
+        np.testing.assert_allclose(jac, r.leg_jacobian(leg_name, q), atol=1e-13)
+        # central differences of the numpy reference foot position
+        h = 1e-6
+        fd = np.zeros_like(jac)
+        for k in range(leg.dof):
+            dq = np.zeros(r.n_joints)
+            dq[leg.joints[k].index] = h
+            li = r.legs.index(leg)
+            fd[:, k] = (r.foot_positions(q + dq)[li] - r.foot_positions(q - dq)[li]) / (2 * h)
+        np.testing.assert_allclose(jac, fd, atol=1e-9)
+        # joint axes in B against the numpy link poses
+        poses = r.link_poses(q)
+        for k, j in enumerate(leg.joints):
+            np.testing.assert_allclose(axes[:, k], poses[j.child][0] @ j.axis, atol=1e-14)
+
+
+def test_leg_gravity_torque_is_minus_gradient_of_potential():
+    """tau_g = -Q_g with Q_g = grad_q sum m_k g . c_k: check against numpy finite differences of the
+    potential energy V(q) = -sum m_k g . c_k computed from the description's link poses."""
+    r = robot()
+    rng = np.random.default_rng(3)
+    g_b = np.array([0.3, -0.5, -9.7])
+    for q in _random_q(rng, 10):
+        for leg in r.legs:
+            tg = np.array(leg_function(r, leg)(q[leg.q_slice], g_b)[4]).ravel()
+
+            def potential(qq):
+                poses = r.link_poses(qq)
+                v = 0.0
+                for j in leg.joints:
+                    rot, pos = poses[j.child]
+                    link = r.links[j.child]
+                    v -= link.inertial.mass * g_b @ (pos + rot @ link.inertial.com)
+                return v
+
+            h = 1e-6
+            for k, j in enumerate(leg.joints):
+                dq = np.zeros(r.n_joints)
+                dq[j.index] = h
+                dv = (potential(q + dq) - potential(q - dq)) / (2 * h)
+                assert tg[k] == pytest.approx(dv, abs=1e-8)  # tau_g = -Q = +dV/dq
+
+
+def test_kinematics_functions_are_sx_and_self_contained():
+    r = robot()
+    f = make_feet(r)
+    assert f.is_a("SXFunction")
+    assert not f.has_free()
+    q = ca.SX.sym("q", 24)
+    assert ca.depends_on(f(q)[0], q)
