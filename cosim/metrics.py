@@ -72,12 +72,7 @@ def contact_slip(robot: RobotDescription, plant: Mapping[str, np.ndarray], t0: f
     n_legs = len(robot.legs)
     if len(idx) < 2:
         return np.zeros(n_legs)
-    foot_links = [leg.foot_link for leg in robot.legs]
-    rots = []
-    for i in idx:
-        r_wb = rpy_matrix(plant["body_rpy"][i])
-        poses = robot.link_poses(plant["q"][i])
-        rots.append([r_wb @ poses[f][0] for f in foot_links])
+    rots = np.einsum("nij,nljk->nlik", _rpy_matrices(plant["body_rpy"][idx]), foot_rotations(robot, plant["q"][idx]))
     centre = plant["foot_pos"][idx].reshape(len(idx), n_legs, 3)
     contact = plant["contact_point"][idx].reshape(len(idx), n_legs, 3)
     loaded = plant["in_contact"][idx] > 0.5
@@ -87,13 +82,40 @@ def contact_slip(robot: RobotDescription, plant: Mapping[str, np.ndarray], t0: f
         for leg in range(n_legs):
             if not (loaded[k, leg] and loaded[k + 1, leg]):
                 continue
-            dr = rots[k + 1][leg] @ rots[k][leg].T
+            dr = rots[k + 1, leg] @ rots[k, leg].T
             phi = 0.5 * np.array([dr[2, 1] - dr[1, 2], dr[0, 2] - dr[2, 0], dr[1, 0] - dr[0, 1]])
             arm = 0.5 * ((contact[k, leg] - centre[k, leg]) + (contact[k + 1, leg] - centre[k + 1, leg]))
             d = centre[k + 1, leg] - centre[k, leg] + np.cross(phi, arm)
             acc[leg] += d[:2]
             worst[leg] = max(worst[leg], float(np.hypot(*acc[leg])))
     return worst
+
+
+def _rpy_matrices(rpy: np.ndarray) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) for an (N, 3) array of ZYX angles, (N, 3, 3)."""
+    return np.array([rpy_matrix(a) for a in rpy])
+
+
+def _axis_angle_batch(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues rotations about the unit ``axis`` for an (N,) array of angles, (N, 3, 3)."""
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def foot_rotations(robot: RobotDescription, q: np.ndarray) -> np.ndarray:
+    """Orientation of each foot (its tibia frame) in the body frame for (N, 24) joint angles: (N, 6, 3, 3).
+
+    The same chain as ``RobotDescription.link_poses`` (eq. 3), vectorised over samples.
+    """
+    q = np.atleast_2d(q)
+    out = np.empty((q.shape[0], len(robot.legs), 3, 3))
+    for li, leg in enumerate(robot.legs):
+        r = np.broadcast_to(np.eye(3), (q.shape[0], 3, 3))
+        for j in leg.joints:
+            r = r @ j.origin_rot @ _axis_angle_batch(j.axis, q[:, j.index])
+        out[:, li] = r
+    return out
 
 
 def _prefilter(t: np.ndarray, u: np.ndarray, omega: float) -> np.ndarray:
