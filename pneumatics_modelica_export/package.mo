@@ -114,7 +114,8 @@ package pneumatics_modelica_export "Robot III pneumatics: PWM-driven 3-way valve
     parameter Real kappa(unit="1") "Heat capacity ratio (1: isothermal)";
     parameter SpecificGasConstant R_gas "Specific gas constant";
     parameter Temperature T "Temperature of the inflowing gas";
-    Pressure p(start=101300.0, fixed=true) "Chamber pressure";
+    parameter Pressure p_start "Initial chamber pressure";
+    Pressure p(start=p_start, fixed=true) "Chamber pressure";
     Real m_in(unit="kg", start=0.0, fixed=true) "Net air mass that entered the chamber since t = 0";
     Volume V "Chamber volume";
     Real dV(unit="m3/s") "Rate of the chamber volume";
@@ -148,8 +149,10 @@ package pneumatics_modelica_export "Robot III pneumatics: PWM-driven 3-way valve
     parameter TranslationalDamping d_stop = 1e3 "End-stop damping";
     final parameter Area A_a = 3.14159265358979 * bore^2 / 4.0 "Cap-side area";
     final parameter Area A_b = 3.14159265358979 * (bore^2 - rod^2) / 4.0 "Rod-side (annulus) area";
-    Chamber chamberA(A=A_a, stroke=stroke, V_dead=V_dead, kappa=kappa, R_gas=R_gas, T=T) "Cap chamber";
-    Chamber chamberB(A=A_b, stroke=stroke, V_dead=V_dead, kappa=kappa, R_gas=R_gas, T=T) "Rod chamber";
+    Chamber chamberA(A=A_a, stroke=stroke, V_dead=V_dead, kappa=kappa, R_gas=R_gas, T=T,
+      p_start=p_atm) "Cap chamber";
+    Chamber chamberB(A=A_b, stroke=stroke, V_dead=V_dead, kappa=kappa, R_gas=R_gas, T=T,
+      p_start=p_atm) "Rod chamber";
     Force F "Piston force on the rod, positive extending";
     Force F_friction "Friction force (opposes v)";
     Force F_stop "End-stop force";
