@@ -41,7 +41,8 @@ def _instances(seed=5, n=N):
 
 
 def _enumerate_vertical(p, n_star, lo, hi, cop, rho):
-    """Exact solution of the soft-COP vertical QP by enumerating all 3^6 active sets (numpy only):
+    """Exact solution of the soft-COP vertical QP by enumerating the active sets (numpy only): for each
+    stance set, all 3^k free/lower/upper patterns of its k stance legs (swing legs have lo = hi = 0);
     the unique pattern whose equality-QP solution is within the bounds with non-negative multipliers.
     ``rho = inf`` gives the hard problem (COP fixed); instances without a solution stay NaN."""
     n = p.shape[2]
@@ -55,24 +56,35 @@ def _enumerate_vertical(p, n_star, lo, hi, cop, rho):
     target = np.hstack([n_star.T, cop.T])
     h = np.array([1.0] * 6 + [rho] * 2)  # rho = inf: hinv = 0, the COP is fixed
     sol = np.full((n, 8), np.nan)
-    for pattern in itertools.product((0, 1, 2), repeat=6):  # 0 free, 1 at lower, 2 at upper
-        pat = np.array(pattern)
-        fixed = np.r_[pat > 0, [False, False]]
-        hinv = np.where(fixed, 0.0, 1.0 / h)
-        tgt = target.copy()
-        tgt[:, :6] = np.where(pat == 1, lo.T, np.where(pat == 2, hi.T, n_star.T))
-        s = np.einsum("nij,j,nkj->nik", a, hinv, a) + 1e-14 * np.eye(3)
-        lam = np.linalg.solve(s, (b - np.einsum("nij,nj->ni", a, tgt))[..., None])[..., 0]
-        x = tgt + hinv * np.einsum("nij,ni->nj", a, lam)
-        lam += np.linalg.solve(s, (b - np.einsum("nij,nj->ni", a, x))[..., None])[..., 0]  # refinement
-        atl = np.einsum("nij,ni->nj", a, lam)
-        x = tgt + hinv * atl
-        mu = np.where(pat == 2, atl[:, :6] - (x[:, :6] - target[:, :6]),
-                      np.where(pat == 1, (x[:, :6] - target[:, :6]) - atl[:, :6], 0.0))
-        ok = ((x[:, :6] >= lo.T - 1e-12) & (x[:, :6] <= hi.T + 1e-12)).all(1) & (mu >= -1e-9).all(1)
-        ok &= np.abs(np.einsum("nij,nj->ni", a, x) - b).max(1) < 1e-10
-        new = ok & np.isnan(sol[:, 0])
-        sol[new] = x[new]
+    stance = hi.T > lo.T
+    groups = {}
+    for k, key in enumerate(map(tuple, stance)):
+        groups.setdefault(key, []).append(k)
+    for key, idx in groups.items():
+        idx = np.array(idx)
+        legs = np.flatnonzero(key)
+        ag, tg_all, lg, hg = a[idx], target[idx], lo.T[idx], hi.T[idx]
+        for pattern in itertools.product((0, 1, 2), repeat=len(legs)):  # 0 free, 1 lower, 2 upper
+            pat = np.ones(6, dtype=int)  # swing legs: held at 0 (= lower = upper)
+            pat[legs] = pattern
+            fixed = np.r_[pat > 0, [False, False]]
+            hinv = np.where(fixed, 0.0, 1.0 / h)
+            tgt = tg_all.copy()
+            tgt[:, :6] = np.where(pat == 1, lg, np.where(pat == 2, hg, tg_all[:, :6]))
+            s = np.matmul(ag * hinv, ag.transpose(0, 2, 1)) + 1e-14 * np.eye(3)
+            r = b - np.matmul(ag, tgt[..., None])[..., 0]
+            lam = np.linalg.solve(s, r[..., None])[..., 0]
+            x = tgt + hinv * np.matmul(lam[:, None, :], ag)[:, 0]
+            r = b - np.matmul(ag, x[..., None])[..., 0]
+            lam += np.linalg.solve(s, r[..., None])[..., 0]  # one refinement step
+            atl = np.matmul(lam[:, None, :], ag)[:, 0]
+            x = tgt + hinv * atl
+            d = x[:, :6] - tg_all[:, :6]
+            mu = np.where(pat == 2, atl[:, :6] - d, np.where(pat == 1, d - atl[:, :6], 0.0))
+            ok = ((x[:, :6] >= lg - 1e-12) & (x[:, :6] <= hg + 1e-12)).all(1) & (mu[:, legs] >= -1e-9).all(1)
+            ok &= np.abs(np.matmul(ag, x[..., None])[..., 0] - b).max(1) < 1e-10
+            new = ok & np.isnan(sol[idx, 0])
+            sol[idx[new]] = x[new]
     return sol
 
 
