@@ -77,3 +77,23 @@ def test_positive_torque_moves_each_joint_positively(rb, leg_index):
         plant.run(0.005)
         dq = plant.sensors().q - rb.nominal_q
         assert dq[j.index] > 1e-6, f"{j.name}: dq = {dq[j.index]}"
+
+
+def test_body_twist_sensors_are_the_time_derivatives_of_the_pose(rb):
+    """body_vel and body_omega (world) against central differences of the
+    sampled body position and rotation while the free robot tumbles."""
+    from plant_exudyn.tree import body_rotation
+
+    plant = Robot3Plant(rb, PlantConfig(contact=False, gravity=False))
+    plant.reset(body_pose=[0, 0, 1.0, 0.2, -0.3, 0.4], body_twist=[0.5, -0.2, 0.1, 2.0, -1.0, 3.0])
+    log = []
+    plant.run(0.05, lambda t, s: log.append(s))
+    h = plant.config.step_size
+    for k in range(1, len(log) - 1, 7):
+        a, s, b = log[k - 1], log[k], log[k + 1]
+        v_fd = (b.body_pos - a.body_pos) / (2 * h)
+        r_dot = (body_rotation(b.body_rpy) - body_rotation(a.body_rpy)) / (2 * h)
+        w = r_dot @ body_rotation(s.body_rpy).T
+        w_fd = np.array([w[2, 1] - w[1, 2], w[0, 2] - w[2, 0], w[1, 0] - w[0, 1]]) / 2
+        assert np.allclose(s.body_vel, v_fd, atol=1e-3 * np.linalg.norm(s.body_vel))
+        assert np.allclose(s.body_omega, w_fd, atol=1e-3 * np.linalg.norm(s.body_omega))
