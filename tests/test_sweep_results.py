@@ -120,3 +120,14 @@ def test_plot_sweep_writes_maps_boundary_and_distributions(tmp_path):
             assert data[:8] == b"\x89PNG\r\n\x1a\n"
     b = pd.read_csv(tmp_path / "plots" / "boundary.csv")
     assert list(b["x_pass_max"]) == [50, 40, 30]
+
+
+def test_non_finite_metrics_survive_the_journal(tmp_path):
+    # JSON has no inf: a return time of inf (body never came back) must not turn into NaN or null
+    c = build_spec("shove", grids=["a=1,2"]).expand()
+    Journal(tmp_path).append(_record(c[0], "failed", return_time=math.inf, low=-math.inf, x=0.25))
+    r = next(iter(Journal(tmp_path)))
+    assert r.metrics["return_time"] == math.inf and r.metrics["low"] == -math.inf and r.metrics["x"] == 0.25
+    df = write_table(tmp_path)
+    assert df["metric.return_time"].iloc[0] == math.inf
+    assert pd.read_parquet(tmp_path / "results.parquet")["metric.return_time"].iloc[0] == math.inf

@@ -35,6 +35,8 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> ar
     s.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://HOST:8786")
     s.add_argument("--serial", action="store_true", help="run in this process, one case after another")
     s.add_argument("--fmi", choices=("2", "3"), default="2", help="FMI version of the FMUs to run (default 2)")
+    s.add_argument("--timeout", type=float, metavar="SECONDS",
+                   help="wall-clock limit per run on Dask: the worker is restarted and the run recorded as an error")
     s.add_argument("--mcap", action="store_true", help="write one MCAP log per run to OUT/mcap/")
     s.add_argument("--retry-errors", action="store_true", help="re-run cases recorded as errors in OUT")
     s.add_argument("--no-plots", action="store_true", help="do not write OUT/plots/")
@@ -78,9 +80,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
         fmus = default_fmus(int(args.fmi))
     print(f"robot3 sweep: {len(cases)} cases of {spec.scenario!r} -> {out}", flush=True)
-    report = run_sweep(spec, out, run_fn=args.run_function, fmus=fmus, serial=args.serial,
-                       scheduler=args.scheduler, n_workers=args.workers, mcap=args.mcap,
-                       retry_errors=args.retry_errors, progress=not args.no_progress)
+    try:
+        report = run_sweep(spec, out, run_fn=args.run_function, fmus=fmus, serial=args.serial,
+                           scheduler=args.scheduler, n_workers=args.workers, mcap=args.mcap,
+                           retry_errors=args.retry_errors, progress=not args.no_progress, timeout_s=args.timeout)
+    except KeyboardInterrupt:
+        print(f"robot3 sweep: interrupted; finished runs are in {out}; run the same command again to continue",
+              file=sys.stderr)
+        return 130
     print(report.summary())
     print(f"results: {out / 'results.parquet'} (also results.csv, journal runs.jsonl)")
     if not args.no_plots:

@@ -130,6 +130,7 @@ def run_sweep(
     retry_errors: bool = False,
     progress: bool = True,
     table_period_s: float = 5.0,
+    timeout_s: float | None = None,
     on_record: Callable[[RunRecord], None] | None = None,
 ) -> SweepReport:
     """Expand ``spec``, run every case not yet done in ``out_dir``, journal each outcome, write the table.
@@ -142,6 +143,8 @@ def run_sweep(
     client / scheduler / n_workers: an existing ``distributed.Client``; else the address of a running
         scheduler; else a new local cluster of ``n_workers`` processes (default: one per CPU).
     mcap: write one MCAP log per run to ``out_dir/mcap/<scenario>-<case_id>.mcap``.
+    timeout_s: wall-clock limit per run on Dask (the worker is restarted, the run recorded as an error);
+        not enforced in serial mode.
     on_record: called in this process with each record as soon as it is journaled.
     """
     out = Path(out_dir)
@@ -169,15 +172,46 @@ def run_sweep(
         if on_record is not None:
             on_record(rec)
 
-    with _progress(len(todo), note, progress) as bar:
-        if serial:
-            for case in todo:
-                record(execute_case(case, run_fn, mcap_dir, fmu_key, cache), bar)
-        elif todo:
-            _run_dask(todo, run_fn, mcap_dir, cache, client, scheduler, n_workers, lambda r: record(r, bar))
-    report.wall_s = time.perf_counter() - t0
-    table.flush()
+    try:
+        with _progress(len(todo), note, progress) as bar:
+            if serial:
+                for case in todo:
+                    record(execute_case(case, run_fn, mcap_dir, fmu_key, cache), bar)
+            elif todo:
+                _run_dask(todo, run_fn, mcap_dir, cache, client, scheduler, n_workers, lambda r: record(r, bar),
+                          timeout_s)
+    finally:  # also on Ctrl-C: the table then holds every journaled run
+        report.wall_s = time.perf_counter() - t0
+        table.flush()
     return report
+
+
+def _enforce_timeout(client: Any, keys: set, first_seen: dict, timed_out: dict, timeout_s: float) -> None:
+    """Restart the worker of any task that has been on a worker longer than ``timeout_s`` (wall clock).
+
+    The time counts from when the task is first seen assigned to a worker (with ``worker-saturation`` 1.0
+    and one thread, that is when it starts). The restart makes the scheduler raise ``KilledWorker``.
+    """
+    now = time.monotonic()
+    running = {}
+    for addr, ks in client.processing().items():
+        for k in ks:
+            if k in keys:
+                running[k] = addr
+                first_seen.setdefault(k, now)
+    for k in list(first_seen):
+        if k not in running:
+            del first_seen[k]
+    stale = {running[k] for k, t in first_seen.items() if now - t > timeout_s and k not in timed_out}
+    if not stale:
+        return
+    for k, t in first_seen.items():
+        if running.get(k) in stale:
+            timed_out[k] = now - t
+    try:
+        client.restart_workers(sorted(stale))
+    except Exception as exc:  # noqa: BLE001 - e.g. workers without a nanny cannot be restarted
+        logging.getLogger(__name__).warning("could not restart timed-out workers %s: %s", sorted(stale), exc)
 
 
 def _run_dask(
@@ -189,9 +223,10 @@ def _run_dask(
     scheduler: str | None,
     n_workers: int | None,
     record: Callable[[RunRecord], None],
+    timeout_s: float | None = None,
 ) -> None:
     import dask
-    from distributed import Client, as_completed
+    from distributed import Client, wait
 
     own_cluster = None
     own_client = None
@@ -209,15 +244,31 @@ def _run_dask(
             fut = client.submit(execute_case, case, run_fn, mcap_dir, key=f"robot3-run-{case.case_id}",
                                 pure=False, priority=-case.index)
             futures[fut.key] = (fut, case)
-        for fut in as_completed([f for f, _ in futures.values()]):
-            case = futures[fut.key][1]
-            if fut.status == "finished":
-                record(fut.result())
-            else:
-                exc = fut.exception()
-                last = getattr(exc, "last_worker", None)
-                record(_killed_record(case, exc, worker=str(getattr(last, "name", "") or getattr(last, "address", ""))))
-            fut.release()
+        pending = {f for f, _ in futures.values()}
+        first_seen: dict[str, float] = {}
+        timed_out: dict[str, float] = {}
+        while pending:
+            try:
+                wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+            except TimeoutError:  # nothing finished within the poll period
+                pass
+            done = {f for f in pending if f.done()}
+            pending -= done
+            for fut in sorted(done, key=lambda f: futures[f.key][1].index):
+                case = futures[fut.key][1]
+                if fut.status == "finished":
+                    record(fut.result())
+                else:
+                    exc = fut.exception()
+                    last = getattr(exc, "last_worker", None)
+                    worker = str(getattr(last, "name", "") or getattr(last, "address", ""))
+                    rec = _killed_record(case, exc, worker)
+                    if fut.key in timed_out:
+                        rec.reason = f"timed out after {timed_out[fut.key]:.0f} s (worker restarted); " + rec.reason
+                    record(rec)
+                fut.release()
+            if timeout_s is not None and pending:
+                _enforce_timeout(client, {f.key for f in pending}, first_seen, timed_out, timeout_s)
     finally:
         if own_client is not None:
             own_client.close()

@@ -10,6 +10,7 @@ journal periodically during the sweep and at its end (``write_table``).
 """
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import dataclass
@@ -27,6 +28,22 @@ METRIC_PREFIX = "metric."
 
 #: run outcomes: the scenario's criteria held / did not hold / the run did not complete
 STATUSES = ("passed", "failed", "error")
+
+
+_NONFINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+
+
+def _encode(v: Any) -> Any:
+    """JSON has no inf/NaN: store non-finite floats as the strings "inf", "-inf", "nan"."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    return v
+
+
+def _decode(v: Any) -> Any:
+    if v is None:
+        return math.nan
+    return _NONFINITE.get(v, v) if isinstance(v, str) else v
 
 
 @dataclass
@@ -61,7 +78,7 @@ class RunRecord:
             "worker": self.worker,
             "mcap": self.mcap,
             "params": self.params,
-            "metrics": self.metrics or {},
+            "metrics": {k: _encode(v) for k, v in (self.metrics or {}).items()},
         }
 
     @classmethod
@@ -74,7 +91,7 @@ class RunRecord:
             params=dict(d["params"]),
             status=d["status"],
             reason=d.get("reason", ""),
-            metrics=dict(d.get("metrics") or {}),
+            metrics={k: _decode(v) for k, v in (d.get("metrics") or {}).items()},
             duration_s=float("nan") if d.get("duration_s") is None else float(d["duration_s"]),
             worker=d.get("worker", ""),
             mcap=d.get("mcap"),

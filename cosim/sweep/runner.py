@@ -166,24 +166,28 @@ def _reason(exc: BaseException) -> str:
     return msg + where
 
 
-def _check_summary(summary: Any) -> tuple[bool, dict[str, Any]]:
+def _check_summary(summary: Any) -> tuple[bool, dict[str, Any], list[str]]:
+    """(verdict, metrics as plain numbers, names of NaN metrics); raises SweepRunError on a malformed summary.
+
+    Infinite metrics are valid values (e.g. a return time when the body never returned); NaN is not.
+    """
     if not isinstance(summary, Mapping) or "passed" not in summary:
         raise SweepRunError(f"the run function returned {type(summary).__name__} without a 'passed' verdict")
     metrics = dict(summary.get("metrics") or {})
-    bad = []
+    nan = []
     for k, v in metrics.items():
-        if isinstance(v, bool) or v is None or isinstance(v, str):
+        if isinstance(v, bool) or isinstance(v, str):
             continue
+        if v is None:
+            v = float("nan")
         try:
             f = float(v)
         except (TypeError, ValueError):
             raise SweepRunError(f"metric {k!r} is {type(v).__name__}, not a number, bool or string") from None
-        if not math.isfinite(f):
-            bad.append(k)
-        metrics[k] = f if not isinstance(v, int) else int(v)
-    if bad:
-        raise FloatingPointError(f"non-finite metrics {sorted(bad)} (NaN or inf: the simulation diverged)")
-    return bool(summary["passed"]), metrics
+        if math.isnan(f):
+            nan.append(k)
+        metrics[k] = int(v) if isinstance(v, int) else f
+    return bool(summary["passed"]), metrics, sorted(nan)
 
 
 def execute_case(
@@ -210,10 +214,17 @@ def execute_case(
             import shutil
 
             shutil.rmtree(tmp, ignore_errors=True)
-        passed, metrics = _check_summary(summary)
-        reason = "" if passed else str(summary.get("reason") or "scenario criteria not met")
-        return RunRecord(**base, status="passed" if passed else "failed", reason=reason, metrics=metrics,
-                         duration_s=time.perf_counter() - t0,
-                         mcap=str(mcap_path) if mcap_path is not None and mcap_path.exists() else None)
+        passed, metrics, nan = _check_summary(summary)
+        mcap = str(mcap_path) if mcap_path is not None and mcap_path.exists() else None
+        if summary.get("error"):  # the run did not complete (FMU error, NaN signal, plant solver failure)
+            status, reason = "error", str(summary["error"])[:MAX_REASON]
+        elif nan:
+            status, reason = "error", f"NaN metrics {nan}: the run diverged or could not be evaluated"
+        elif passed:
+            status, reason = "passed", ""
+        else:
+            status, reason = "failed", str(summary.get("reason") or "scenario criteria not met")[:MAX_REASON]
+        return RunRecord(**base, status=status, reason=reason, metrics=metrics,
+                         duration_s=time.perf_counter() - t0, mcap=mcap)
     except Exception as exc:  # noqa: BLE001 - every failure of a run is data, not a crash of the sweep
         return RunRecord(**base, status="error", reason=_reason(exc), duration_s=time.perf_counter() - t0)
