@@ -20,6 +20,7 @@ import numpy as np
 import orjson
 
 from controller.description import RobotDescription, load_robot
+from cosim.connections import CONNECTIONS, Connection
 from cosim.fmu import ConnectionTableError, CosimError
 from cosim.master import CoSimulation, RunOutcome, plant_config
 from cosim.mcap_log import RunLogger, read_run
@@ -107,7 +108,8 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
                  sets: Iterable[str] | Mapping[str, Mapping[str, Any]] = (), fmus: Mapping[str, Path] | None = None,
                  build: bool = True, plots: bool = True, progress: Callable[[int, float, int], None] | None = None,
                  plant_wrapper: Callable[[Any], Any] | None = None, fault: Mapping[str, float] | None = None,
-                 robot: RobotDescription | None = None, mcap_name: str = "run.mcap") -> RunResult:
+                 robot: RobotDescription | None = None, mcap_name: str = "run.mcap",
+                 connections: tuple[Connection, ...] = CONNECTIONS) -> RunResult:
     """Run scenario ``name`` and write its MCAP log, summary.json and plots into ``out_dir``.
 
     ``fault`` injects a real FMU error for tests: ``{"controller": t}`` makes the master call the
@@ -151,7 +153,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
                 plant = plant_wrapper(plant)
             sim = CoSimulation(robot, plant, paths["controller"], paths["actuators"], schedule,
                                parameters=params, logger=log, tf_rate=master["tf_rate"],
-                               scene_rate=master["scene_rate"])
+                               scene_rate=master["scene_rate"], connections=connections, fault=fault)
             log.add_metadata("fmus", sim.fmu_info())
             cb = None if progress is None else (lambda k, w: progress(k, w, schedule.n_steps))
             outcome = sim.run(cb)

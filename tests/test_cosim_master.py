@@ -1,0 +1,175 @@
+"""The co-simulation master end to end: real FMUs (built by `robot3 build`), the Exudyn plant, MCAP, metrics.
+
+Scenarios are shortened (fewer shoves/steps/phases) to keep the suite within its budget; the full-length
+runs are in tests/benchmarks/bench_cosim.py.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim.cli import main as robot3
+from cosim.connections import CONNECTIONS, Connection
+from cosim.mcap_log import read_run
+from cosim.run import EXIT_CRITERIA, EXIT_ERROR, EXIT_OK, ensure_fmus, run_scenario
+
+pytestmark = pytest.mark.slow
+
+SHORT = {
+    "stand": ["scenario.duration=2.5", "scenario.settle=1.5"],
+    "shove": ["scenario.shove.count=1", "scenario.shove.period=2.5"],
+    "payload": ["scenario.settle=2.5", "scenario.pushup.cycles=1"],
+    "posture": ["scenario.posture.axes=['z', 'roll']"],
+    "leg_lift": ["scenario.leg_lift.phase=1.5"],
+}
+
+
+@pytest.fixture(scope="session")
+def fmus3():
+    return ensure_fmus(3)
+
+
+@pytest.fixture(scope="session")
+def fmus2():
+    return ensure_fmus(2)
+
+
+@pytest.mark.parametrize("name", sorted(SHORT))
+def test_scenario_passes_its_criteria(name, fmus3, tmp_path):
+    res = run_scenario(name, out_dir=tmp_path, sets=SHORT[name], fmus=fmus3)
+    s = res.summary
+    assert s["error"] is None, s["error"]
+    failed = [f"{m['name']} = {m['value']:.4g} (limit {m['op']} {m['limit']:.4g})" for m in s["metrics"]
+              if not m["passed"]]
+    # the run itself is complete and logged whatever the verdict
+    run = read_run(res.mcap)
+    assert run.finished and run.count("/plant") == s["steps"] == s["steps_planned"]
+    assert run.count("/controller") == run.count("/actuators") == s["steps"]
+    assert (res.out_dir / "summary.json").exists() and (res.out_dir / "summary.png").exists()
+    assert not failed, f"{name}: criteria failed: {'; '.join(failed)}"
+    assert res.exit_code == EXIT_OK
+
+
+def test_topics_metadata_and_counts(fmus3, tmp_path):
+    res = run_scenario("shove", out_dir=tmp_path, duration=0.3, sets=["scenario.settle=0.1"], fmus=fmus3,
+                       plots=False)
+    run = read_run(res.mcap)
+    n = res.summary["steps"]
+    assert n == 300
+    assert run.count("/tf") == 31 * 30 and run.count("/scene") == 15
+    assert {"scenario", "parameters", "versions", "fmus"} <= set(run.metadata)
+    fm = run.meta("fmus")
+    assert fm["controller"]["guid"] and fm["actuators"]["guid"]
+    assert "robot3.urdf" in run.attachments
+    logs = [m["message"] for m in run.messages("/log")]
+    assert any("shove start" in m for m in logs) and any("shove end" in m for m in logs)
+    c = run.signal("/controller")
+    for f in ("n", "c", "cop", "F", "M", "pose_est", "status", "duty", "tau_cmd", "pose_cmd", "stance_weight"):
+        assert f in c and len(c[f]) == n
+    a = run.signal("/actuators")
+    assert {"tau", "p_a", "p_b", "duty"} <= set(a)
+    np.testing.assert_array_equal(a["duty"], c["duty"])  # the connection controller.duty -> actuators.duty
+    p = run.signal("/plant")
+    np.testing.assert_array_equal(p["tau"], a["tau"])  # actuators.tau -> plant
+
+
+def test_two_runs_are_identical(fmus3, tmp_path):
+    runs = [read_run(run_scenario("stand", out_dir=tmp_path / str(k), duration=0.4, fmus=fmus3, plots=False).mcap)
+            for k in range(2)]
+    for topic in ("/plant", "/controller", "/actuators"):
+        a, b = runs[0].signal(topic), runs[1].signal(topic)
+        assert a.keys() == b.keys()
+        for f in a:
+            np.testing.assert_array_equal(a[f], b[f], err_msg=f"{topic}.{f}")
+    assert [d for _, d in runs[0].raw["/tf"]] == [d for _, d in runs[1].raw["/tf"]]
+
+
+def test_fmi2_and_fmi3_give_the_same_numbers(fmus2, fmus3, tmp_path):
+    r2 = read_run(run_scenario("stand", fmi=2, out_dir=tmp_path / "2", duration=0.3, fmus=fmus2, plots=False).mcap)
+    r3 = read_run(run_scenario("stand", fmi=3, out_dir=tmp_path / "3", duration=0.3, fmus=fmus3, plots=False).mcap)
+    for f in ("duty", "tau_cmd", "n"):
+        np.testing.assert_allclose(r2.signal("/controller")[f], r3.signal("/controller")[f], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r2.signal("/plant")["body_pos"], r3.signal("/plant")["body_pos"], rtol=0, atol=1e-12)
+
+
+# ------------------------------------------------------------------------------------------ failure paths
+def _fatal(mcap):
+    run = read_run(mcap)
+    assert run.finished, "the log must be finished after a failure"
+    fatal = [m for m in run.messages("/log") if m["level"] == 5]
+    assert fatal, "a FATAL /log entry must explain the stop"
+    return run, fatal[-1]["message"]
+
+
+def test_mistyped_connection_is_reported_before_any_step(fmus3, tmp_path):
+    bad = tuple(Connection(c.source, c.output, c.target, "dutty", c.size) if c.input == "duty" else c
+                for c in CONNECTIONS)
+    res = run_scenario("stand", out_dir=tmp_path, duration=0.1, fmus=fmus3, connections=bad)
+    assert res.exit_code == EXIT_ERROR and res.summary["steps"] == 0
+    assert "dutty[1]" in res.summary["error"] and "actuators" in res.summary["error"]
+    run, msg = _fatal(res.mcap)
+    assert "dutty" in msg and run.count("/plant") == 0
+
+
+def test_mistyped_parameter_exits_nonzero_from_the_cli(fmus3, tmp_path, capsys):
+    code = robot3(["run", "stand", "--duration", "0.05", "--out", str(tmp_path), "--quiet",
+                   "--set", "controller.Kpp=3000"])
+    assert code == EXIT_ERROR
+    out = capsys.readouterr()
+    assert "Kpp" in out.out + out.err
+    _fatal(tmp_path / "run.mcap")
+
+
+def test_fmu_error_mid_run_stops_cleanly(fmus3, tmp_path):
+    res = run_scenario("stand", out_dir=tmp_path, duration=0.5, fmus=fmus3, fault={"controller": 0.2})
+    s = res.summary
+    assert res.exit_code == EXIT_ERROR and not s["passed"]
+    assert s["error_component"] == "controller" and s["error_call"] == "fmi3DoStep"
+    assert s["error_time"] == pytest.approx(0.2, abs=1e-9)
+    assert "communicationStepSize" in s["error"] or "step" in s["error"].lower()  # the FMU's own log message
+    run, msg = _fatal(res.mcap)
+    assert run.count("/plant") == 200 and "controller" in msg
+
+
+class _NaNPlant:
+    """The real plant whose joint-angle sensor of one joint reads NaN from ``t_nan`` on (a broken potentiometer)."""
+
+    def __init__(self, plant, t_nan: float):
+        self._p, self._t = plant, t_nan
+
+    def __getattr__(self, name):
+        return getattr(self._p, name)
+
+    def run(self, t_end, exchange):
+        def ex(t, s):
+            if t >= self._t - 1e-12:
+                s.q[5] = np.nan
+            exchange(t, s)
+
+        self._p.run(t_end, ex)
+
+
+def test_nan_from_the_plant_stops_cleanly(fmus3, tmp_path):
+    res = run_scenario("stand", out_dir=tmp_path, duration=0.5, fmus=fmus3,
+                       plant_wrapper=lambda p: _NaNPlant(p, 0.15))
+    s = res.summary
+    assert res.exit_code == EXIT_ERROR
+    assert s["error_component"] == "plant" and s["error_call"] == "sensors"
+    assert s["error_time"] == pytest.approx(0.15, abs=1e-9) and "not finite" in s["error"]
+    run, _ = _fatal(res.mcap)
+    assert run.count("/plant") == 150
+
+
+def test_cli_list_and_info(capsys):
+    assert robot3(["list"]) == 0
+    assert "shove" in capsys.readouterr().out
+    assert robot3(["info"]) == 0
+    assert "fmpy" in capsys.readouterr().out
+
+
+def test_criteria_failure_gives_exit_code_1(fmus3, tmp_path):
+    # an impossible criterion (height within 1 nm) must fail and be reported, never hidden
+    res = run_scenario("stand", out_dir=tmp_path, duration=0.6, fmus=fmus3, plots=False,
+                       sets=["scenario.settle=0.3", "scenario.criteria.height_error_max=1e-9"])
+    assert res.summary["error"] is None and res.exit_code == EXIT_CRITERIA
+    assert not next(m for m in res.summary["metrics"] if m["name"] == "height_error")["passed"]
