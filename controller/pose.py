@@ -93,7 +93,7 @@ def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev):
     r_full = ca.mtimes(rz, r_rp)
     pose = ca.vertcat(t_xy, height, roll, pitch, yaw)
     return {"pose": pose, "R": r_full, "contacts_b": contacts, "p": ca.mtimes(r_full, contacts),
-            "degraded": ca.logic_not(ok), "n_stance": n_stance}
+            "degraded": ca.logic_not(ok), "n_stance": n_stance, "normal_prev_b": n_prev}
 
 
 def make_pose_estimate(robot: RobotDescription) -> ca.Function:

@@ -132,10 +132,10 @@ class _Stages:
         R = pe["R"]
         c_bn = R.T
         pts = pe["p"]
-        normal_b = ca.mtimes(c_bn, ca.DM([0, 0, 1]))
+        normal_b = pe["normal_prev_b"]  # the ground normal the contact points were computed with
         jc = []
         for leg, ch in zip(robot.legs, chains):
-            # Jacobian of the contact point as a point of the tibia: J + axes x (-r n_B)
+            # Jacobian of the contact point (foot centre - r n) as a point of the tibia: J + axes x (-r n)
             delta = -leg.foot_radius * normal_b
             cols = [ch.jacobian[:, k] + ca.cross(ch.axes[:, k], delta) for k in range(leg.dof)]
             jc.append(ca.horzcat(*cols))

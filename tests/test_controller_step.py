@@ -1,0 +1,263 @@
+"""posture_step end to end: statics (virtual work with the numpy description), sample-and-hold, load
+ramps, prefilter, integrator anti-windup, actuator inversion, degraded modes and bad input."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller import PostureController
+from controller import interface as itf
+from controller.actuator_fit import load_curve, logistic_force
+from controller.description.model import axis_angle  # noqa: F401  (numpy reference module)
+from tests._controller_support import nominal_inputs, posture_step, robot, split
+
+S = itf.Status
+LAY_U = itf.layout(itf.INPUTS)
+LAY_P = itf.layout(itf.PARAMS)
+LAY_M = itf.layout(itf.MEMORY)
+
+
+def _call(u, p=None, m=None, backend="unrolled"):
+    f = posture_step(backend)
+    p = itf.defaults(itf.PARAMS) if p is None else p
+    m = itf.defaults(itf.MEMORY) if m is None else m
+    y, mn = f(u, p, m)
+    return split(np.array(y).ravel(), itf.OUTPUTS), np.array(mn).ravel()
+
+
+def _flags(y):
+    return S(int(y["status"][0]))
+
+
+def test_nominal_standing_pose():
+    r = robot()
+    y, m = _call(nominal_inputs())
+    assert _flags(y) == S.NEW_SAMPLE
+    np.testing.assert_allclose(y["pose_est"], [0, 0, r.nominal_body_height, 0, 0, 0], atol=1e-6)
+    assert y["F"][2] == pytest.approx(itf.defaults(itf.PARAMS)[LAY_P["m_est"]][0] * r.gravity, rel=1e-3)
+    assert y["n"].sum() == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_allclose(y["n"][:3], y["n"][3:], atol=1e-12)  # left/right symmetric
+    c = y["c"].reshape(6, 2)
+    np.testing.assert_allclose(c[:3, 0], c[3:, 0], atol=1e-12)
+    np.testing.assert_allclose(c[:3, 1], -c[3:, 1], atol=1e-12)
+    assert (c[:3, 1] < 0).all()  # min-torque c* pushes the left feet inward (toward -y) ...
+    assert (c[3:, 1] > 0).all()  # ... and the right feet toward +y
+    assert np.abs(c[1, 1]) > 0.3  # middle legs: |c_y| about 0.3-0.4 or more (DESIGN.md step 6)
+    assert np.all((y["duty"] > 0) & (y["duty"] < 1))
+
+
+def test_static_consistency_virtual_work():
+    """With gravity compensation, null-space PD and swing springs off, tau = -J_c^T C_BN f_l: for any
+    joint motion dq, tau . dq = -f_B . dc with dc the motion of the contact point as a point of the
+    tibia, computed here by finite differences of the numpy reference link poses."""
+    r = robot()
+    rng = np.random.default_rng(7)
+    p = itf.defaults(itf.PARAMS)
+    p[LAY_P["gravity_comp"]] = 0.0
+    p[LAY_P["null_Kp"]] = 0.0
+    p[LAY_P["null_Kd"]] = 0.0
+    for _ in range(20):
+        u = nominal_inputs()
+        q = r.nominal_q + rng.uniform(-0.08, 0.08, 24)
+        u[LAY_U["q"]] = q
+        u[LAY_U["pose_cmd"]] = rng.uniform(-0.02, 0.02, 6)
+        y, _ = _call(u, p)
+        att = np.zeros(2)  # first call: rolling compensation used the memory's attitude (level)
+        n_b = np.array([-np.sin(att[1]), np.sin(att[0]) * np.cos(att[1]), np.cos(att[0]) * np.cos(att[1])])
+        roll, pitch, yaw = y["pose_est"][3:]
+        rot = _rpy(roll, pitch, yaw)
+        fz = y["F"][2]
+        for li, leg in enumerate(r.legs):
+            f_n = fz * y["n"][li] * np.r_[y["c"][2 * li:2 * li + 2], 1.0]
+            f_b = rot.T @ f_n
+            tau = y["tau_cmd"][leg.q_slice]
+            poses = r.link_poses(q)
+            rot_t, _ = poses[leg.foot_parent]
+            offset_t = rot_t.T @ (-leg.foot_radius * n_b)  # contact point fixed in the tibia frame
+
+            def contact(qq):
+                ps = r.link_poses(qq)
+                rt, pt = ps[leg.foot_link]
+                return pt + ps[leg.foot_parent][0] @ offset_t
+
+            for _k in range(3):
+                dq = np.zeros(24)
+                dq[leg.q_slice] = rng.standard_normal(leg.dof) * 1e-6
+                dc = (contact(q + dq) - contact(q - dq)) / 2
+                assert tau @ dq[leg.q_slice] == pytest.approx(-f_b @ dc, rel=1e-5, abs=1e-12)
+
+
+def _rpy(roll, pitch, yaw):
+    from tests._controller_support import rpy
+
+    return rpy(roll, pitch, yaw)
+
+
+def test_sample_and_hold():
+    ctl = PostureController(function=posture_step())
+    u = nominal_inputs()
+    u[LAY_U["dt"]] = 0.001
+    ys = [ctl.step_vector(u) for _ in range(11)]
+    st = [S(int(y[-1])) for y in ys]
+    new = [bool(s & S.NEW_SAMPLE) for s in st]
+    assert new == [True, False, False, False, False, True, False, False, False, False, True]
+    for k in (1, 2, 3, 4):
+        np.testing.assert_array_equal(ys[k][:-1], ys[0][:-1])  # held bit for bit
+    assert ctl.memory[LAY_M["clock"]][0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_lift_off_ramp_and_tripod():
+    """Lifting LM: its load share is bounded by the ramped weight, reaching 0 after transition_time."""
+    ctl = PostureController(function=posture_step())
+    u = nominal_inputs()
+    u[LAY_U["dt"]] = 0.005
+    ctl.step_vector(u)
+    u[LAY_U["stance_weight"]] = [1, 0, 1, 1, 1, 1]
+    tt = itf.defaults(itf.PARAMS)[LAY_P["transition_time"]][0]
+    steps = int(round(tt / 0.005))
+    n_lm = []
+    for k in range(steps + 2):
+        y = split(ctl.step_vector(u), itf.OUTPUTS)
+        w_ramp = ctl.memory[LAY_M["w_ramp"]][1]
+        assert w_ramp == pytest.approx(max(0.0, 1 - (k + 1) / steps), abs=1e-9)
+        assert y["n"][1] <= w_ramp + 1e-12
+        assert y["n"].sum() == pytest.approx(1.0, abs=1e-9)
+        n_lm.append(y["n"][1])
+    assert n_lm[-1] == 0.0
+    assert np.all(np.diff(n_lm) <= 1e-12)
+
+
+def test_tripod_identities_and_torque_limits():
+    r = robot()
+    u = nominal_inputs()
+    u[LAY_U["stance_weight"]] = [1, 0, 1, 0, 1, 0]  # LF, LR, RM
+    y, _ = _call(u)
+    f = _flags(y)
+    assert not f & (S.FEW_STANCE_LEGS | S.COLLINEAR_FEET | S.POSE_ESTIMATE_DEGRADED | S.INPUT_INVALID)
+    assert y["n"][[1, 3, 5]].tolist() == [0.0, 0.0, 0.0]
+    p = y["feet"].reshape(6, 3)
+    assert p[:, 0] @ y["n"] == pytest.approx(y["cop"][0], abs=1e-12)
+    assert p[:, 1] @ y["n"] == pytest.approx(y["cop"][1], abs=1e-12)
+    assert y["wrench_residual"].max() < 1e-9
+    curve = load_curve()
+    fmax = min(abs(logistic_force(0.0, **curve)), abs(logistic_force(1.0, **curve)))
+    lim = np.array([j.actuator.n_cylinders * fmax * abs(j.actuator.moment_arm(r.nominal_q[j.index]))
+                    for j in r.joints])
+    assert np.all(np.abs(y["tau_cmd"]) < lim)
+    assert not f & S.ACTUATOR_SATURATED
+
+
+def test_duty_inverts_the_actuator_curve():
+    r = robot()
+    u = nominal_inputs()
+    y, _ = _call(u)
+    curve = load_curve()
+    for j in r.joints:
+        force = logistic_force(y["duty"][j.index], **curve)
+        arm = j.actuator.moment_arm(r.nominal_q[j.index])
+        assert force * j.actuator.n_cylinders * arm == pytest.approx(y["tau_cmd"][j.index], abs=1e-9)
+
+
+def test_actuator_saturation_is_flagged_and_clamped():
+    p = itf.defaults(itf.PARAMS)
+    p[LAY_P["m_est"]] = 150.0  # asks far more than the cylinders give
+    y, _ = _call(nominal_inputs(), p)
+    assert _flags(y) & S.ACTUATOR_SATURATED
+    assert np.all((y["duty"] >= 0) & (y["duty"] <= 1)) and np.any((y["duty"] == 0) | (y["duty"] == 1))
+
+
+def test_prefilter_is_critically_damped():
+    ctl = PostureController(function=posture_step())
+    u = nominal_inputs()
+    ctl.step_vector(u)
+    u[LAY_U["dt"]] = 0.005
+    u[LAY_U["pose_cmd"]] = [0, 0, 0.03, 0, 0, 0]
+    w = itf.defaults(itf.PARAMS)[LAY_P["cmd_omega"]][0]
+    for k in range(1, 60):
+        ctl.step_vector(u)
+        t = 0.005 * k
+        expect = 0.03 * (1 - (1 + w * t) * np.exp(-w * t))
+        assert ctl.memory[LAY_M["cmd_filt"]][2] == pytest.approx(expect, abs=1e-12)
+
+
+def test_height_integral_antiwindup():
+    ctl = PostureController(function=posture_step())
+    u = nominal_inputs()
+    u[LAY_U["dt"]] = 0.005
+    u[LAY_U["pose_cmd"]] = [0, 0, 0.05, 0, 0, 0]  # held error (the plant does not move here)
+    flags = S(0)
+    for _ in range(200):
+        flags = S(int(ctl.step_vector(u)[-1]))
+    fmax = itf.defaults(itf.PARAMS)[LAY_P["Fi_z_max"]][0]
+    assert ctl.memory[LAY_M["z_int"]][0] == pytest.approx(fmax)
+    assert flags & S.INTEGRATOR_LIMITED
+
+
+@pytest.mark.parametrize("sig", [s.name for s in itf.INPUTS])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_input_holds_previous_output(sig, bad):
+    ctl = PostureController(function=posture_step())
+    u = nominal_inputs()
+    y0 = ctl.step_vector(u)
+    ub = u.copy()
+    ub[LAY_U[sig].start] = bad
+    y1 = ctl.step_vector(ub)
+    assert np.all(np.isfinite(y1))
+    assert S(int(y1[-1])) & S.INPUT_INVALID
+    np.testing.assert_array_equal(y1[:-1], y0[:-1])
+    # the first call with bad input: the safe neutral duty (zero mean cylinder force)
+    ctl.reset()
+    y2 = split(ctl.step_vector(ub), itf.OUTPUTS)
+    curve = load_curve()
+    np.testing.assert_allclose(logistic_force(y2["duty"], **curve), 0.0, atol=1e-9)
+    assert np.all(y2["tau_cmd"] == 0)
+
+
+@pytest.mark.parametrize("name", [s.name for s in itf.PARAMS])
+@pytest.mark.parametrize("bad", [np.nan, 1e12, -1e12])
+def test_absurd_parameter_is_clamped_and_flagged(name, bad):
+    p = itf.defaults(itf.PARAMS)
+    p[LAY_P[name]] = bad
+    y, m = _call(nominal_inputs(), p)
+    assert np.all(np.isfinite(np.concatenate(list(y.values())))) and np.all(np.isfinite(m))
+    assert _flags(y) & S.PARAM_INVALID
+    assert np.all((y["duty"] >= 0) & (y["duty"] <= 1))
+
+
+def test_zero_stance_legs():
+    u = nominal_inputs()
+    u[LAY_U["stance_weight"]] = 0.0
+    y, m = _call(u)
+    f = _flags(y)
+    assert f & S.FEW_STANCE_LEGS and f & S.POSE_ESTIMATE_DEGRADED
+    assert np.all(y["n"] == 0)
+    assert np.all(np.isfinite(np.concatenate(list(y.values()))))
+
+
+def test_two_stance_legs_and_collinear_feet():
+    u = nominal_inputs()
+    u[LAY_U["stance_weight"]] = [1, 0, 0, 0, 0, 1]
+    y, _ = _call(u)
+    assert _flags(y) & S.FEW_STANCE_LEGS and np.isfinite(y["duty"]).all()
+    assert y["n"].sum() == pytest.approx(1.0, abs=1e-9)
+    u[LAY_U["stance_weight"]] = [1, 1, 1, 0, 0, 0]  # all on the left: a line, COP off it
+    y, _ = _call(u)
+    f = _flags(y)
+    assert f & S.COLLINEAR_FEET or f & S.COP_CLAMPED
+    assert f & S.COP_CLAMPED and y["cop_error"][0] > 0.05
+    assert np.all(np.isfinite(np.concatenate(list(y.values()))))
+
+
+def test_qrqp_backend_gives_the_same_step():
+    rng = np.random.default_rng(8)
+    r = robot()
+    for k in range(5):
+        u = nominal_inputs()
+        u[LAY_U["q"]] = r.nominal_q + rng.uniform(-0.05, 0.05, 24)
+        if k == 4:
+            u[LAY_U["stance_weight"]] = [1, 0, 1, 0, 1, 0]
+        ya, ma = _call(u)
+        yb, mb = _call(u, backend="qrqp")
+        for key in ya:
+            np.testing.assert_allclose(ya[key], yb[key], atol=1e-8, err_msg=key)
+        np.testing.assert_allclose(ma, mb, atol=1e-8)
