@@ -1,11 +1,13 @@
 """Fixed-step discretisation of the explicit joint-actuator ODE and the 24-joint functions.
 
-Integration method: classical explicit RK4 with a fixed sub-step (default 0.1 ms in both drive modes; the
-PWM signal is sampled at each sub-step's midpoint, see ``rk4_substep``). The measured stiffness (``stiffness_report``) decides it: the largest eigenvalue magnitude of
-the pressure dynamics is a few thousand 1/s (time constant ~0.2-0.4 ms, set by the laminar patch of the
-ISO 6358 flow near pressure ratio 1 in small volumes), so RK4 (stability limit |lambda h| < 2.78) is stable
-with margin at 0.1 ms, while the chamber fill time is ~10 ms. A semi-implicit method would allow larger
-steps but PWM edges every 20 ms / duty and the 3 ms valve lags need sub-steps well below 1 ms anyway.
+Integration method: classical explicit RK4 with a fixed sub-step (default 0.1 ms in both drive modes; each
+stage averages the right-hand side over PWM_SUBSAMPLES instants of the sub-step, see ``rk4_substep``).
+The measured stiffness (``stiffness_report``) decides it: the largest eigenvalue magnitude of the pressure
+dynamics is about 5.3e3 1/s (time constant ~0.19 ms, set by the laminar patch of the ISO 6358 flow near
+pressure ratio 1 in the dead volume), so RK4 (stability limit |lambda h| < 2.78, i.e. h < 0.52 ms) is stable
+with margin at 0.1 ms, while the chamber fill time is ~20 ms. A semi-implicit method would allow larger
+steps, but PWM edges (every 20 ms * duty) and the 3 ms valve lags need sub-steps well below 1 ms anyway,
+and explicit RK4 keeps the generated C free of linear solves.
 
 Within a macro step the joint angle seen by the model is q + qd (t - t_start), so that the chamber volume
 and its rate dV/dt = A r(q) qd stay consistent.

@@ -168,6 +168,15 @@ package pneumatics_modelica_export "Robot III pneumatics: PWM-driven 3-way valve
     F = chamberA.p * A_a - chamberB.p * A_b - p_atm * (A_a - A_b) - F_friction + F_stop;
   end DoubleActingCylinder;
 
+  model FlowMultiplier "n identical branches in parallel: port_a carries n times the flow of port_b"
+    GasPort port_a "Common side (e.g. the valve)";
+    GasPort port_b "One of the n identical branches (e.g. one cylinder chamber)";
+    parameter Real n(unit="1") "Number of identical branches";
+  equation
+    port_a.p = port_b.p;
+    port_a.m_flow + n * port_b.m_flow = 0.0;
+  end FlowMultiplier;
+
   model Linkage "Cylinder pinned at distances a and b from the joint axis: angle <-> piston position, force <-> torque"
     input Angle q "Joint angle";
     input AngularVelocity qd "Joint velocity";
@@ -193,7 +202,7 @@ package pneumatics_modelica_export "Robot III pneumatics: PWM-driven 3-way valve
     tau = n_cyl * F * r;
   end Linkage;
 
-  model JointActuator "One joint: two complementary 3-way valves, n_cyl identical cylinders, linkage"
+  model JointActuator "One joint: a pair of complementary 3-way valves feeding n_cyl identical cylinders, linkage"
     // top-level inputs/outputs are declared Real (pymoca 0.12 drops the input/output prefix of derived types)
     input Real duty(unit="1") "Duty cycle of the cap-side valve in [0, 1]";
     input Real q(unit="rad") "Joint angle";
@@ -238,12 +247,17 @@ package pneumatics_modelica_export "Robot III pneumatics: PWM-driven 3-way valve
       p_supply=p_supply, p_atm=p_atm, C=C, b=b_crit, r_lam=r_lam, T=T, R_gas=R_gas) "Rod-side valve (complementary)";
     DoubleActingCylinder cylinder(bore=bore, rod=rod, stroke=stroke, V_dead=V_dead, kappa=kappa, R_gas=R_gas, T=T,
       p_atm=p_atm, F_s=F_s, F_c=F_c, v_s=v_s, b_v=b_v) "One of the n_cyl identical cylinders";
+    FlowMultiplier splitA(n=n_cyl) "Cap-side valve flow shared by the cap chambers";
+    FlowMultiplier splitB(n=n_cyl) "Rod-side valve flow shared by the rod chambers";
     Linkage linkage(a=a, b=b, phi0=phi0, sgn=sgn, n_cyl=n_cyl, stroke=stroke) "Mounting geometry";
   equation
     valveA.duty = duty;
     valveB.duty = duty;
-    connect(valveA.port, cylinder.port_a);
-    connect(valveB.port, cylinder.port_b);
+    // one valve pair per joint (Nelson and Quinn): its flow is shared by the n_cyl identical cylinders
+    connect(valveA.port, splitA.port_a);
+    connect(splitA.port_b, cylinder.port_a);
+    connect(valveB.port, splitB.port_a);
+    connect(splitB.port_b, cylinder.port_b);
     linkage.q = q;
     linkage.qd = qd;
     cylinder.x = linkage.x;

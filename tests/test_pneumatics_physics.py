@@ -90,18 +90,25 @@ def test_pressures_stay_within_atmosphere_and_supply(mode):
     assert lo < SUP.atmosphere * 1.05 and hi > SUP.pressure_abs * 0.95  # the bounds are approached
 
 
-@pytest.mark.parametrize("mode", [clib.MODE_AVERAGED, clib.MODE_SWITCHING])
-def test_force_rise_time_after_full_step(mode):
+def _rise_time(mode: int, joint: int) -> tuple[float, float, float]:
     act = clib.Actuators(library(), drive_mode=mode)
     for _ in range(300):
         act.step(0.0, Q_MID, 0.0, 1e-3)
-    f0 = act.step(0.0, Q_MID, 0.0, 1e-3).force[J]
-    f = np.array([act.step(1.0, Q_MID, 0.0, 1e-3).force[J] for _ in range(300)])
-    f_end = f[-1]
-    t90 = (np.argmax(f - f0 >= 0.9 * (f_end - f0)) + 1) * 1e-3
+    f0 = act.step(0.0, Q_MID, 0.0, 1e-3).force[joint]
+    f = np.array([act.step(1.0, Q_MID, 0.0, 1e-3).force[joint] for _ in range(400)])
+    return (np.argmax(f - f0 >= 0.9 * (f[-1] - f0)) + 1) * 1e-3, f0, f[-1]
+
+
+@pytest.mark.parametrize("mode", [clib.MODE_AVERAGED, clib.MODE_SWITCHING])
+def test_force_rise_time_after_full_step(mode):
+    j1 = 0  # LF_bcz: one cylinder on its valve pair, the nominal cylinder
+    t90, f0, f_end = _rise_time(mode, j1)
     assert f0 == pytest.approx(-(SUP.pressure_abs - SUP.atmosphere) * CYL.area_rod, rel=1e-6)
     assert f_end == pytest.approx((SUP.pressure_abs - SUP.atmosphere) * CYL.area_cap, rel=1e-6)
     assert 0.015 <= t90 <= 0.050
+    # two cylinders sharing one valve pair (LF_cf) fill twice the volume through the same valves
+    t90_2, _, _ = _rise_time(mode, J)
+    assert t90 < t90_2 < 2.5 * t90
 
 
 @pytest.fixture(scope="module")

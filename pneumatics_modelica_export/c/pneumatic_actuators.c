@@ -18,7 +18,8 @@
 #include "r3pn_gen_defaults.h"
 
 #define R3PN_MAX_ARG 64
-#define R3PN_INIT_SETTLE_TIME 0.3 /* s of averaged-mode simulation at duty 0.5 in r3pn_init */
+#define R3PN_INIT_SETTLE_TIME 1.0 /* s of averaged-mode simulation at duty 0.5 in r3pn_init (>15 slowest
+                                      time constants of two cylinders at full stroke on one valve pair) */
 
 static int r3pn_finite(double v) { return v == v && v - v == 0.0; }
 
@@ -36,6 +37,15 @@ void r3pn_params_default(r3pn_params *p)
     p->dead_volume = R3PN_GEN_DEFAULT_DEAD_VOLUME;
     p->substep = R3PN_GEN_DEFAULT_SUBSTEP;
     p->drive_mode = R3PN_GEN_DEFAULT_SWITCHING > 0.5 ? R3PN_MODE_SWITCHING : R3PN_MODE_AVERAGED;
+}
+
+/* Fastest pressure eigenvalue (1/s), scaled from the value measured at export at the default parameters
+ * (laminar patch of ISO 6358 in the dead volume: ~ C kappa sqrt(T) / V_dead). */
+static double r3pn_lambda_estimate(const r3pn_params *p)
+{
+    return R3PN_GEN_LAMBDA_MAX * (p->sonic_conductance / R3PN_GEN_DEFAULT_SONIC_CONDUCTANCE) *
+           (p->heat_capacity_ratio / R3PN_GEN_DEFAULT_HEAT_CAPACITY_RATIO) *
+           sqrt(p->temperature / R3PN_GEN_DEFAULT_TEMPERATURE) * (R3PN_GEN_DEFAULT_DEAD_VOLUME / p->dead_volume);
 }
 
 static int r3pn_fail(char *msg, unsigned long len, const char *field, double v, const char *range)
@@ -75,11 +85,7 @@ int r3pn_param_error(const r3pn_params *p, char *msg, unsigned long len)
     if (p->valve_delay_close < p->substep)
         return r3pn_fail(msg, len, "valve_delay_close", p->valve_delay_close, ">= substep (RK4 stability of the spool lag)");
     {
-        /* fastest pressure eigenvalue, scaled from the value measured at export (laminar patch of ISO 6358) */
-        double lam = R3PN_GEN_LAMBDA_MAX * (p->sonic_conductance / R3PN_GEN_DEFAULT_SONIC_CONDUCTANCE) *
-                     (p->heat_capacity_ratio / R3PN_GEN_DEFAULT_HEAT_CAPACITY_RATIO) *
-                     sqrt(p->temperature / R3PN_GEN_DEFAULT_TEMPERATURE) *
-                     (R3PN_GEN_DEFAULT_DEAD_VOLUME / p->dead_volume);
+        double lam = r3pn_lambda_estimate(p);
         if (lam * p->substep > 2.0) {
             if (msg && len > 0) {
                 snprintf(msg, (size_t)len, "r3pn_params.substep = %g is invalid: must be <= %g s for this "
@@ -168,7 +174,11 @@ int r3pn_init(r3pn_state *s, const r3pn_params *p)
     }
     /* settle to the cycle-averaged equilibrium of duty 0.5 with the model itself */
     r3pn_pack_params(p, R3PN_MODE_AVERAGED, pr);
-    hs = p->substep;
+    /* only the steady state matters here: the largest RK4-stable step (lambda h <= 1, h <= valve lags) */
+    hs = 1e-3;
+    if (r3pn_lambda_estimate(p) * hs > 1.0) hs = 1.0 / r3pn_lambda_estimate(p);
+    if (hs > p->valve_delay_open) hs = p->valve_delay_open;
+    if (hs > p->valve_delay_close) hs = p->valve_delay_close;
     n = (int)ceil(R3PN_INIT_SETTLE_TIME / hs);
     for (i = 0; i < n; ++i) {
         rc = r3pn_substep(s, 0.0, duty, q, qd, hs, pr);
