@@ -74,18 +74,19 @@ def main() -> None:
 
     res = export()
     lib = clib.load(res.shared_lib)
-    act = clib.Actuators(lib)
-    act.set_pressures(np.full(24, act.params.atmosphere), np.full(24, act.params.atmosphere))
     from controller.description import load_robot
 
     q = np.array([j.actuator.q_mid for j in load_robot().joints])
-    ps, pa = act.params.supply_pressure, act.params.atmosphere
-    for k in range(1, 1000):
-        p = act.step(1.0, q, 0.0, 1e-4).p_a[3]
-        if p - pa >= 0.9 * (ps - pa):
-            print(f"fill time (cap chamber at mid-stroke, atmosphere -> 90 % of supply, valve lag included): "
-                  f"{k * 0.1:.1f} ms")
-            break
+    for joint, what in ((0, "one cylinder per valve pair (LF_bcz)"), (3, "two cylinders on one valve pair (LF_cf)")):
+        act = clib.Actuators(lib)
+        act.set_pressures(np.full(24, act.params.atmosphere), np.full(24, act.params.atmosphere))
+        ps, pa = act.params.supply_pressure, act.params.atmosphere
+        for k in range(1, 2000):
+            p = act.step(1.0, q, 0.0, 1e-4).p_a[joint]
+            if p - pa >= 0.9 * (ps - pa):
+                print(f"fill time, cap chamber at mid-stroke, atmosphere -> 90 % of supply (valve lag included), "
+                      f"{what}: {k * 0.1:.1f} ms")
+                break
 
     with tempfile.TemporaryDirectory() as tmp:
         src, exe = Path(tmp) / "bench.c", Path(tmp) / "bench"
