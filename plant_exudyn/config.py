@@ -65,6 +65,7 @@ class PlantConfig:
     payload_drop: float = 0.10  # m, vertical distance of the payload below the attachment plane at rest
     cable_stiffness: float = 2.0e4  # N/m per cable
     cable_damping: float = 100.0  # N s/m per cable
+    payload_model: str = "cables"  # "cables": 4 spring-damper cables; "linear": their linearisation (faster)
     spectral_radius: float = 0.8  # generalized-alpha rho_infinity
     newton_tolerance: float = 1e-6  # relative (1e-8 costs ~20 % more time; the tests pass with both)
     max_newton_iterations: int = 20
@@ -91,6 +92,8 @@ class PlantConfig:
             raise PlantConfigError(f"PlantConfig.joint_damping must be None or >= 0, got {self.joint_damping!r}")
         if self.ground not in ("flat", "incline", "step"):
             raise PlantConfigError(f"PlantConfig.ground must be 'flat', 'incline' or 'step', got {self.ground!r}")
+        if self.payload_model not in ("cables", "linear"):
+            raise PlantConfigError(f"PlantConfig.payload_model must be 'cables' or 'linear', got {self.payload_model!r}")
         if not 0.0 <= self.spectral_radius <= 1.0:
             raise PlantConfigError(f"PlantConfig.spectral_radius must be in [0, 1], got {self.spectral_radius}")
         if self.payload_mass > 0 and len(self.payload_attach) < 3:

@@ -129,16 +129,48 @@ class Robot3Plant:
             mbs.AddLoad(ei.LoadMassProportional(markerNumber=m_mass, loadVector=[0.0, 0.0, -self.g]))
             self._attach = np.array([[x, y, 0.0] for x, y in cfg.payload_attach], dtype=float)
             self._cable_length = self._rest_length()
-            for a in self._attach:
-                m_a = mbs.AddMarker(ei.MarkerKinematicTreeRigid(objectNumber=self._tree, linkNumber=BODY_LINK,
-                                                                localPosition=list(a)))
-                mbs.AddObject(ei.ObjectConnectorSpringDamper(
-                    markerNumbers=[m_a, m_pay], referenceLength=self._cable_length, stiffness=cfg.cable_stiffness,
-                    damping=cfg.cable_damping, visualization=ei.VObjectConnectorSpringDamper(show=False)))
+            if cfg.payload_model == "cables":
+                for a in self._attach:
+                    m_a = mbs.AddMarker(ei.MarkerKinematicTreeRigid(objectNumber=self._tree, linkNumber=BODY_LINK,
+                                                                    localPosition=list(a)))
+                    mbs.AddObject(ei.ObjectConnectorSpringDamper(
+                        markerNumbers=[m_a, m_pay], referenceLength=self._cable_length,
+                        stiffness=cfg.cable_stiffness, damping=cfg.cable_damping,
+                        visualization=ei.VObjectConnectorSpringDamper(show=False)))
+            else:  # "linear": the cable pyramid linearised at its hanging equilibrium, one marker
+                k, d, off = self._linear_suspension()
+                m_c = mbs.AddMarker(ei.MarkerKinematicTreeRigid(objectNumber=self._tree, linkNumber=BODY_LINK,
+                                                                localPosition=list(self._attach.mean(axis=0))))
+                mbs.AddObject(ei.ObjectConnectorCartesianSpringDamper(
+                    markerNumbers=[m_c, m_pay], stiffness=list(k), damping=list(d), offset=list(off),
+                    visualization=ei.VObjectConnectorCartesianSpringDamper(show=False)))
         self._pre_step = None
         mbs.SetPreStepUserFunction(self._pre_step_function)
         mbs.Assemble()
         self._settings()
+
+    def _linear_suspension(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Diagonal stiffness, damping and offset of a Cartesian spring-damper
+        equivalent, for small motions about the hanging equilibrium, to the
+        cables: K = sum_i [k u_i u_i^T + (T_i / L_i)(I - u_i u_i^T)] (elastic plus
+        geometric stiffness), D = sum_i d u_i u_i^T, u_i the unit cable vectors,
+        T_i = k (L_i - L0).  The attachment rectangle is symmetric about its
+        centroid, so K and D are diagonal.  World-frame axes: exact for a level
+        body, first order for small body tilts."""
+        cfg = self.config
+        p = self._attach.mean(axis=0) - np.array([0.0, 0.0, cfg.payload_drop])
+        kmat, dmat = np.zeros((3, 3)), np.zeros((3, 3))
+        for a in self._attach:
+            v = a - p
+            length = np.linalg.norm(v)
+            u = v / length
+            tension = cfg.cable_stiffness * (length - self._cable_length)
+            kmat += cfg.cable_stiffness * np.outer(u, u) + tension / length * (np.eye(3) - np.outer(u, u))
+            dmat += cfg.cable_damping * np.outer(u, u)
+        k, d = np.diag(kmat).copy(), np.diag(dmat).copy()
+        # f = k (p_payload - p_centroid - offset) acts on the payload as -f: +m g up at the rest offset
+        off = np.array([0.0, 0.0, -cfg.payload_drop + cfg.payload_mass * self.g / k[2]])
+        return k, d, off
 
     def _rest_length(self) -> float:
         """Cable rest length so that, with the body level, the payload hangs in

@@ -118,3 +118,27 @@ def test_exchange_called_once_per_macro_step_before_the_step(rb):
     times.clear()
     plant.run(0.04, lambda t, s: times.append(t), macro_step=0.005)
     assert np.allclose(times, 0.02 + np.arange(4) * 0.005, atol=1e-12)
+
+
+def test_linear_payload_suspension_is_the_cables_linearisation(rb):
+    """Stiffness of payload_model='linear' equals central differences of the
+    four cables' net force on the payload about its hanging equilibrium, and
+    its offset balances the payload weight there."""
+    cfg = PlantConfig(contact=False, payload_mass=13.6, payload_model="linear")
+    plant = Robot3Plant(rb, cfg)
+    k, d, off = plant._linear_suspension()
+    attach = np.array([[x, y, 0.0] for x, y in cfg.payload_attach])
+    p0 = attach.mean(axis=0) - [0.0, 0.0, cfg.payload_drop]
+    l0 = plant._cable_length
+
+    def cable_force(p):  # net force of the cables on the payload
+        v = attach - p
+        ln = np.linalg.norm(v, axis=1)
+        return (cfg.cable_stiffness * (ln - l0) / ln) @ v
+
+    assert np.allclose(cable_force(p0), [0.0, 0.0, cfg.payload_mass * rb.gravity])
+    eps = 1e-7
+    k_fd = np.array([-(cable_force(p0 + eps * e) - cable_force(p0 - eps * e)) / (2 * eps) for e in np.eye(3)]).T
+    assert np.allclose(np.diag(k_fd), k, rtol=1e-6) and np.allclose(k_fd - np.diag(np.diag(k_fd)), 0.0, atol=1e-6 * k.max())
+    # the Cartesian spring at rest (payload at p0) pushes the payload up by m g
+    assert np.isclose(k[2] * (-cfg.payload_drop - off[2]), -cfg.payload_mass * rb.gravity)

@@ -15,8 +15,8 @@ from _plant_support import holding_torques, robot, static_distribution
 KP, KD = 20.0, 0.05  # test-only joint PD around the nominal pose (N m/rad, N m s/rad)
 
 
-def _stand(rb, payload_mass, t_end, lateral=0.0):
-    plant = Robot3Plant(rb, PlantConfig(payload_mass=payload_mass))
+def _stand(rb, payload_mass, t_end, lateral=0.0, payload_model="cables"):
+    plant = Robot3Plant(rb, PlantConfig(payload_mass=payload_mass, payload_model=payload_model))
     plant.reset(preload=True)
     s0 = plant.sensors()
     extra = [(np.array([0.0, 0.0, -payload_mass * rb.gravity]), s0.payload_pos)] if payload_mass else []
@@ -40,9 +40,10 @@ def rb():
     return robot()
 
 
-@pytest.mark.parametrize("payload", [0.0, DEFAULT_PAYLOAD_MASS])
-def test_standing_statics_weight_and_drift(rb, payload):
-    s0, f, log = _stand(rb, payload, 2.0)
+@pytest.mark.parametrize("payload,model", [(0.0, "cables"), (DEFAULT_PAYLOAD_MASS, "cables"),
+                                           (DEFAULT_PAYLOAD_MASS, "linear")])
+def test_standing_statics_weight_and_drift(rb, payload, model):
+    s0, f, log = _stand(rb, payload, 2.0, payload_model=model)
     weight = (rb.total_mass + payload) * rb.gravity
     fz = np.array([s.contact_force[:, 2].sum() for s in log])
     settled = fz[-500:].mean()  # last 0.5 s
@@ -53,6 +54,8 @@ def test_standing_statics_weight_and_drift(rb, payload):
     # the feed-forward torques produce the distribution they were computed for
     fe = np.mean([s.contact_force for s in log[-200:]], axis=0)
     assert np.abs(fe - f).max() < 0.01 * np.abs(f).max()
+    if payload:  # the payload started at its hanging equilibrium and stays there
+        assert max(np.linalg.norm(s.payload_pos - s0.payload_pos) for s in log) < 1e-3
 
 
 def test_torque_convention_produces_the_intended_lateral_foot_forces(rb):
