@@ -104,3 +104,23 @@ def test_robot3_actuators_translates_with_description_values():
         for key, ref in (("a", a.a), ("b", a.b), ("phi0", a.phi0), ("sgn", a.sign), ("p_supply", g["p_supply"]),
                          ("V_dead", g["V_dead"]), ("C", g["C"])):
             assert float(vals[f"{j.name}.{key}"]) == pytest.approx(ref, rel=1e-15)
+
+
+def test_modelica_errors_are_typed(tmp_path):
+    from pneumatics_modelica_export.errors import ModelicaExportError
+    from pneumatics_modelica_export.frontend import causalise, load_dae
+
+    (tmp_path / "package.mo").write_text(
+        "package T\n"
+        "  model Loop \"an algebraic loop that no equation solves linearly\"\n"
+        "    Real x(start=1.0);\n    Real y;\n"
+        "  equation\n    der(x) = -y;\n    y = sin(y) + x;\n  end Loop;\n"
+        "  model Broken\n    Real x\n  equation\n    der(x) = 1;\n  end Broken;\n"
+        "end T;\n")
+    with pytest.raises(ModelicaExportError, match="pymoca failed on T.Loop"):
+        load_dae(tmp_path, "T.Loop")  # the syntax error of Broken is reported with the model name
+    (tmp_path / "package.mo").write_text(
+        "package T\n  model Loop\n    Real x(start=1.0);\n    Real y;\n"
+        "  equation\n    der(x) = -y;\n    y = sin(y) + x;\n  end Loop;\nend T;\n")
+    with pytest.raises(ModelicaExportError, match="causalisation stuck"):
+        causalise(load_dae(tmp_path, "T.Loop"))
