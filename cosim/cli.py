@@ -1,8 +1,9 @@
-"""The ``robot3`` command line: subcommands build, example (and, as they land, run, list, plot, info, sweep)."""
+"""The ``robot3`` command line: build, example, run, list, plot, info (and sweep)."""
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
@@ -18,6 +19,90 @@ def _cmd_example(args: argparse.Namespace) -> int:
     return run_example()
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from cosim.fmu import CosimError
+    from cosim.run import EXIT_ERROR, format_summary, run_scenario
+    from cosim.scenario import ScenarioError
+
+    bar = None
+
+    def progress(k: int, wall: float, n: int) -> None:
+        nonlocal bar
+        if bar is None:
+            from tqdm import tqdm
+
+            bar = tqdm(total=round(n * args.h, 3), unit="sim s", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s "
+                       "[{elapsed}<{remaining}{postfix}]", disable=args.quiet)
+        bar.n = round(k * args.h, 3)
+        bar.set_postfix_str(f"RTF {k * args.h / wall:.2f}" if wall > 0 else "", refresh=True)
+
+    try:
+        res = run_scenario(args.scenario, fmi=args.fmi, out_dir=args.out, duration=args.duration,
+                           sets=list(args.set or []) + [f"master.h={args.h}"], progress=progress)
+    except (CosimError, ScenarioError) as exc:
+        print(f"robot3 run: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    finally:
+        if bar is not None:
+            bar.close()
+    print(format_summary(res.summary))
+    print(f"  results: {res.out_dir}")
+    return res.exit_code
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from cosim.scenario import list_scenarios
+
+    for name, desc in list_scenarios().items():
+        print(f"{name:<10} {desc}")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    import orjson
+
+    from controller.description import load_robot
+    from cosim.mcap_log import read_run
+    from cosim.plots import plot_run
+
+    path = Path(args.mcap)
+    if not path.exists():
+        print(f"robot3 plot: {path} does not exist", file=sys.stderr)
+        return 2
+    run = read_run(path)
+    meta = run.meta("scenario")
+    summary_file = path.with_name("summary.json")
+    metrics = orjson.loads(summary_file.read_bytes())["metrics"] if summary_file.exists() else []
+    out = Path(args.out) if args.out else path.parent
+    for p in plot_run(run, load_robot(), str(meta.get("kind", "")), out, f"{meta.get('name', path.stem)}", metrics):
+        print(p)
+    if not run.finished:
+        print(f"note: {path} was not finished (killed run): plotted up to its last flushed chunk")
+    return 0
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from cosim.run import fmu_paths, package_versions
+
+    if args.mcap:
+        from cosim.mcap_log import read_run
+
+        run = read_run(args.mcap)
+        print(f"{args.mcap}: {'finished' if run.finished else 'NOT finished (truncated)'}")
+        for t in run.topics:
+            print(f"  {t:<14} {run.schemas[t]:<26} {run.count(t):>8} messages")
+        for name in run.metadata:
+            print(f"  metadata {name}: {run.meta(name)}")
+        print(f"  attachments: {', '.join(run.attachments)}")
+        return 0
+    for k, v in package_versions().items():
+        print(f"{k:<16} {v}")
+    for fmi in (2, 3):
+        for role, p in fmu_paths(fmi).items():
+            print(f"FMI {fmi} {role:<11} {p} {'(built)' if p.exists() else '(missing: run robot3 build)'}")
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The argument parser of ``robot3`` (one sub-parser per subcommand)."""
     p = argparse.ArgumentParser(prog="robot3", description="Robot III posture control: build, run, inspect")
@@ -28,6 +113,28 @@ def make_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=_cmd_build)
     e = sub.add_parser("example", help="build the controller library and run its C example control loop")
     e.set_defaults(func=_cmd_example)
+    r = sub.add_parser("run", help="co-simulate a scenario (FMUs + Exudyn plant), log MCAP, plot, summarise")
+    r.add_argument("scenario", help="scenario name (see `robot3 list`) or path to a scenario .toml")
+    r.add_argument("--fmi", choices=("2", "3"), default="3", help="FMI version of the FMUs (default 3)")
+    r.add_argument("--out", help="output folder (default results/SCENARIO)")
+    r.add_argument("--duration", type=float, help="simulated time (s); default the scenario's length")
+    r.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="parameter override, e.g. controller.Kp[1]=3000, plant.mu=0.6, scenario.shove.force=30")
+    r.add_argument("--h", type=float, default=1e-3, help="macro step (s), default 1e-3")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_run)
+    ls = sub.add_parser("list", help="list the scenarios")
+    ls.set_defaults(func=_cmd_list)
+    pl = sub.add_parser("plot", help="plot a run's MCAP log (Figs. 4-6 and the summary figure)")
+    pl.add_argument("mcap")
+    pl.add_argument("--out", help="folder for the PNGs (default: next to the MCAP)")
+    pl.set_defaults(func=_cmd_plot)
+    inf = sub.add_parser("info", help="versions and FMU paths, or the contents of a run's MCAP log")
+    inf.add_argument("mcap", nargs="?")
+    inf.set_defaults(func=_cmd_info)
+    from cosim.sweep.cli import add_parser as _add_sweep_parser  # robot3 sweep (issue 7)
+
+    _add_sweep_parser(sub)
     return p
 
 
