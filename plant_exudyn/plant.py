@@ -274,6 +274,8 @@ class Robot3Plant:
             sd.SetODE2Coordinates(list(coords), configuration=cfg_type)
             sd.SetODE2Coordinates_t(list(coords_t), configuration=cfg_type)
         self._t = 0.0
+        self._k = 0  # solver steps since reset (t = k h, no round-off drift)
+        self._failed = False
         self._tau[:] = 0.0
         self._shove_force[:] = 0.0
         self._shove_point[:] = 0.0
@@ -467,9 +469,11 @@ class Robot3Plant:
         ``PlantSolverError`` (with time and reason) if the solver fails or the
         exchange raises (the exchange's exception is its ``__cause__``).
         """
+        if self._failed:
+            raise PlantConfigError("run: the previous run failed; call reset() before running again")
         h = self.config.step_size
-        n_steps = int(round((t_end - self._t) / h))
-        if abs(self._t + n_steps * h - t_end) > 1e-9 * max(1.0, abs(t_end)):
+        n_steps = int(round(t_end / h)) - self._k
+        if abs((self._k + n_steps) * h - t_end) > 1e-9 * max(1.0, abs(t_end)):
             raise PlantConfigError(f"run: t_end - t = {t_end - self._t} s must be a multiple of step_size = {h} s")
         if n_steps <= 0:
             return
@@ -482,7 +486,7 @@ class Robot3Plant:
             macro = every * h
         s = self._sim
         s.timeIntegration.startTime = self._t
-        s.timeIntegration.endTime = self._t + n_steps * h
+        s.timeIntegration.endTime = (self._k + n_steps) * h
         s.timeIntegration.numberOfSteps = n_steps
         self._pre_step = {"exchange": exchange, "macro": macro, "t0": self._t, "next": self._t, "n": 0, "k": 0,
                           "error": None}
@@ -500,15 +504,16 @@ class Robot3Plant:
         self.timing["steps"] += ps["k"]
         if ps["error"] is not None:
             t_err, exc = ps["error"]
-            self._t = t_now
+            self._t, self._failed = t_now, True
             raise PlantSolverError(t_err, f"pre-step exchange raised {type(exc).__name__}: {exc}", exc) from exc
         x = np.asarray(self.mbs.systemData.GetODE2Coordinates())
         if not ok or abs(t_now - s.timeIntegration.endTime) > 0.5 * h or not np.all(np.isfinite(x)):
-            self._t = t_now
+            self._t, self._failed = t_now, True
             raise PlantSolverError(t_now, "Exudyn solver failed (Newton did not converge or state not finite)"
                                    + (f": {err_text}" if err_text else "")
                                    + "; reduce step_size or contact_stiffness, or check the torques")
-        self._t = float(s.timeIntegration.endTime)
+        self._k += n_steps
+        self._t = self._k * h
 
 
 def _rates_from_omega(rpy: np.ndarray, omega: np.ndarray) -> np.ndarray:

@@ -105,6 +105,8 @@ def test_exchange_exception_stops_the_solver_and_is_chained(rb):
         plant.run(0.05, exchange)
     assert isinstance(err.value.__cause__, Boom) and "controller died" in str(err.value)
     assert np.isclose(err.value.time, calls[-1]) and len(calls) == 5
+    with pytest.raises(PlantConfigError, match="reset"):
+        plant.run(0.1)
     plant.reset()
     plant.run(0.01, lambda t, s: None)  # the plant is usable again after a failed run
     assert np.isclose(plant.time, 0.01)
@@ -142,3 +144,26 @@ def test_linear_payload_suspension_is_the_cables_linearisation(rb):
     assert np.allclose(np.diag(k_fd), k, rtol=1e-6) and np.allclose(k_fd - np.diag(np.diag(k_fd)), 0.0, atol=1e-6 * k.max())
     # the Cartesian spring at rest (payload at p0) pushes the payload up by m g
     assert np.isclose(k[2] * (-cfg.payload_drop - off[2]), -cfg.payload_mass * rb.gravity)
+
+
+def test_chunked_runs_continue_the_state(rb):
+    """Twenty run() calls of 10 ms reproduce one 0.2 s run (generalized-alpha
+    restarts from the stored state; only its auxiliary accelerations are
+    re-initialised)."""
+    def make():
+        p = Robot3Plant(rb, PlantConfig())
+        p.reset(preload=True)
+        p.set_joint_servo(100.0, 0.5)
+        return p
+
+    def shove(p):
+        return lambda t, s: p.set_shove([0.0, 10.0 * np.sin(20.0 * t), 0.0])
+
+    one = make()
+    one.run(0.2, shove(one))
+    many = make()
+    for k in range(1, 21):
+        many.run(0.01 * k, shove(many))
+    a, b = one.sensors(), many.sensors()
+    assert a.t == b.t == 0.2
+    assert np.abs(a.body_pos - b.body_pos).max() < 1e-6 and np.abs(a.q - b.q).max() < 1e-5

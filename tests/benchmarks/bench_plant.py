@@ -1,5 +1,8 @@
 """Benchmark of the Exudyn plant (prints figures; not collected by pytest).
 
+RTF is wall-clock based, RTFcpu uses this process's CPU time (less sensitive
+to other jobs on a shared machine); ms/step and the split are wall-clock.
+
 Real-time factor (simulated s per wall-clock s) at h = 1 ms and 2 ms for
 standing, standing with the 13.6 kg payload, and standing with a 0.1 s
 lateral 40 N shove, plus the time per step split into solver and exchange
@@ -25,8 +28,9 @@ from plant_exudyn import DEFAULT_PAYLOAD_MASS, PlantConfig, Robot3Plant  # noqa:
 
 
 def scenario(rb, name: str, h: float, t_end: float) -> dict:
-    payload = DEFAULT_PAYLOAD_MASS if name == "payload" else 0.0
-    plant = Robot3Plant(rb, PlantConfig(step_size=h, payload_mass=payload))
+    payload = DEFAULT_PAYLOAD_MASS if name.startswith("payload") else 0.0
+    model = "linear" if name == "payload-lin" else "cables"
+    plant = Robot3Plant(rb, PlantConfig(step_size=h, payload_mass=payload, payload_model=model))
     plant.reset(preload=True)
     s0 = plant.sensors()
     extra = [(np.array([0.0, 0.0, -payload * rb.gravity]), s0.payload_pos)] if payload else []
@@ -38,13 +42,13 @@ def scenario(rb, name: str, h: float, t_end: float) -> dict:
         if name == "shove":
             plant.set_shove([0.0, 40.0, 0.0] if 0.2 <= t < 0.3 else [0.0, 0.0, 0.0])
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     plant.run(t_end, exchange)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     tm = plant.timing
     n = round(t_end / h)
     exch = tm["sensors"] + tm["exchange"] + tm["apply"]
-    return {"name": name, "h": h, "rtf": t_end / wall, "ms_step": wall / n * 1e3,
+    return {"name": name, "h": h, "rtf": t_end / wall, "rtf_cpu": t_end / cpu, "ms_step": wall / n * 1e3,
             "solver_ms": (wall - exch) / n * 1e3, "exchange_ms": exch / n * 1e3,
             "sensors_ms": tm["sensors"] / n * 1e3, "substeps": tm["steps"] / n,
             "drift_mm": np.linalg.norm(plant.sensors().body_pos - s0.body_pos) * 1e3}
@@ -55,12 +59,12 @@ def main() -> None:
     ap.add_argument("--t-end", type=float, default=1.0, help="simulated seconds per scenario")
     args = ap.parse_args()
     rb = robot()
-    print(f"{'scenario':10s} {'h/ms':>5s} {'RTF':>6s} {'ms/step':>8s} {'solver':>7s} {'exchange':>8s} "
+    print(f"{'scenario':11s} {'h/ms':>5s} {'RTF':>6s} {'RTFcpu':>6s} {'ms/step':>8s} {'solver':>7s} {'exchange':>8s} "
           f"{'(sensors)':>9s} {'steps/h':>7s} {'end drift/mm':>12s}")
-    for name in ("standing", "payload", "shove"):
+    for name in ("standing", "payload", "payload-lin", "shove"):
         for h in (1e-3, 2e-3):
             r = scenario(rb, name, h, args.t_end)
-            print(f"{r['name']:10s} {h * 1e3:5.1f} {r['rtf']:6.2f} {r['ms_step']:8.3f} {r['solver_ms']:7.3f} "
+            print(f"{r['name']:11s} {h * 1e3:5.1f} {r['rtf']:6.2f} {r['rtf_cpu']:6.2f} {r['ms_step']:8.3f} {r['solver_ms']:7.3f} "
                   f"{r['exchange_ms']:8.3f} {r['sensors_ms']:9.3f} {r['substeps']:7.2f} {r['drift_mm']:12.3f}")
 
 
