@@ -97,3 +97,20 @@ def test_body_twist_sensors_are_the_time_derivatives_of_the_pose(rb):
         w_fd = np.array([w[2, 1] - w[1, 2], w[0, 2] - w[2, 0], w[1, 0] - w[0, 1]]) / 2
         assert np.allclose(s.body_vel, v_fd, atol=1e-3 * np.linalg.norm(s.body_vel))
         assert np.allclose(s.body_omega, w_fd, atol=1e-3 * np.linalg.norm(s.body_omega))
+
+
+def test_soft_joint_limit_stop_holds_a_torque(rb):
+    """A constant torque driving a joint past its limit is held by the soft
+    stop at limit + tau / limit_stiffness (zero gravity, no contact)."""
+    cfg = PlantConfig(contact=False, gravity=False, limit_stiffness=200.0, limit_damping=2.0)
+    plant = Robot3Plant(rb, cfg)
+    plant.reset(body_pose=[0, 0, 1.0, 0, 0, 0])
+    j = next(j for j in rb.joints if j.name == "LR_cf")
+    tau = np.zeros(rb.n_joints)
+    tau[j.index] = 0.5
+    plant.set_torques(tau)
+    peak = []
+    plant.run(0.6, lambda t, s: peak.append(s.q[j.index]))
+    q_end = plant.sensors().q[j.index]
+    assert max(peak) > j.upper  # it did reach the stop
+    assert abs(q_end - (j.upper + 0.5 / cfg.limit_stiffness)) < 2e-4, (q_end, j.upper)
