@@ -1,9 +1,12 @@
-"""Shared helpers of the pneumatics tests: the exported C library and an independent CVODES reference.
+"""Shared helpers of the pneumatics tests: the exported C library and two independent references.
 
-The reference integrates the pymoca DAE of ``JointActuator`` made explicit by the causalisation (which
-test_pneumatics_modelica checks against the implicit pymoca residual) with CVODES at tight tolerance in
-CasADi's virtual machine, independent of the RK4 discretisation and of the generated C. (IDAS on the
-implicit residual was tried: its corrector fails on the if-switched ISO 6358 algebraic equations.) To avoid stepping
+- CVODES (BDF, tight tolerance) on the pymoca DAE of ``JointActuator`` made explicit by the causalisation
+  (which test_pneumatics_modelica checks against the implicit pymoca residual);
+- IDAS on the implicit pymoca residual itself (der_x and all algebraic variables as IDAS unknowns, solved by
+  its own Newton), independent of the causalisation; the algebraic variables are left out of the error
+  test and the initial algebraic values come from the causalised model (consistent by construction).
+
+Both run in CasADi's virtual machine, independent of the RK4 discretisation and of the generated C. To avoid stepping
 over PWM edges, the run is cut into intervals on which the PWM level is constant and the PWM carrier is
 evaluated at each interval's midpoint; the joint angle follows q(t) = q0 + qd t exactly.
 """
@@ -57,6 +60,27 @@ def _reference_integrator(reltol: float):
     return ca.integrator("ref", "cvodes", {"x": x, "p": p, "t": s, "ode": dt * xdot}, 0.0, 1.0, opts)
 
 
+@functools.lru_cache(maxsize=4)
+def _idas_integrator(reltol: float):
+    """IDAS on the *implicit* pymoca residual (der_x and the algebraic variables as IDAS algebraic
+    unknowns, solved by IDAS's own Newton): independent of the causalisation too. Algebraic variables are
+    excluded from the error test (their scales span 1e-6 kg/s to 1e6 Pa)."""
+    dae = _dae()
+    s = ca.SX.sym("s")
+    t_off, dt, t_pwm, duty, q0, qd = (ca.SX.sym(n) for n in ("t_off", "dt", "t_pwm", "duty", "q0", "qd"))
+    x = ca.vertcat(*dae.x)
+    z = ca.vertcat(*dae.der_x, *dae.alg)
+    u = {"duty": duty, "q": q0 + qd * (t_off + dt * s), "qd": qd}
+    res = ca.vertcat(*dae.residual)
+    res = ca.substitute(res, ca.vertcat(*dae.u), ca.vertcat(*[u[n] for n in dae.input_names]))
+    res = ca.substitute(res, dae.t, t_pwm)  # time appears only in the PWM carrier
+    p = ca.vertcat(t_off, dt, t_pwm, duty, q0, qd, *dae.p)
+    opts = {"abstol": 1e-4, "reltol": reltol, "calc_ic": False, "suppress_algebraic": True,
+            "max_num_steps": 100000}
+    return ca.integrator("ref_idas", "idas", {"x": x, "z": z, "p": p, "t": s, "ode": dt * ca.vertcat(*dae.der_x),
+                                              "alg": res}, 0.0, 1.0, opts)
+
+
 def model_params(joint: int, **overrides: float) -> dict[str, float]:
     """All JointActuator parameters of one joint from the description, with overrides."""
     p = {**global_params(ROBOT), **joint_params(ROBOT)[joint]}
@@ -65,11 +89,11 @@ def model_params(joint: int, **overrides: float) -> dict[str, float]:
 
 
 def reference_run(joint: int, x0: np.ndarray, segments, q0: float, qd: float, switching: bool,
-                  reltol: float = 1e-10, **overrides: float) -> tuple[np.ndarray, np.ndarray]:
-    """CVODES run of the DAE from state x0 (C order p_a m_a p_b m_b s_a s_b) over duty ``segments``
+                  reltol: float = 1e-10, solver: str = "cvodes", **overrides: float) -> tuple[np.ndarray, np.ndarray]:
+    """Reference run (``solver`` cvodes or idas) of the DAE from state x0 (C order p_a m_a p_b m_b s_a s_b) over duty ``segments``
     [(t_end, duty), ...] sampled every 1 ms. Returns times (s) and states (n x 6, C order)."""
     dae = _dae()
-    I = _reference_integrator(reltol)
+    I = _reference_integrator(reltol) if solver == "cvodes" else _idas_integrator(reltol)
     par = model_params(joint, switching=1.0 if switching else 0.0, **overrides)
     pm = np.array([par[n] for n in dae.param_names])
     c_order = ("cylinder.chamberA.p", "cylinder.chamberA.m_in", "cylinder.chamberB.p", "cylinder.chamberB.m_in",
@@ -91,7 +115,16 @@ def reference_run(joint: int, x0: np.ndarray, segments, q0: float, qd: float, sw
                     if t + 1e-12 < e < t_end - 1e-12:
                         cuts.add(round(e, 12))
         for t1 in sorted(cuts):
-            r = I(x0=x, p=np.concatenate([[t, t1 - t, 0.5 * (t + t1), duty, q0, qd], pm]))
+            pk = np.concatenate([[t, t1 - t, 0.5 * (t + t1), duty, q0, qd], pm])
+            if solver == "cvodes":
+                r = I(x0=x, p=pk)
+            else:  # algebraic guess from the causalised model; IDAS's calc_ic makes it consistent
+                ode = _ode()
+                uk = dict(duty=duty, q=q0 + qd * t, qd=qd)
+                uk = [uk[n] for n in dae.input_names]
+                z0 = np.concatenate([np.array(ode.f(0.5 * (t + t1), x, uk, pm)[0]).ravel(),
+                                     np.array(ode.alg(0.5 * (t + t1), x, uk, pm)).ravel()])
+                r = I(x0=x, z0=z0, p=pk)
             x = np.array(r["xf"]).ravel()
             if any(abs(t1 - g) < 1e-12 for g in grid):
                 ts.append(t1)
