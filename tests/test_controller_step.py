@@ -44,6 +44,39 @@ def test_nominal_standing_pose():
     assert (c[3:, 1] > 0).all()  # ... and the right feet toward +y
     assert np.abs(c[1, 1]) > 0.3  # middle legs: |c_y| about 0.3-0.4 or more (DESIGN.md step 6)
     assert np.all((y["duty"] > 0) & (y["duty"] < 1))
+    # COM moment feed-forward: the planned COP lies under the whole-robot centre of mass
+    np.testing.assert_allclose(y["cop"], r.com(r.nominal_q)[:2], atol=1e-6)  # Fx ~ Kp * 3e-8 m offset
+
+
+def test_body_velocity_from_joint_rates():
+    """Feet fixed on the ground, body twist (v, w): qd from R J qd = -(v + w x p) per leg; with the
+    springs and feed-forwards off, F = -Kd v + m g and M = -Cr w recover the twist (J qd estimate)."""
+    r = robot()
+    rng = np.random.default_rng(9)
+    p = itf.defaults(itf.PARAMS)
+    for name in ("Kp", "Kr", "Ki_z", "gravity_comp"):
+        p[LAY_P[name]] = 0.0
+    kd, cr = p[LAY_P["Kd"]], p[LAY_P["Cr"]]
+    from controller.pose import nominal_footprint
+
+    contacts = nominal_footprint(r)
+    for _ in range(10):
+        v = rng.uniform(-0.1, 0.1, 3)
+        w = rng.uniform(-0.5, 0.5, 3)
+        u = nominal_inputs()
+        qd = np.zeros(24)
+        for li, leg in enumerate(r.legs):
+            # contact point as a tibia point: J_c = J + axes x (-r e_z) at the level nominal pose
+            jac = r.leg_jacobian(leg.name, r.nominal_q)
+            poses = r.link_poses(r.nominal_q)
+            axes = np.array([poses[j.child][0] @ j.axis for j in leg.joints]).T
+            jc = jac + np.cross(axes.T, -leg.foot_radius * np.array([0, 0, 1.0])).T
+            rhs = -(v + np.cross(w, contacts[li]))
+            qd[leg.q_slice] = np.linalg.lstsq(jc, rhs, rcond=None)[0]
+        u[LAY_U["qd"]] = qd
+        y, _ = _call(u, p)
+        np.testing.assert_allclose(y["F"][:2], -kd[:2] * v[:2], rtol=1e-4, atol=1e-5)  # VEL_REG bias
+        np.testing.assert_allclose(y["M"], -cr * w, rtol=1e-4, atol=1e-5)
 
 
 def test_static_consistency_virtual_work():
