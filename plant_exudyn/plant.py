@@ -4,9 +4,14 @@ foot-ground friction contact, optional hanging payload and shoves.
 Stepping follows DESIGN.md section 5 (measured fast pattern): one
 ``SolveDynamic`` run per ``run()`` call, implicit generalized-alpha at a
 fixed step, one thread, modified Newton, the caller's exchange called from
-the pre-step user function.  The caller never sees Exudyn objects.
+the pre-step user function.  If Newton fails (typically at stick-slip
+transitions of the feet, whose regularised friction is missing from
+GeneralContact's Jacobian) the step is halved and recovers
+(``PlantConfig.adaptive_fallback``); the exchange still runs only at macro
+times.  The caller never sees Exudyn objects.
 
-Sign conventions (checked by tests/test_plant_signs.py):
+Sign conventions (checked by tests/test_plant_dynamics.py and
+tests/test_plant_statics.py):
 
 * ``set_torques(tau)``: tau[i] (N m) acts on the child link of joint i about
   the joint axis of the description (positive = towards positive q), and
