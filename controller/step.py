@@ -31,7 +31,7 @@ S = itf.Status
 WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL
 FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
 VEL_REG = 1e-6  # regularisation of the body-velocity least squares
-NULL_REG = 1e-9  # regularisation of the null-space projector
+NULL_REG = 1e-12  # regularisation of the null-space projector
 
 
 def _split(vec, signals):

@@ -294,3 +294,58 @@ def test_qrqp_backend_gives_the_same_step():
         for key in ya:
             np.testing.assert_allclose(ya[key], yb[key], atol=1e-8, err_msg=key)
         np.testing.assert_allclose(ma, mb, atol=1e-8)
+
+
+def _no_ff_params():
+    p = itf.defaults(itf.PARAMS)
+    for name in ("gravity_comp", "null_Kp", "null_Kd"):
+        p[LAY_P[name]] = 0.0
+    return p
+
+
+def test_swing_leg_cartesian_spring():
+    """A swing leg (weight 0) gets tau = J^T (K (W_target - W) - D J qd) (numpy Jacobian), no load."""
+    r = robot()
+    p = _no_ff_params()
+    k_sw, d_sw = p[LAY_P["swing_Kp"]][0], p[LAY_P["swing_Kd"]][0]
+    u = nominal_inputs()
+    u[LAY_U["stance_weight"]] = [1, 0, 1, 1, 1, 1]
+    target = r.foot_positions(r.nominal_q).copy()
+    target[1] += [0.01, -0.005, 0.03]
+    u[LAY_U["swing_target"]] = target.ravel()
+    qd = np.zeros(24)
+    leg = r.leg("LM")
+    qd[leg.q_slice] = [0.1, -0.2, 0.3, 0.05]
+    u[LAY_U["qd"]] = qd
+    y, _ = _call(u, p)
+    jac = r.leg_jacobian("LM", r.nominal_q)
+    expect = jac.T @ (k_sw * (target[1] - r.foot_positions(r.nominal_q)[1]) - d_sw * jac @ qd[leg.q_slice])
+    np.testing.assert_allclose(y["tau_cmd"][leg.q_slice], expect, atol=1e-12)
+    assert y["n"][1] == 0.0
+
+
+def test_null_space_pd_leaves_the_foot_force_unchanged():
+    """The null-space joint PD changes the torques of the redundant legs only by J_c dtau = 0 (no foot
+    force change), pulls toward nominal_q, and is zero on the 3-DOF rear legs."""
+    r = robot()
+    rng = np.random.default_rng(11)
+    u = nominal_inputs()
+    u[LAY_U["q"]] = r.nominal_q + rng.uniform(-0.1, 0.1, 24)
+    p0 = _no_ff_params()
+    p1 = p0.copy()
+    p1[LAY_P["null_Kp"]] = 5.0
+    y0, _ = _call(u, p0)
+    y1, _ = _call(u, p1)
+    poses = r.link_poses(u[LAY_U["q"]])
+    for leg in r.legs:
+        dtau = y1["tau_cmd"][leg.q_slice] - y0["tau_cmd"][leg.q_slice]
+        jac = r.leg_jacobian(leg.name, u[LAY_U["q"]])
+        axes = np.array([poses[j.child][0] @ j.axis for j in leg.joints]).T
+        jc = jac + np.cross(axes.T, -leg.foot_radius * np.array([0, 0, 1.0])).T
+        if leg.dof == 3:
+            np.testing.assert_allclose(dtau, 0.0, atol=1e-9)
+        else:
+            assert np.linalg.norm(dtau) > 1e-5
+            np.testing.assert_allclose(jc @ dtau, 0.0, atol=1e-9)
+            dq = u[LAY_U["q"]][leg.q_slice] - r.nominal_q[leg.q_slice]
+            assert dtau @ dq < 0  # a restoring (dissipative toward nominal) torque
