@@ -3,8 +3,9 @@
 Integration method: classical explicit RK4 with a fixed sub-step (default 0.1 ms in both drive modes; each
 stage averages the right-hand side over PWM_SUBSAMPLES instants of the sub-step, see ``rk4_substep``).
 The measured stiffness (``stiffness_report``) decides it: the largest eigenvalue magnitude of the pressure
-dynamics is about 5.3e3 1/s (time constant ~0.19 ms, set by the laminar patch of the ISO 6358 flow near
-pressure ratio 1 in the dead volume), so RK4 (stability limit |lambda h| < 2.78, i.e. h < 0.52 ms) is stable
+dynamics is about 6.4e3 1/s (time constant ~0.16 ms, set by the laminar patch of the ISO 6358 flow near
+pressure ratio 1 in the dead volume; the closed form kRT/V_dead * C rho_ref phi(r_lam)/(1 - r_lam) gives the
+same), so RK4 (stability limit |lambda h| < 2.78, i.e. h < 0.43 ms) is stable
 with margin at 0.1 ms, while the chamber fill time is ~20 ms. A semi-implicit method would allow larger
 steps, but PWM edges (every 20 ms * duty) and the 3 ms valve lags need sub-steps well below 1 ms anyway,
 and explicit RK4 keeps the generated C free of linear solves.
@@ -148,8 +149,8 @@ def stiffness_report(model: DiscreteModel, n_samples: int = 400, seed: int = 0) 
     pr = model.pr_default
     p_lo, p_hi = pr[1], pr[0]
     lam_max = 0.0
-    for _ in range(n_samples):
-        j = rng.integers(0, model.pj.shape[1])
+    for i in range(n_samples):
+        j = i % model.pj.shape[1]  # every joint in turn (one- and two-cylinder joints differ by 2x)
         pj = model.pj[:, j]
         qmid = (np.pi / 2 - pj[3]) / pj[4]
         # half of the samples near the supply/atmosphere pressures, where the laminar patch of the
@@ -160,7 +161,7 @@ def stiffness_report(model: DiscreteModel, n_samples: int = 400, seed: int = 0) 
             return p_hi * (1 - rng.uniform(0, 2e-3)) if rng.uniform() < 0.5 else p_lo * (1 + rng.uniform(0, 2e-3))
         s_a = rng.choice([0.0, 1.0, rng.uniform(0, 1)])
         xs = [pressure(), 0.0, pressure(), 0.0, s_a, 1.0 - s_a]
-        us = [rng.uniform(0, 1), qmid + rng.uniform(-0.6, 0.6), 0.0]
+        us = [rng.uniform(0, 1), qmid + rng.uniform(-1.0, 1.0), 0.0]  # includes both stroke ends
         ev = np.linalg.eigvals(np.array(jac(0.0, xs, us, pj, pr)))
         ev = ev[np.abs(ev) > 1e-9]
         if ev.size:

@@ -37,8 +37,8 @@ def test_bad_parameters_fail_at_init_with_a_named_message(field, value):
 
 def test_substep_too_large_for_the_pressure_dynamics_is_rejected():
     with pytest.raises(PneumaticsParameterError, match="r3pn_params.substep.*dead_volume"):
-        clib.Actuators(library(), dead_volume=1e-7)
-    clib.Actuators(library(), dead_volume=1e-7, substep=1e-5)  # small enough sub-step
+        clib.Actuators(library(), dead_volume=5e-7)
+    clib.Actuators(library(), dead_volume=5e-7, substep=2e-5)  # small enough sub-step
 
 
 def test_non_finite_state_is_rolled_back_and_flagged():

@@ -68,7 +68,7 @@ typedef struct {
     double pwm_frequency;       /* Hz, > 0 */
     double dead_volume;         /* m^3 per chamber, > 0 */
     double substep;             /* s, internal fixed RK4 sub-step, in (0, 1e-3]; also bounded by RK4 stability:
-                                   substep * |lambda|max <= 2, |lambda|max ~ 5e3 1/s at the defaults, scaling
+                                   substep * |lambda|max <= 2, |lambda|max ~ 6.4e3 1/s at the defaults, scaling
                                    with sonic_conductance * heat_capacity_ratio * sqrt(temperature) / dead_volume */
     int drive_mode;             /* R3PN_MODE_AVERAGED or R3PN_MODE_SWITCHING */
 } r3pn_params;
