@@ -37,7 +37,12 @@ class LegChain:
     jacobian: ca.SX  # 3 x dof, dW_l/dq_l
     axes: ca.SX  # 3 x dof, joint axes in B (angular Jacobian)
     mass_moment: ca.SX  # 3 x 1, sum_k m_k c_k over the leg's links (c_k: link COM in B)
-    gravity_torque: ca.SX  # dof x 1, tau_g = -Q_g for the gravity acceleration g_B given to leg_chain
+    mass_jacobian: ca.SX  # 3 x dof, d(mass_moment)/dq
+
+    def gravity_torque(self, g_body) -> ca.SX:
+        """Joint torques holding the leg's links against the gravity acceleration g_B (in B):
+        Q_g = grad_q sum_k m_k g_B . c_k(q) = (d mass_moment/dq)^T g_B, tau_g = -Q_g."""
+        return -ca.mtimes(self.mass_jacobian.T, g_body)
 
 
 def _chain_exprs(robot: RobotDescription, leg: Leg, q: ca.SX):
@@ -60,26 +65,24 @@ _CACHE: dict[tuple[int, str], ca.Function] = {}
 
 
 def leg_function(robot: RobotDescription, leg: Leg) -> ca.Function:
-    """SX Function ``leg_<name>(q_l, g_B) -> (W, J, axes, mass_moment, tau_g)`` (eqs. 3-4).
+    """SX Function ``leg_<name>(q_l) -> (W, J, axes, mass_moment, mass_jacobian)`` (eqs. 3-4).
 
-    J = dW/dq by algorithmic differentiation; tau_g = -grad_q (sum_k m_k g_B . c_k(q)) holds the leg's
-    links against the gravity acceleration g_B (expressed in B)."""
+    J = dW/dq and the mass-moment Jacobian d(sum_k m_k c_k)/dq by algorithmic differentiation (the
+    latter gives the leg-gravity torques, :meth:`LegChain.gravity_torque`)."""
     key = (id(robot), leg.name)
     if key not in _CACHE:
         q = ca.SX.sym(f"q_{leg.name}", leg.dof)
-        g_b = ca.SX.sym("g_B", 3)
         foot, axes, mm = _chain_exprs(robot, leg, q)
-        tau_g = -ca.gradient(ca.dot(g_b, mm), q)
-        _CACHE[key] = ca.Function(f"leg_{leg.name}", [q, g_b], [foot, ca.jacobian(foot, q), axes, mm, tau_g],
-                                  ["q", "g_B"], ["W", "J", "axes", "mass_moment", "tau_g"])
+        _CACHE[key] = ca.Function(f"leg_{leg.name}", [q],
+                                  [foot, ca.jacobian(foot, q), axes, mm, ca.jacobian(mm, q)],
+                                  ["q"], ["W", "J", "axes", "mass_moment", "mass_jacobian"])
     return _CACHE[key]
 
 
-def leg_chain(robot: RobotDescription, leg: Leg, q, g_body=None) -> LegChain:
-    """Kinematics of ``leg`` at joint angles ``q`` (any SX/DM expression), gravity g_B (default 0)."""
-    g_body = ca.DM.zeros(3, 1) if g_body is None else g_body
-    w, j, ax, mm, tg = leg_function(robot, leg)(q, g_body)
-    return LegChain(foot=w, jacobian=j, axes=ax, mass_moment=mm, gravity_torque=tg)
+def leg_chain(robot: RobotDescription, leg: Leg, q) -> LegChain:
+    """Kinematics of ``leg`` at joint angles ``q`` (any SX/DM expression)."""
+    w, j, ax, mm, jm = leg_function(robot, leg)(q)
+    return LegChain(foot=w, jacobian=j, axes=ax, mass_moment=mm, mass_jacobian=jm)
 
 
 def make_leg_kinematics(robot: RobotDescription, leg_name: str) -> ca.Function:

@@ -124,7 +124,7 @@ class _Stages:
         # --- step 1: kinematics
         q = U["q"]
         qd = U["qd"]
-        chains = [leg_chain(robot, leg, q[leg.q_slice]) for leg in robot.legs]  # g_B set in stage_c
+        chains = [leg_chain(robot, leg, q[leg.q_slice]) for leg in robot.legs]
         feet_b = ca.horzcat(*[ch.foot for ch in chains])
         # --- step 2: pose estimate
         pe = pose_estimate(robot, feet_b, w, M["att_prev"])
@@ -182,7 +182,8 @@ class _Stages:
                         v_lin=v_lin, omega=omega, r_next=r_next, rd_next=rd_next, zi_next=zi_next,
                         int_limited=int_limited, force=force_c, moment=moment, fz_low=fz_low, zbar=zbar,
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
-                        jc=ca.horzcat(*jc)))
+                        jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
+                        jm=ca.horzcat(*[ch.mass_jacobian for ch in chains])))
         ctx["qp1"] = vertical_qp_data(pts, n_star, lo, hi, cop_req)
         return ctx
 
@@ -237,8 +238,8 @@ class _Stages:
             k += leg.dof
             ql, qdl = q[leg.q_slice], qd[leg.q_slice]
             tau = -ca.mtimes(jc.T, ca.mtimes(c_bn, f[:, l]))
-            ch = leg_chain(robot, leg, ql, g_b)
-            tau = tau + P["gravity_comp"] * ch.gravity_torque
+            jw = ctx["jw"][:, k - leg.dof:k]
+            tau = tau - P["gravity_comp"] * ca.mtimes(ctx["jm"][:, k - leg.dof:k].T, g_b)
             if leg.dof > 3:
                 jjt = ca.mtimes(jc, jc.T) + NULL_REG * ca.SX.eye(3)
                 proj = ca.SX.eye(leg.dof) - ca.mtimes(jc.T, ca.solve(jjt, jc))
@@ -246,9 +247,9 @@ class _Stages:
                 tau = tau + ca.mtimes(proj, -P["null_Kp"] * (ql - q_nom) - P["null_Kd"] * qdl) * w[l]
             # swing: Cartesian virtual spring on the foot centre, blended by (1 - w)
             w_target = U["swing_target"][3 * l:3 * l + 3]
-            wdot = ca.mtimes(ch.jacobian, qdl)
-            f_sw = P["swing_Kp"] * (w_target - ch.foot) - P["swing_Kd"] * wdot
-            tau = tau + (1 - w[l]) * ca.mtimes(ch.jacobian.T, f_sw)
+            wdot = ca.mtimes(jw, qdl)
+            f_sw = P["swing_Kp"] * (w_target - ctx["feet_b"][:, l]) - P["swing_Kd"] * wdot
+            tau = tau + (1 - w[l]) * ca.mtimes(jw.T, f_sw)
             taus.append(tau)
         tau = ca.vertcat(*taus)
         duty, sat, _ = torque_to_duty(robot, q, tau, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
@@ -306,6 +307,7 @@ def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = "
         x1, x1h, ok = solve_vertical(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
         ctx = st.stage_b(ctx, x1, x1h, ok)
         y, m_next = st.stage_c(ctx, solve_horizontal(ctx["qp2"]))
+        y, m_next = ca.cse([y, m_next])  # common subexpressions of the inlined stages (about -10 %)
         return ca.Function("posture_step", [u, p, m], [y, m_next], names_in, names_out)
     # qrqp backend: SX stages around MX qpsol calls
     return _make_qrqp_step(robot, st, nu, npar, nm)

@@ -5,7 +5,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controller.kinematics import leg_function, make_feet, make_leg_kinematics
+from controller.kinematics import leg_chain, make_feet, make_leg_kinematics
 from tests._controller_support import robot
 
 
@@ -58,7 +58,7 @@ def test_leg_gravity_torque_is_minus_gradient_of_potential():
     g_b = np.array([0.3, -0.5, -9.7])
     for q in _random_q(rng, 10):
         for leg in r.legs:
-            tg = np.array(leg_function(r, leg)(q[leg.q_slice], g_b)[4]).ravel()
+            tg = np.array(leg_chain(r, leg, ca.DM(q[leg.q_slice])).gravity_torque(ca.DM(g_b))).ravel()
 
             def potential(qq):
                 poses = r.link_poses(qq)
