@@ -124,3 +124,21 @@ def test_modelica_errors_are_typed(tmp_path):
         "  equation\n    der(x) = -y;\n    y = sin(y) + x;\n  end Loop;\nend T;\n")
     with pytest.raises(ModelicaExportError, match="causalisation stuck"):
         causalise(load_dae(tmp_path, "T.Loop"))
+
+
+def test_measured_stiffness_matches_the_laminar_patch_closed_form():
+    """Fastest eigenvalue: one chamber at its dead volume, pressure ratio in the laminar patch,
+    lambda = kappa R T / V_dead * C rho_ref sqrt(T_ref/T) phi(r_lam) / (1 - r_lam) (ISO 6358 slope)."""
+    from pneumatics_modelica_export.codegen import make_model
+    from pneumatics_modelica_export.discrete import stiffness_report
+
+    g = global_params()
+    t_ref, p_ref = 293.15, 1e5  # ISO 8778 reference atmosphere
+    rho_ref = p_ref / (g["R_gas"] * t_ref)
+    phi_lam = np.sqrt(1 - ((g["r_lam"] - g["b_crit"]) / (1 - g["b_crit"])) ** 2)
+    slope = g["C"] * rho_ref * np.sqrt(t_ref / g["T"]) * phi_lam / (1 - g["r_lam"])  # kg/(s Pa)
+    lam = g["kappa"] * g["R_gas"] * g["T"] / g["V_dead"] * slope
+    model, _ = make_model()
+    rep = stiffness_report(model)
+    assert rep["lambda_max"] == pytest.approx(lam, rel=0.02)
+    assert rep["rk4_h_limit"] > 4 * 1e-4  # the default 0.1 ms sub-step is stable with margin
