@@ -183,3 +183,14 @@ def test_pure_c_program_links_the_static_library(tmp_path):
     assert t == pytest.approx(0.3)
     assert pa == pytest.approx(ROBOT.supply.pressure_abs, rel=1e-6)
     assert pb == pytest.approx(ROBOT.supply.atmosphere, rel=1e-6)
+
+
+def test_ctypes_mirror_has_the_c_struct_sizes(tmp_path):
+    src = tmp_path / "sz.c"
+    src.write_text('#include <stdio.h>\n#include "pneumatic_actuators.h"\nint main(void) {\n'
+                   '    printf("%lu %lu %lu %lu\\n", (unsigned long)sizeof(r3pn_state), (unsigned long)sizeof(r3pn_params),\n'
+                   '           (unsigned long)sizeof(r3pn_input), (unsigned long)sizeof(r3pn_output));\n    return 0;\n}\n')
+    exe = tmp_path / "sz"
+    subprocess.run([CC, *STRICT, "-I", str(C_DIR), str(src), "-o", str(exe)], check=True, capture_output=True)
+    sizes = [int(v) for v in subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()]
+    assert sizes == [ct.sizeof(c) for c in (clib.State, clib.Params, clib.Input, clib.Output)]
