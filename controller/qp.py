@@ -132,6 +132,45 @@ def _eqp(target, h, a, b, x, fixed, m, reg):
     return xh + hinv * ca.mtimes(a.T, dl), lam + dl
 
 
+def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
+    """One iteration of :func:`primal_active_set_qp`; returns (x, at_lo, at_hi, lam)."""
+    n = target.shape[0]
+    m = a.shape[0]
+    hard = ca.DM([1.0 if k == HARD else 0.0 for k in kinds])
+    big = 1e300
+    fixed = at_lo + at_hi
+    xh, lam = _eqp(target, h, a, b, x, fixed, m, reg)
+    d = xh - x
+    # ratio test over free hard variables
+    ratios = []
+    for i in range(n):
+        if kinds[i] != HARD:
+            ratios.append(ca.SX(big))
+            continue
+        r_up = ca.if_else(d[i] > tol, (hi[i] - x[i]) / d[i], big)
+        r_dn = ca.if_else(d[i] < -tol, (lo[i] - x[i]) / d[i], big)
+        ratios.append(ca.if_else(fixed[i] > 0.5, big, ca.fmin(r_up, r_dn)))
+    ratios = ca.vertcat(*ratios)
+    alpha = ca.fmax(ca.fmin(ca.mmin(ratios), 1.0), 0.0)
+    blocked = alpha < 1.0
+    x = x + alpha * d
+    # newly blocking variables join the working set
+    hit = ca.logic_and(ratios <= alpha * (1 + 1e-12) + 1e-15, blocked)
+    new_hi = ca.logic_and(hit, d > 0)
+    new_lo = ca.logic_and(hit, d < 0)
+    # full step: bound multipliers of the working set; release the most negative
+    atl = ca.mtimes(a.T, lam)
+    mu = at_hi * (atl - h * (x - target)) + at_lo * (h * (x - target) - atl)
+    mu_m = ca.if_else(fixed > 0.5, mu, big)
+    mu_min = ca.mmin(mu_m)
+    release = ca.logic_and(ca.logic_and(mu_m <= mu_min, mu_min < -1e-13), ca.logic_not(blocked))
+    at_hi = ca.if_else(blocked, ca.fmax(at_hi, new_hi), at_hi * (1 - release)) * hard
+    at_lo = ca.if_else(blocked, ca.fmax(at_lo, new_lo), at_lo * (1 - release)) * hard
+    # snap working-set variables exactly onto their bounds
+    x = at_lo * lo + at_hi * hi + (1 - at_lo - at_hi) * x
+    return x, at_lo, at_hi, lam
+
+
 def primal_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX,
                          kinds: Sequence[str], x0: ca.SX, n_iter: int = 10, reg: float = 1e-12,
                          tol: float = 1e-12) -> QPResult:
@@ -144,44 +183,10 @@ def primal_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX
     working-set bound with the most negative multiplier. Converged answers are the exact KKT point.
     """
     n = target.shape[0]
-    m = a.shape[0]
-    hard = ca.DM([1.0 if k == HARD else 0.0 for k in kinds])
-    x = x0
-    at_lo = ca.SX.zeros(n, 1)
-    at_hi = ca.SX.zeros(n, 1)
-    lam = ca.SX.zeros(m, 1)
-    big = 1e300
+    x, at_lo, at_hi = x0, ca.SX.zeros(n, 1), ca.SX.zeros(n, 1)
+    lam = ca.SX.zeros(a.shape[0], 1)
     for _ in range(n_iter):
-        fixed = at_lo + at_hi
-        xh, lam = _eqp(target, h, a, b, x, fixed, m, reg)
-        d = xh - x
-        # ratio test over free hard variables
-        ratios = []
-        for i in range(n):
-            if kinds[i] != HARD:
-                ratios.append(ca.SX(big))
-                continue
-            r_up = ca.if_else(d[i] > tol, (hi[i] - x[i]) / d[i], big)
-            r_dn = ca.if_else(d[i] < -tol, (lo[i] - x[i]) / d[i], big)
-            ratios.append(ca.if_else(fixed[i] > 0.5, big, ca.fmin(r_up, r_dn)))
-        ratios = ca.vertcat(*ratios)
-        alpha = ca.fmax(ca.fmin(ca.mmin(ratios), 1.0), 0.0)
-        blocked = alpha < 1.0
-        x = x + alpha * d
-        # newly blocking variables join the working set
-        hit = ca.logic_and(ratios <= alpha * (1 + 1e-12) + 1e-15, blocked)
-        new_hi = ca.logic_and(hit, d > 0)
-        new_lo = ca.logic_and(hit, d < 0)
-        # full step: bound multipliers of the working set; release the most negative
-        atl = ca.mtimes(a.T, lam)
-        mu = at_hi * (atl - h * (x - target)) + at_lo * (h * (x - target) - atl)
-        mu_m = ca.if_else(fixed > 0.5, mu, big)
-        mu_min = ca.mmin(mu_m)
-        release = ca.logic_and(ca.logic_and(mu_m <= mu_min, mu_min < -1e-13), ca.logic_not(blocked))
-        at_hi = ca.if_else(blocked, ca.fmax(at_hi, new_hi), at_hi * (1 - release)) * hard
-        at_lo = ca.if_else(blocked, ca.fmax(at_lo, new_lo), at_lo * (1 - release)) * hard
-        # snap working-set variables exactly onto their bounds
-        x = at_lo * lo + at_hi * hi + (1 - at_lo - at_hi) * x
+        x, at_lo, at_hi, lam = _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol)
     res = ca.mmax(ca.fabs(ca.mtimes(a, x) - b))
     return QPResult(x=x, lam=lam, residual=res, at_lo=at_lo, at_hi=at_hi)
 
@@ -203,6 +208,68 @@ def polish_fixed_set(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b:
     return x, ok
 
 
+def _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg):
+    m = a.shape[0]
+    out = above + below
+    hh = h + rho * out
+    tgt = (h * target + rho * (above * hi + below * lo)) / hh
+    hinv = 1 / hh
+    s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
+    lam = spd_solve(s, b - ca.mtimes(a, tgt))
+    return tgt + hinv * ca.mtimes(a.T, lam), lam
+
+
+def _pw_init(target, h, lo, hi, a, b, kinds, rho, reg):
+    """Start of :func:`piecewise_active_set_qp`: equality QP with every variable inside its box."""
+    soft = ca.DM([1.0 if k == SOFT else 0.0 for k in kinds])
+    zero = ca.SX.zeros(target.shape[0], 1)
+    x, _ = _pw_eqp(zero, zero, target, h, lo, hi, a, b, rho, reg)
+    return x, (x > hi) * soft, (x < lo) * soft
+
+
+def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
+    """One iteration of :func:`piecewise_active_set_qp`; returns (x, above, below)."""
+    soft = ca.DM([1.0 if k == SOFT else 0.0 for k in kinds])
+    big = 1e300
+    tol = 1e-15
+
+    def cost(xx):
+        over = ca.fmax(xx - hi, 0) + ca.fmax(lo - xx, 0)
+        return 0.5 * ca.sum1(h * (xx - target) ** 2) + 0.5 * rho * ca.sum1(soft * over ** 2)
+
+    xh, _ = _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg)
+    d = xh - x
+    inside = 1 - above - below
+    r_in_up = ca.if_else(d > tol, (hi - x) / d, big)
+    r_in_dn = ca.if_else(d < -tol, (lo - x) / d, big)
+    r_ab = ca.if_else(d < -tol, (hi - x) / d, big)
+    r_be = ca.if_else(d > tol, (lo - x) / d, big)
+    ratio = inside * ca.fmin(r_in_up, r_in_dn) + above * r_ab + below * r_be
+    ratio = ca.if_else(soft > 0.5, ca.fmax(ratio, 0), big)
+    alpha = ca.fmin(ca.mmin(ratio), 1.0)
+    blocked = alpha < 1.0
+    # candidate 1: step to the first breakpoint, the blocking variable changes piece
+    x_lim = x + alpha * d
+    hit = ca.logic_and(ratio <= alpha * (1 + 1e-12) + 1e-15, blocked)
+    ab_lim = ca.if_else(hit, inside * (d > 0), above) * soft
+    be_lim = ca.if_else(hit, inside * (d < 0), below) * soft
+    # candidate 2: the full (generalised Newton) step, pieces from the new position
+    ab_full = (xh > hi) * soft
+    be_full = (xh < lo) * soft
+    take_full = cost(xh) <= cost(x_lim)
+    return (ca.if_else(take_full, xh, x_lim), ca.if_else(take_full, ab_full, ab_lim),
+            ca.if_else(take_full, be_full, be_lim))
+
+
+def _pw_finish(x, above, below, h, a, b, rho, reg):
+    """Final correction onto A x = b with the last pieces (removes the accumulated step rounding)."""
+    m = a.shape[0]
+    hinv = 1 / (h + rho * (above + below))
+    s_fin = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
+    x = x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x)))
+    return x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x)))
+
+
 def piecewise_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX,
                             kinds: Sequence[str], rho: ca.SX | float, n_iter: int = 8,
                             reg: float = 1e-12) -> QPResult:
@@ -215,56 +282,55 @@ def piecewise_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca
     pieces re-read from the new position), whichever costs less. Iterates stay on A x = b and the cost
     never increases; once no breakpoint blocks the full step, the answer is the exact minimiser.
     """
-    n = target.shape[0]
-    m = a.shape[0]
-    soft = ca.DM([1.0 if k == SOFT else 0.0 for k in kinds])
-    big = 1e300
-    tol = 1e-15
-
-    def eqp(above, below, x_anchor):
-        out = above + below
-        hh = h + rho * out
-        tgt = (h * target + rho * (above * hi + below * lo)) / hh
-        hinv = 1 / hh
-        s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
-        lam = spd_solve(s, b - ca.mtimes(a, tgt))
-        return tgt + hinv * ca.mtimes(a.T, lam), lam
-
-    def cost(x):
-        over = ca.fmax(x - hi, 0) + ca.fmax(lo - x, 0)
-        return 0.5 * ca.sum1(h * (x - target) ** 2) + 0.5 * rho * ca.sum1(soft * over ** 2)
-
-    zero = ca.SX.zeros(n, 1)
-    x, lam = eqp(zero, zero, None)
-    above = (x > hi) * soft
-    below = (x < lo) * soft
+    x, above, below = _pw_init(target, h, lo, hi, a, b, kinds, rho, reg)
     for _ in range(n_iter):
-        xh, lam = eqp(above, below, x)
-        d = xh - x
-        inside = 1 - above - below
-        r_in_up = ca.if_else(d > tol, (hi - x) / d, big)
-        r_in_dn = ca.if_else(d < -tol, (lo - x) / d, big)
-        r_ab = ca.if_else(d < -tol, (hi - x) / d, big)
-        r_be = ca.if_else(d > tol, (lo - x) / d, big)
-        ratio = inside * ca.fmin(r_in_up, r_in_dn) + above * r_ab + below * r_be
-        ratio = ca.if_else(soft > 0.5, ca.fmax(ratio, 0), big)
-        alpha = ca.fmin(ca.mmin(ratio), 1.0)
-        blocked = alpha < 1.0
-        # candidate 1: step to the first breakpoint, the blocking variable changes piece
-        x_lim = x + alpha * d
-        hit = ca.logic_and(ratio <= alpha * (1 + 1e-12) + 1e-15, blocked)
-        ab_lim = ca.if_else(hit, inside * (d > 0), above) * soft
-        be_lim = ca.if_else(hit, inside * (d < 0), below) * soft
-        # candidate 2: the full (generalised Newton) step, pieces from the new position
-        ab_full = (xh > hi) * soft
-        be_full = (xh < lo) * soft
-        take_full = cost(xh) <= cost(x_lim)
-        x = ca.if_else(take_full, xh, x_lim)
-        above = ca.if_else(take_full, ab_full, ab_lim)
-        below = ca.if_else(take_full, be_full, be_lim)
-    # final correction onto A x = b with the last pieces (removes accumulated rounding of the steps)
-    hinv = 1 / (h + rho * (above + below))
-    s_fin = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
-    x = x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x)))
-    x = x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x)))
-    return QPResult(x=x, lam=lam, residual=ca.mmax(ca.fabs(ca.mtimes(a, x) - b)))
+        x, above, below = _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg)
+    x = _pw_finish(x, above, below, h, a, b, rho, reg)
+    return QPResult(x=x, lam=ca.SX.zeros(a.shape[0], 1), residual=ca.mmax(ca.fabs(ca.mtimes(a, x) - b)))
+
+
+def make_folded_qp(name: str, method: str, kinds: Sequence[str], m: int, n_iter: int, rho: float = 0.0,
+                   reg: float = 1e-12) -> ca.Function:
+    """The same unrolled method as a loop: MX Function ``(target, h, lo, hi, A, b, x0) -> (x, at_lo,
+    at_hi)`` whose iteration body is one SX Function applied ``n_iter`` times with ``fold`` (the
+    generated C contains the body once: the same arithmetic, a fraction of the code).
+    ``method``: 'active_set' (x0 used) or 'piecewise' (x0 ignored, at_lo/at_hi = below/above)."""
+    n = len(kinds)
+    t, h, lo, hi = (ca.SX.sym(k, n) for k in ("target", "h", "lo", "hi"))
+    a, b, x0 = ca.SX.sym("A", m, n), ca.SX.sym("b", m), ca.SX.sym("x0", n)
+    data = [t, h, lo, hi, ca.vec(a), b]
+    nd = sum(d.shape[0] for d in data)
+    state = ca.SX.sym("state", 3 * n + nd)
+    xs, s1, s2 = state[:n], state[n:2 * n], state[2 * n:3 * n]
+    dv = state[3 * n:]
+    k = 0
+    unpacked = []
+    for d in data:
+        unpacked.append(dv[k:k + d.shape[0]])
+        k += d.shape[0]
+    tt, hh, ll, uu, av, bb = unpacked
+    aa = ca.reshape(av, m, n)
+    if method == "active_set":
+        xn, s1n, s2n, _ = _pas_step(xs, s1, s2, tt, hh, ll, uu, aa, bb, kinds, reg, 1e-12)
+        init = ca.vertcat(x0, ca.SX.zeros(2 * n, 1))
+    elif method == "piecewise":
+        xn, s2n, s1n = _pw_step(xs, s2, s1, tt, hh, ll, uu, aa, bb, kinds, rho, reg)
+        xi, ab, be = _pw_init(t, h, lo, hi, a, b, kinds, rho, reg)
+        init = ca.vertcat(xi, be, ab)
+    else:
+        raise ValueError(f"method must be 'active_set' or 'piecewise', got {method!r}")
+    body = ca.Function(f"{name}_iter", [state], [ca.vertcat(xn, s1n, s2n, dv)])
+    f_init = ca.Function(f"{name}_init", [t, h, lo, hi, a, b, x0], [ca.vertcat(init, *data)])
+    xf, lf, uf = xs, s1, s2
+    if method == "piecewise":
+        xf = _pw_finish(xs, s2, s1, hh, aa, bb, rho, reg)
+    f_fin = ca.Function(f"{name}_finish", [state], [xf, lf, uf])
+    loop = body.fold(n_iter)
+    mt, mh, ml, mu = (ca.MX.sym(k, n) for k in ("target", "h", "lo", "hi"))
+    ma, mb, mx0 = ca.MX.sym("A", m, n), ca.MX.sym("b", m), ca.MX.sym("x0", n)
+    st0 = f_init(mt, mh, ml, mu, ma, mb, mx0)
+    out = f_fin(loop(st0))
+    return ca.Function(name, [mt, mh, ml, mu, ma, mb, mx0], list(out),
+                       ["target", "h", "lo", "hi", "A", "b", "x0"], ["x", "at_lo", "at_hi"])
+
+

@@ -19,13 +19,13 @@ from . import interface as itf
 from .actuator import neutral_duty, torque_limits, torque_to_duty
 from .description import RobotDescription, load_robot
 from .distribution import (
-    HORIZONTAL_KINDS, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_KINDS, c_star, cop_from_wrench,
-    horizontal_qp_data, leg_forces, load_bounds, select_vertical, solve_horizontal, solve_vertical,
-    vertical_hard_qp_data, vertical_qp_data, wrench_of,
+    HORIZONTAL_ITER, HORIZONTAL_KINDS, QP_REG, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_ITER,
+    VERTICAL_KINDS, c_star, cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, select_vertical,
+    solve_horizontal, solve_vertical, vertical_hard_qp_data, vertical_qp_data, vertical_start, wrench_of,
 )
 from .kinematics import leg_chain, robot_com
 from .pose import pose_estimate
-from .qp import make_qrqp_solver
+from .qp import make_folded_qp, make_qrqp_solver, polish_fixed_set
 
 S = itf.Status
 WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL
@@ -292,12 +292,13 @@ class _Stages:
 def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = "unrolled") -> ca.Function:
     """The controller step ``posture_step(u, p, m) -> (y, m_next)`` (DESIGN.md section 2, steps 1-11).
 
-    ``qp_backend``: "unrolled" (SX, fixed-iteration active-set QPs, self-contained C) or "qrqp"
-    (the same QPs by CasADi qpsol 'qrqp', MX).
+    ``qp_backend``: "unrolled" (one SX Function, fixed-iteration active-set QPs inlined: self-contained
+    straight-line C), "folded" (the same arithmetic with the QP iterations as ``fold`` loops over one
+    SX body each: MX of SX Functions, much smaller C) or "qrqp" (the same QPs by CasADi qpsol 'qrqp').
     """
     robot = load_robot() if robot is None else robot
-    if qp_backend not in ("unrolled", "qrqp"):
-        raise ValueError(f"qp_backend must be 'unrolled' or 'qrqp', got {qp_backend!r}")
+    if qp_backend not in ("unrolled", "folded", "qrqp"):
+        raise ValueError(f"qp_backend must be 'unrolled', 'folded' or 'qrqp', got {qp_backend!r}")
     nu, npar, nm = (itf.total_size(s) for s in (itf.INPUTS, itf.PARAMS, itf.MEMORY))
     st = _Stages(robot)
     names_in, names_out = ["u", "p", "m"], ["y", "m_next"]
@@ -309,8 +310,7 @@ def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = "
         y, m_next = st.stage_c(ctx, solve_horizontal(ctx["qp2"]))
         y, m_next = ca.cse([y, m_next])  # common subexpressions of the inlined stages (about -10 %)
         return ca.Function("posture_step", [u, p, m], [y, m_next], names_in, names_out)
-    # qrqp backend: SX stages around MX qpsol calls
-    return _make_qrqp_step(robot, st, nu, npar, nm)
+    return _make_staged_step(robot, st, nu, npar, nm, qp_backend)
 
 
 def _pack(d):
@@ -327,34 +327,49 @@ def _unpack(keys, shapes, vec):
     return out
 
 
-def _make_qrqp_step(robot, st, nu, npar, nm):
+def _make_staged_step(robot, st, nu, npar, nm, backend):
+    """MX composition of the SX stages around the QP solvers: ``backend`` 'qrqp' (CasADi qpsol) or
+    'folded' (the unrolled methods as loops: identical arithmetic, the iteration body generated once)."""
     u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
     ctx = st.stage_a(u, p, m)
     qp1 = ctx.pop("qp1")
-    th, hh, lh, uh, ah, bh = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
+    hard = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
+    x0v = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
     ctx = {k: ca.SX(v) for k, v in ctx.items()}
     keys_a, vec_a, shapes_a = _pack(ctx)
-    fa = ca.Function("stage_a", [u, p, m], [vec_a, *qp1, th, hh, lh, uh, ah, bh])
+    fa = ca.Function("stage_a", [u, p, m], [vec_a, *qp1, *hard, x0v])
     za = ca.SX.sym("za", vec_a.shape[0])
     x1 = ca.SX.sym("x1", 8)
     x1h = ca.SX.sym("x1h", 6)
-    ctx_b = st.stage_b(_unpack(keys_a, shapes_a, za), x1, x1h)
+    ok = ca.SX.sym("ok")
+    ctx_b = st.stage_b(_unpack(keys_a, shapes_a, za), x1, x1h, ok)
     qp2 = ctx_b.pop("qp2")
     ctx_b = {k: ca.SX(v) for k, v in ctx_b.items()}
     keys_b, vec_b, shapes_b = _pack(ctx_b)
-    fb = ca.Function("stage_b", [za, x1, x1h], [vec_b, *qp2])
+    fb = ca.Function("stage_b", [za, x1, x1h, ok], [vec_b, *qp2])
     zb = ca.SX.sym("zb", vec_b.shape[0])
     x2 = ca.SX.sym("x2", 14)
     y, m_next = st.stage_c(_unpack(keys_b, shapes_b, zb), x2)
     fc = ca.Function("stage_c", [zb, x2], [y, m_next])
-    s_v = make_qrqp_solver("vertical", VERTICAL_KINDS, 3)
-    s_vh = make_qrqp_solver("vertical_hard", VERTICAL_HARD_KINDS, 3)
-    s_h = make_qrqp_solver("horizontal", HORIZONTAL_KINDS, 5, rho=RHO_FRICTION)
     U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
     ra = fa(U, Pm, Mm)
-    xv = s_v(*ra[1:7])
-    xvh = s_vh(*ra[7:13])
-    rb = fb(ra[0], xv, xvh)
-    xh = s_h(*rb[1:7])
+    if backend == "qrqp":
+        xv = make_qrqp_solver("vertical", VERTICAL_KINDS, 3)(*ra[1:7])
+        xvh = make_qrqp_solver("vertical_hard", VERTICAL_HARD_KINDS, 3)(*ra[7:13])
+        okv = ca.MX(1)
+        rb = fb(ra[0], xv, xvh, okv)
+        xh = make_qrqp_solver("horizontal", HORIZONTAL_KINDS, 5, rho=RHO_FRICTION)(*rb[1:7])
+    else:
+        fv = make_folded_qp("vertical", "active_set", VERTICAL_KINDS, 3, VERTICAL_ITER, reg=QP_REG)
+        xv, at_lo, at_hi = fv(*ra[1:7], ra[13])
+        th, hh, lh, uh, ah, bh = (ca.SX.sym(k, *v.shape) for k, v in zip("thluab", hard))
+        al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
+        pol = ca.Function("vertical_polish", [th, hh, lh, uh, ah, bh, al, au],
+                          list(polish_fixed_set(th, hh, lh, uh, ah, bh, al, au, reg=QP_REG)))
+        xvh, okv = pol(*ra[7:13], at_lo[:6], at_hi[:6])
+        rb = fb(ra[0], xv, xvh, okv)
+        fh = make_folded_qp("horizontal", "piecewise", HORIZONTAL_KINDS, 5, HORIZONTAL_ITER, rho=RHO_FRICTION,
+                            reg=QP_REG)
+        xh = fh(*rb[1:7], ca.MX.zeros(14, 1))[0]
     y, mn = fc(rb[0], xh)
     return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])

@@ -349,3 +349,27 @@ def test_null_space_pd_leaves_the_foot_force_unchanged():
             np.testing.assert_allclose(jc @ dtau, 0.0, atol=1e-9)
             dq = u[LAY_U["q"]][leg.q_slice] - r.nominal_q[leg.q_slice]
             assert dtau @ dq < 0  # a restoring (dissipative toward nominal) torque
+
+
+def test_folded_backend_is_the_same_arithmetic():
+    """qp_backend='folded' (QP iterations as fold loops) reproduces the unrolled step to rounding,
+    including degraded modes (three, two and zero stance legs, invalid input)."""
+    rng = np.random.default_rng(12)
+    r = robot()
+    cases = []
+    for sw in ([1] * 6, [1, 0, 1, 0, 1, 0], [1, 0, 0, 0, 0, 1], [0] * 6):
+        u = nominal_inputs()
+        u[LAY_U["q"]] = r.nominal_q + rng.uniform(-0.08, 0.08, 24)
+        u[LAY_U["qd"]] = rng.uniform(-0.5, 0.5, 24)
+        u[LAY_U["pose_cmd"]] = rng.uniform(-0.03, 0.03, 6)
+        u[LAY_U["stance_weight"]] = sw
+        cases.append(u)
+    bad = cases[0].copy()
+    bad[LAY_U["qd"].start + 3] = np.nan
+    cases.append(bad)
+    for u in cases:
+        ya, ma = _call(u)
+        yb, mb = _call(u, backend="folded")
+        for key in ya:
+            np.testing.assert_allclose(yb[key], ya[key], rtol=1e-12, atol=1e-12, err_msg=key)
+        np.testing.assert_allclose(mb, ma, rtol=1e-12, atol=1e-12)
