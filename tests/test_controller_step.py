@@ -373,3 +373,25 @@ def test_folded_backend_is_the_same_arithmetic():
         for key in ya:
             np.testing.assert_allclose(yb[key], ya[key], rtol=1e-12, atol=1e-12, err_msg=key)
         np.testing.assert_allclose(mb, ma, rtol=1e-12, atol=1e-12)
+
+
+def test_fz_clamp_and_friction_slack_flags():
+    u = nominal_inputs()
+    p = itf.defaults(itf.PARAMS)
+    p[LAY_P["m_est"]] = 0.0
+    u[LAY_U["pose_cmd"]] = [0, 0, -0.1, 0, 0, 0]  # body far above the (lowered) target: Fz < 0
+    y, _ = _call(u, p)
+    assert _flags(y) & S.FZ_CLAMPED
+    assert y["F"][2] == pytest.approx(p[LAY_P["Fz_min"]][0])
+    assert y["n"].sum() == pytest.approx(1.0, abs=1e-9) and np.isfinite(y["tau_cmd"]).all()
+    u = nominal_inputs()
+    p = itf.defaults(itf.PARAMS)
+    p[LAY_P["mu"]] = 0.05
+    u[LAY_U["pose_cmd"]] = [0, 0.05, 0, 0, 0, 0]  # 150 N sideways on 133 N of weight
+    y, _ = _call(u, p)
+    assert _flags(y) & S.FRICTION_SLACK
+    assert y["friction_slack"][0] == pytest.approx(np.abs(y["c"]).max() - 0.05 / np.sqrt(2), abs=1e-12)
+    assert y["friction_slack"][0] > 0.1
+    # the wrench is still met (the pyramid is the soft part)
+    f = (y["F"][2] * y["n"][:, None] * np.column_stack([y["c"].reshape(6, 2), np.ones(6)])).sum(0)
+    np.testing.assert_allclose(f, y["F"], atol=1e-9)
