@@ -187,8 +187,24 @@ def primal_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX
     lam = ca.SX.zeros(a.shape[0], 1)
     for _ in range(n_iter):
         x, at_lo, at_hi, lam = _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol)
+    x = _pas_finish(x, at_lo, at_hi, h, lo, hi, a, b, kinds, reg)
     res = ca.mmax(ca.fabs(ca.mtimes(a, x) - b))
     return QPResult(x=x, lam=lam, residual=res, at_lo=at_lo, at_hi=at_hi)
+
+
+def _pas_finish(x, at_lo, at_hi, h, lo, hi, a, b, kinds, reg):
+    """Two corrections onto A x = b moving only the free variables (removes the drift that the
+    regularised solves leave on nearly rank-deficient working sets); kept only if the hard variables
+    stay within their bounds (1e-12)."""
+    m = a.shape[0]
+    hard = ca.DM([1.0 if k == HARD else 0.0 for k in kinds])
+    hinv = (1 - at_lo - at_hi) / h
+    s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
+    xc = x
+    for _ in range(2):
+        xc = xc + hinv * ca.mtimes(a.T, spd_solve(s, b - ca.mtimes(a, xc)))
+    inside = ca.logic_and(ca.mmin(hard * (xc - lo)) > -1e-12, ca.mmin(hard * (hi - xc)) > -1e-12)
+    return ca.if_else(inside, xc, x)
 
 
 def polish_fixed_set(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX, at_lo: ca.SX,
@@ -321,9 +337,11 @@ def make_folded_qp(name: str, method: str, kinds: Sequence[str], m: int, n_iter:
         raise ValueError(f"method must be 'active_set' or 'piecewise', got {method!r}")
     body = ca.Function(f"{name}_iter", [state], [ca.vertcat(xn, s1n, s2n, dv)])
     f_init = ca.Function(f"{name}_init", [t, h, lo, hi, a, b, x0], [ca.vertcat(init, *data)])
-    xf, lf, uf = xs, s1, s2
-    if method == "piecewise":
+    if method == "active_set":
+        xf = _pas_finish(xs, s1, s2, hh, ll, uu, aa, bb, kinds, reg)
+    else:
         xf = _pw_finish(xs, s2, s1, hh, aa, bb, rho, reg)
+    lf, uf = s1, s2
     f_fin = ca.Function(f"{name}_finish", [state], [xf, lf, uf])
     loop = body.fold(n_iter)
     mt, mh, ml, mu = (ca.MX.sym(k, n) for k in ("target", "h", "lo", "hi"))

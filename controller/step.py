@@ -32,6 +32,7 @@ WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL
 FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
 VEL_REG = 1e-6  # regularisation of the body-velocity least squares
 NULL_REG = 1e-12  # regularisation of the null-space projector
+FZ_ABS_MIN = 1e-3  # N: Fz is never below this, whatever Fz_min (the distribution divides by Fz)
 
 
 def _split(vec, signals):
@@ -165,8 +166,9 @@ class _Stages:
         com_b = robot_com(robot, chains)
         m_ff = ca.cross(ca.mtimes(R, com_b), ca.vertcat(0, 0, weight_force))
         moment = P["Kr"] * e_att - P["Cr"] * omega + P["gravity_comp"] * m_ff
-        fz_low = force[2] < P["Fz_min"]
-        fz = ca.fmax(force[2], P["Fz_min"])
+        fz_floor = ca.fmax(P["Fz_min"], FZ_ABS_MIN)
+        fz_low = force[2] < fz_floor
+        fz = ca.fmax(force[2], fz_floor)
         force_c = ca.vertcat(force[0], force[1], fz)
         # --- step 4: COP
         wsum = ca.sum1(w)

@@ -384,6 +384,10 @@ def test_fz_clamp_and_friction_slack_flags():
     assert _flags(y) & S.FZ_CLAMPED
     assert y["F"][2] == pytest.approx(p[LAY_P["Fz_min"]][0])
     assert y["n"].sum() == pytest.approx(1.0, abs=1e-9) and np.isfinite(y["tau_cmd"]).all()
+    p[LAY_P["Fz_min"]] = 0.0  # in range, but the distribution still needs Fz > 0
+    y, _ = _call(u, p)
+    assert _flags(y) & S.FZ_CLAMPED and not _flags(y) & S.INPUT_INVALID
+    assert 0 < y["F"][2] <= 1e-3 and np.isfinite(y["tau_cmd"]).all()
     u = nominal_inputs()
     p = itf.defaults(itf.PARAMS)
     p[LAY_P["mu"]] = 0.05
@@ -395,3 +399,44 @@ def test_fz_clamp_and_friction_slack_flags():
     # the wrench is still met (the pyramid is the soft part)
     f = (y["F"][2] * y["n"][:, None] * np.column_stack([y["c"].reshape(6, 2), np.ones(6)])).sum(0)
     np.testing.assert_allclose(f, y["F"], atol=1e-9)
+
+
+def status_of(y, sel):
+    lay = itf.layout(itf.OUTPUTS)
+    return [S(int(v)) for v in y[lay["status"]][0][sel][:5]]
+
+
+def test_fuzz_outputs_always_finite_and_bounded():
+    """2000 random calls: joint angles anywhere in (and beyond) their limits, random rates, fractional
+    stance weights, random commands, parameters anywhere in [min, max] of the interface (some beyond),
+    random memory: every output and the next memory are finite, duty in [0, 1], sum n in {0, 1}."""
+    r = robot()
+    rng = np.random.default_rng(13)
+    n = 2000
+    f = posture_step().map(n)
+    u = np.repeat(nominal_inputs()[:, None], n, axis=1)
+    u[LAY_U["q"]] = rng.uniform(r.lower - 0.3, r.upper + 0.3, (n, 24)).T
+    u[LAY_U["qd"]] = rng.uniform(-20, 20, (24, n))
+    u[LAY_U["stance_weight"]] = np.where(rng.uniform(size=(6, n)) < 0.3, 0.0, rng.uniform(0, 1.2, (6, n)))
+    u[LAY_U["pose_cmd"]] = rng.uniform(-0.2, 0.2, (6, n))
+    u[LAY_U["swing_target"]] += rng.uniform(-0.1, 0.1, (18, n))
+    u[LAY_U["dt"]] = rng.uniform(0, 0.02, n)
+    p = np.zeros((itf.total_size(itf.PARAMS), n))
+    for s in itf.PARAMS:
+        lo, hi = s.min, s.max
+        span = hi - lo
+        p[LAY_P[s.name]] = rng.uniform(lo - 0.05 * span, hi + 0.05 * span, (s.size, n))
+    m = np.repeat(itf.defaults(itf.MEMORY)[:, None], n, axis=1)
+    m[LAY_M["started"]] = rng.uniform(size=n) < 0.5
+    m[LAY_M["z_int"]] = rng.uniform(-300, 300, n)
+    m[LAY_M["att_prev"]] = rng.uniform(-0.5, 0.5, (2, n))
+    y, mn = (np.array(v) for v in f(u, p, m))
+    assert np.isfinite(y).all() and np.isfinite(mn).all()
+    lay = itf.layout(itf.OUTPUTS)
+    duty = y[lay["duty"]]
+    assert (duty >= 0).all() and (duty <= 1).all()
+    nsum = y[lay["n"]].sum(0)
+    bad = ~((np.abs(nsum - 1) < 1e-6) | (np.abs(nsum) < 1e-12))
+    assert not bad.any(), (nsum[bad][:5], status_of(y, bad))
+    status = y[lay["status"]][0]
+    assert np.all(status == np.round(status)) and status.max() < 2 ** len(list(S))
