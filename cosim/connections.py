@@ -2,7 +2,8 @@
 
 Gauss-Seidel order per macro step (DESIGN.md section 1): plant sensors -> PostureController ->
 PneumaticActuators -> plant. Sources ``plant`` (its Sensors fields), ``scenario`` (the schedule's command
-arrays) and ``master`` (the macro step ``dt``) are Python; ``controller`` and ``actuators`` are FMUs whose
+arrays) are Python (the controller's ``dt`` input of controller/interface.py is not an FMU variable: the
+FMU takes it from the communication step size of each DoStep); ``controller`` and ``actuators`` are FMUs whose
 variables are checked against their modelDescriptions at start-up (name, causality, type, one scalar per
 element: ``q[1]`` .. ``q[24]``). Sizes come from controller/interface.py (the single source of the
 controller's signals) and the robot description (24 joints).
@@ -44,7 +45,6 @@ CONNECTIONS: tuple[Connection, ...] = (
     Connection("scenario", "stance_weight", "controller", "stance_weight", _csize("stance_weight")),
     Connection("scenario", "pose_cmd", "controller", "pose_cmd", _csize("pose_cmd")),
     Connection("scenario", "swing_target", "controller", "swing_target", _csize("swing_target")),
-    Connection("master", "dt", "controller", "dt", _csize("dt")),
     Connection("controller", "duty", "actuators", "duty", _csize("duty")),
     Connection("plant", "q", "actuators", "q", N_JOINTS),
     Connection("plant", "qd", "actuators", "qd", N_JOINTS),

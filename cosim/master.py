@@ -215,10 +215,12 @@ class CoSimulation:
             c_names = list(ctrl_outs)
             a_names = list(act_outs)
 
-            def exchange(t: float, s: Any) -> None:
+            def exchange(t_plant: float, s: Any) -> None:
                 nonlocal steps_done
                 t0 = pc()
                 k = state["k"]
+                t = k * h  # the master's clock: FMUs see exact communication points k h (the plant's
+                # exchange time may lie a cut sub-step later when its adaptive fallback halved a step)
                 if not (np.all(np.isfinite(s.q)) and np.all(np.isfinite(s.qd))):
                     bad = [self.robot.joints[i].name for i in np.flatnonzero(~np.isfinite(s.q) | ~np.isfinite(s.qd))]
                     raise SignalError(f"plant sensors q/qd not finite at t = {t:.6f} s (joints {', '.join(bad[:4])});"
@@ -228,7 +230,6 @@ class CoSimulation:
                 cin["stance_weight"][:] = sch.stance_weight[k]
                 cin["pose_cmd"][:] = sch.pose_cmd[k]
                 cin["swing_target"][:] = sch.swing_target[k]
-                cin["dt"][:] = h
                 t1 = pc()
                 ctrl.set(c_in)
                 ctrl.do_step(t, -h if t >= fault_c else h)
