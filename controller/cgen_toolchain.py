@@ -66,27 +66,37 @@ class CSources:
         return [(s, list(GENERATED_EXTRA)) for s in self.generated] + [(s, []) for s in self.handwritten]
 
 
-def compile_objects(cc: str, base_flags: Sequence[str], src: CSources, out_dir: Path,
-                    extra: Sequence[str] = ()) -> list[Path]:
-    """Compile every source to an object file in out_dir; returns the object paths."""
+def start_objects(cc: str, base_flags: Sequence[str], src: CSources, out_dir: Path,
+                  extra: Sequence[str] = ()) -> list[tuple[list[str], Path, subprocess.Popen]]:
+    """Start compiling every source to an object in out_dir (in parallel); finish with finish_objects."""
     out_dir.mkdir(parents=True, exist_ok=True)
     incs = [f"-I{d}" for d in src.include_dirs]
-    objs = []
-    procs = []
+    jobs = []
     for s, flags in src.compile_jobs():
         o = out_dir / (s.stem + ".o")
         cmd = [cc, *base_flags, *flags, *extra, *incs, "-c", str(s), "-o", str(o)]
-        procs.append((cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                            cwd=out_dir)))
-        objs.append(o)
-    errors = []
-    for cmd, p in procs:
+        jobs.append((cmd, o, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                              cwd=out_dir)))
+    return jobs
+
+
+def finish_objects(jobs: list[tuple[list[str], Path, subprocess.Popen]]) -> tuple[list[Path], list[dict]]:
+    """Wait for start_objects jobs; returns (objects, [{command, diagnostics}]) or raises ToolchainError."""
+    errors, log = [], []
+    for cmd, _, p in jobs:
         out, _ = p.communicate()
+        log.append({"command": " ".join(cmd), "diagnostics": out})
         if p.returncode != 0:
             errors.append(f"command failed ({p.returncode}): {' '.join(cmd)}\n{out}")
     if errors:
         raise ToolchainError("\n".join(errors))
-    return objs
+    return [o for _, o, _ in jobs], log
+
+
+def compile_objects(cc: str, base_flags: Sequence[str], src: CSources, out_dir: Path,
+                    extra: Sequence[str] = ()) -> list[Path]:
+    """Compile every source to an object file in out_dir; returns the object paths."""
+    return finish_objects(start_objects(cc, base_flags, src, out_dir, extra))[0]
 
 
 def archive(ar: str, lib: Path, objs: Sequence[Path]) -> Path:

@@ -8,7 +8,8 @@
    to contain no dynamic allocation -> ``gen/r3pc_posture_step.{c,h}``;
 2. ``gen/r3pc_interface.{h,c}``: the C structs, defaults, ranges and status bits, generated from
    ``controller/interface.py`` (:mod:`controller.cgen_interface`);
-3. host: ``host/libr3pc.a``, ``host/libr3pc.so`` (``-fvisibility=hidden``, only the ``r3pc_`` API exported),
+3. host: ``host/libr3pc.a``, ``host/libr3pc.so`` (one set of ``-fPIC -fvisibility=hidden`` objects; only the
+   ``r3pc_`` API exported),
    the example ``host/r3pc_example`` and the test/benchmark harness ``host/r3pc_harness``;
 4. Cortex-M4F (if ``arm-none-eabi-gcc`` is present): ``m4/libr3pc_m4.a``, ``m4/r3pc_m4.elf`` and
    ``m4/size.json`` (.text/.data/.bss, stack use).
@@ -41,7 +42,7 @@ C_DIR = PKG_DIR / "c"
 BUILD_DIR = PKG_DIR / "build"
 FUNCTION_NAME = "r3pc_posture_step"
 CASADI_INT = "int"
-QP_BACKENDS = ("unrolled", "qrqp")
+QP_BACKENDS = ("unrolled", "folded", "qrqp")
 _ALLOC_RE = re.compile(r"\b(malloc|calloc|realloc|free|alloca)\s*\(")
 
 
@@ -132,16 +133,37 @@ def _have_callgrind_h() -> bool:
     return Path("/usr/include/valgrind/callgrind.h").exists()
 
 
-def build_host(build_dir: Path) -> dict:
-    """Static and shared libraries, example and harness for the host, from gen/ sources."""
+#: host objects: position independent with hidden visibility, used for both libr3pc.a and libr3pc.so
+HOST_FLAGS = tc.STRICT + ["-fPIC", "-fvisibility=hidden"]
+
+
+def build_libraries(build_dir: Path, m4: bool = True) -> dict:
+    """Compile host and (if requested and available) Cortex-M4F objects concurrently, then link."""
+    src = sources(build_dir)
+    host_jobs = tc.start_objects(tc.HOST_CC, HOST_FLAGS, src, build_dir / "host" / "obj")
+    m4_jobs = None
+    if m4 and tc.have_arm():
+        m4_jobs = tc.start_objects(tc.ARM_CC, tc.M4_FLAGS, src, build_dir / "m4" / "obj")
+    host_objs, host_log = tc.finish_objects(host_jobs)
+    out = {"host": build_host(build_dir, host_objs), "compile_log": {"host": host_log}}
+    if m4_jobs is not None:
+        m4_objs, m4_log = tc.finish_objects(m4_jobs)
+        out["m4"] = build_m4(build_dir, m4_objs)
+        out["compile_log"]["m4"] = m4_log
+    elif m4:
+        out["m4"] = {"skipped": "arm-none-eabi-gcc not found (install gcc-arm-none-eabi libnewlib-arm-none-eabi)"}
+    else:
+        out["m4"] = {"skipped": "not requested"}
+    return out
+
+
+def build_host(build_dir: Path, objs: list[Path]) -> dict:
+    """Static and shared libraries, example and harness for the host from compiled objects."""
     src = sources(build_dir)
     host = build_dir / "host"
-    obj_static = tc.compile_objects(tc.HOST_CC, tc.STRICT, src, host / "obj")
-    obj_shared = tc.compile_objects(tc.HOST_CC, tc.STRICT + ["-fPIC", "-fvisibility=hidden"], src,
-                                    host / "obj_pic")
-    lib_a = tc.archive("ar", host / "libr3pc.a", obj_static)
+    lib_a = tc.archive("ar", host / "libr3pc.a", objs)
     lib_so = host / "libr3pc.so"
-    tc.run([tc.HOST_CC, "-shared", "-fvisibility=hidden", "-o", lib_so, *obj_shared, "-lm"])
+    tc.run([tc.HOST_CC, "-shared", "-fvisibility=hidden", "-o", lib_so, *objs, "-lm"])
     incs = [f"-I{d}" for d in src.include_dirs]
     example = host / "r3pc_example"
     tc.run([tc.HOST_CC, *tc.STRICT, *incs, C_DIR / "example" / "main.c", "-o", example, f"-L{host}",
@@ -154,13 +176,10 @@ def build_host(build_dir: Path) -> dict:
     return {"lib_a": str(lib_a), "lib_so": str(lib_so), "example": str(example), "harness": str(harness)}
 
 
-def build_m4(build_dir: Path) -> dict:
-    """Cortex-M4F library and minimal linked program; size figures in m4/size.json."""
-    if not tc.have_arm():
-        return {"skipped": "arm-none-eabi-gcc not found (install gcc-arm-none-eabi libnewlib-arm-none-eabi)"}
+def build_m4(build_dir: Path, objs: list[Path]) -> dict:
+    """Cortex-M4F library and minimal linked program from compiled objects; sizes in m4/size.json."""
     src = sources(build_dir)
     m4 = build_dir / "m4"
-    objs = tc.compile_objects(tc.ARM_CC, tc.M4_FLAGS, src, m4 / "obj")
     lib = tc.archive("arm-none-eabi-ar", m4 / "libr3pc_m4.a", objs)
     incs = [f"-I{d}" for d in src.include_dirs]
     elf = m4 / "r3pc_m4.elf"
@@ -168,8 +187,7 @@ def build_m4(build_dir: Path) -> dict:
             "-l:libr3pc_m4.a", *tc.M4_LINK, "-Wl,-Map=" + str(m4 / "r3pc_m4.map"), "-lm"], cwd=m4)
     stack = tc.max_stack_usage(m4 / "obj")
     sizes = {"library": tc.size_berkeley(lib), "program": tc.size_berkeley(elf),
-             "stack_bytes": {k: v for k, v in stack.items() if k.startswith("r3pc_") or k.startswith("casadi")},
-             "memory_struct_bytes": None}
+             "stack_bytes": {k: v for k, v in stack.items() if k.startswith("r3pc_") or k.startswith("casadi")}}
     (m4 / "size.json").write_text(json.dumps(sizes, indent=1))
     return sizes
 
@@ -210,7 +228,8 @@ def build_variant(build_dir: Path, qp_backend: str = "unrolled", force: bool = F
         stamp = build_dir / "stamp.json"
         if not force and stamp.exists():
             try:
-                if json.loads(stamp.read_text()).get("hash") == digest:
+                old = json.loads(stamp.read_text())
+                if old.get("hash") == digest and (old.get("m4_requested") or not m4):
                     return build_dir
             except json.JSONDecodeError:
                 pass
@@ -220,9 +239,9 @@ def build_variant(build_dir: Path, qp_backend: str = "unrolled", force: bool = F
             shutil.rmtree(build_dir / sub, ignore_errors=True)
         f = (factory or _default_factory)(qp_backend)
         summary = generate(f, build_dir / "gen")
-        summary["host"] = build_host(build_dir)
-        summary["m4"] = build_m4(build_dir) if m4 else {"skipped": "not requested"}
+        summary.update(build_libraries(build_dir, m4=m4))
         summary["hash"] = digest
+        summary["m4_requested"] = m4
         summary["qp_backend"] = qp_backend
         stamp.write_text(json.dumps(summary, indent=1))
     return build_dir

@@ -195,13 +195,14 @@ def casadi_trajectory(f: ca.Function, p: np.ndarray, u: np.ndarray, m0: np.ndarr
 
 
 @functools.lru_cache(maxsize=None)
-def built(qp_backend: str = "unrolled") -> Path:
-    """controller.codegen build folder for qp_backend (built if its inputs' hash changed)."""
+def built(qp_backend: str = "unrolled", m4: bool = False) -> Path:
+    """controller.codegen build folder for qp_backend (built if its inputs' hash changed); the default
+    build always includes Cortex-M4F, the variants only if m4."""
     from controller import codegen
 
     if qp_backend == "unrolled":
         return codegen.build()
-    return codegen.build_variant(codegen.BUILD_DIR / qp_backend, qp_backend, m4=False)
+    return codegen.build_variant(codegen.BUILD_DIR / qp_backend, qp_backend, m4=m4)
 
 
 @functools.lru_cache(maxsize=None)

@@ -15,17 +15,21 @@ from _codegen_support import (N_OUT, InputGenerator, casadi_trajectory, codegen_
                               codegen_lib, codegen_step_fn)
 
 
-def _compile_all(cc: str, flags: list[str], build_dir, out_dir) -> list[str]:
-    """Compile every library source; returns the compiler diagnostics (must be empty)."""
-    src = codegen.sources(build_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    diags = []
-    for s, extra in src.compile_jobs():
-        r = subprocess.run([cc, *flags, *extra, *[f"-I{d}" for d in src.include_dirs], "-c", str(s), "-o",
-                            str(out_dir / (s.stem + ".o"))], capture_output=True, text=True, cwd=out_dir)
-        assert r.returncode == 0, f"{s.name} failed to compile:\n{r.stderr}"
-        diags += [ln for ln in (r.stdout + r.stderr).splitlines() if ln.strip()]
-    return diags
+def _compile_log(build_dir, target: str) -> list[dict]:
+    return json.loads((build_dir / "stamp.json").read_text())["compile_log"][target]
+
+
+def _check_log(log: list[dict], required: list[str]) -> None:
+    """Every library source was compiled with the required flags and printed no diagnostic at all."""
+    names = [f"{codegen.FUNCTION_NAME}.c", "r3pc_interface.c", "posture_controller.c"]
+    assert sorted(e["command"].split(" -c ")[1].split()[0].rsplit("/", 1)[-1] for e in log) == sorted(names)
+    for e in log:
+        args = e["command"].split()
+        for flag in required:
+            assert flag in args, f"{flag} missing from {e['command']}"
+        generated = e["command"].split(" -c ")[1].split()[0].endswith(f"{codegen.FUNCTION_NAME}.c")
+        assert ("-Wno-unused-parameter" in args) == generated, "-Wno-unused-parameter only for generated code"
+        assert e["diagnostics"].strip() == "", f"compiler diagnostics:\n{e['diagnostics']}"
 
 
 def test_unused_parameter_exemption_only_for_generated_file(codegen_build):
@@ -35,20 +39,20 @@ def test_unused_parameter_exemption_only_for_generated_file(codegen_build):
     assert all(not f for s, f in jobs.items() if s.parent == codegen.C_DIR)
 
 
-def test_host_compile_is_warning_free(codegen_build, tmp_path):
-    assert _compile_all(tc.HOST_CC, tc.STRICT + ["-fPIC", "-fvisibility=hidden"], codegen_build, tmp_path) == []
+def test_host_compile_is_warning_free(codegen_build):
+    _check_log(_compile_log(codegen_build, "host"), tc.STRICT + ["-fvisibility=hidden"])
 
 
-def test_cortex_m4f_compile_and_link(codegen_build, tmp_path):
+def test_cortex_m4f_compile_and_link(codegen_build):
     if not tc.have_arm():
         pytest.skip("arm-none-eabi-gcc is not installed (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi)")
-    assert _compile_all(tc.ARM_CC, tc.M4_FLAGS, codegen_build, tmp_path) == []
+    _check_log(_compile_log(codegen_build, "m4"), tc.M4_FLAGS)
     elf = codegen_build / "m4" / "r3pc_m4.elf"
-    hdr = subprocess.run(["arm-none-eabi-readelf", "-h", "-A", str(elf)], capture_output=True, text=True,
-                         check=True).stdout
+    readelf = shutil.which("arm-none-eabi-readelf") or "readelf"
+    hdr = subprocess.run([readelf, "-h", "-A", str(elf)], capture_output=True, text=True, check=True).stdout
     assert "Machine:                           ARM" in hdr
     assert "Tag_ABI_VFP_args: VFP registers" in hdr, "not built for the hard-float ABI"
-    assert "Tag_CPU_name: \"7E-M\"" in hdr or "Cortex-M4" in hdr or "7E-M" in hdr
+    assert "Tag_CPU_arch: v7E-M" in hdr, "not built for Cortex-M4 (ARMv7E-M)"
     sizes = json.loads((codegen_build / "m4" / "size.json").read_text())
     prog = sizes["program"]
     assert prog["text"] > 0 and prog["bss"] >= sizes["library"]["bss"]

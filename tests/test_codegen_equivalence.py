@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from controller import interface as itf
-from _codegen_support import (LAY_OUT, N_OUT, InputGenerator, casadi_trajectory, codegen_build,  # noqa: F401
+from _codegen_support import (LAY_IN, LAY_OUT, N_OUT, InputGenerator, casadi_trajectory, codegen_build,  # noqa: F401
                               codegen_lib, codegen_step_fn)
 
 TOL = 1e-12
@@ -38,8 +38,12 @@ def test_c_equals_casadi_on_random_sequences(codegen_lib, codegen_step_fn, codeg
     bitwise = total = 0
     for s in range(n_seq):
         p = gen.p0 if s % 5 == 0 else gen.random_params()
-        u = gen.mixed(n_steps) if s % 2 == 0 else np.array([gen.random(gen.KINDS[s % len(gen.KINDS)])
-                                                              for _ in range(n_steps)])
+        if s % 2 == 0:
+            u = gen.mixed(n_steps)
+        else:  # one kind held long enough (48 x 10 ms) for the lift-off/touch-down ramps to complete
+            u = np.array([gen.random(gen.KINDS[(s // 2) % len(gen.KINDS)]) for _ in range(n_steps)])
+            dt = u[:, LAY_IN["dt"]]
+            u[:, LAY_IN["dt"]] = np.where(np.isfinite(dt) & (dt >= 0.005), 0.01, dt)
         mem = lib.new_memory()
         assert lib.init(mem, p) == 0, f"sequence {s}: r3pc_init rejected in-range parameters"
         m0 = lib.memory_vector(mem, codegen_n_memory)
@@ -60,7 +64,8 @@ def test_c_equals_casadi_on_random_sequences(codegen_lib, codegen_step_fn, codeg
     for st in statuses:
         seen |= st
     # the degraded inputs must actually have exercised degraded modes of the generated code
-    for bit in (itf.Status.INPUT_INVALID, itf.Status.FEW_STANCE_LEGS, itf.Status.NEW_SAMPLE):
+    for bit in (itf.Status.INPUT_INVALID, itf.Status.FEW_STANCE_LEGS, itf.Status.COP_CLAMPED, itf.Status.FZ_CLAMPED,
+                itf.Status.NEW_SAMPLE):
         assert seen & bit, f"no step reported {bit.name}: the degraded cases did not reach the generated code"
     print(f"\n{len(statuses)} steps, {bitwise}/{total} entries bitwise equal, status bits seen 0x{seen:04x}")
 

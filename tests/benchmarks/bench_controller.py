@@ -77,9 +77,18 @@ def main() -> int:
     ap.add_argument("--dump", type=int, default=2000, help="inputs with per-step callgrind counts")
     ap.add_argument("--qrqp-n", type=int, default=20_000, help="inputs for the qrqp variant's callgrind run")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--folded", action=argparse.BooleanOptionalAction, default=True,
+                    help="also report Cortex-M4F sizes of the qp_backend='folded' build (QP loops, smaller code)")
     a = ap.parse_args()
     t0 = time.time()
     builds = {"unrolled": built("unrolled"), "qrqp": built("qrqp")}
+    m4_backends = ["unrolled"] + (["folded"] if a.folded else [])
+
+    def m4_size(name: str):
+        d = built(name, m4=True)
+        f = d / "m4" / "size.json"
+        return json.loads(f.read_text()) if f.exists() else None
+
     print(f"built in {time.time() - t0:.1f} s: " + ", ".join(f"{k} -> {v}" for k, v in builds.items()))
     u = make_inputs(a.n, a.seed)
     work = Path(tempfile.mkdtemp(prefix="r3pc_bench_"))
@@ -104,26 +113,24 @@ def main() -> int:
           f"p99 {np.percentile(q['t'], 99) / np.percentile(r['t'], 99):.2f}x, "
           f"max {q['t'].max() / r['t'].max():.2f}x; instructions mean {q['mean_ir'] / r['mean_ir']:.2f}x, "
           f"median {np.median(q['per']) / np.median(r['per']):.2f}x, max {q['max_ir'] / r['max_ir']:.2f}x")
-    m4 = builds["unrolled"] / "m4" / "size.json"
-    if m4.exists():
-        s = json.loads(m4.read_text())
-        p, lib = s["program"], s["library"]
-        step_stack = max((v for k, v in s["stack_bytes"].items() if k.startswith("r3pc_posture_step")), default=0)
-        api_stack = max((v for k, v in s["stack_bytes"].items() if k in ("r3pc_step", "r3pc_eval")), default=0)
-        print(f"\nCortex-M4F linked program (nano/nosys, gc-sections): .text {p['text']} B  .data {p['data']} B  "
-              f".bss {p['bss']} B  -> flash {p['text'] + p['data']} B, static RAM {p['data'] + p['bss']} B")
-        print(f"Cortex-M4F library objects: .text {lib['text']} B  .data {lib['data']} B  .bss {lib['bss']} B; "
-              f"stack of the generated step {step_stack} B (+ API frames {api_stack} B)")
-    else:
-        print("\nCortex-M4F: not built (arm-none-eabi-gcc absent)")
     med = np.median(r["t"])
     print(f"\ntargets: median {med / 1e3:.2f} us (<= 3 us: {'met' if med <= 3000 else 'MISSED'}); "
           f"worst/median instructions {r['max_ir'] / np.median(r['per']):.3f} (<= 1.5: "
           f"{'met' if r['max_ir'] <= 1.5 * np.median(r['per']) else 'MISSED'})")
-    if m4.exists():
-        flash, ram = p["text"] + p["data"], p["data"] + p["bss"] + step_stack
-        print(f"targets: flash {flash / 1024:.1f} KB (<= 32 KB: {'met' if flash <= 32768 else 'MISSED'}); "
-              f"RAM static+step stack {ram / 1024:.2f} KB (<= 4 KB: {'met' if ram <= 4096 else 'MISSED'})")
+    for name in m4_backends:
+        m4 = m4_size(name)
+        if m4 is None:
+            print(f"\nCortex-M4F [{name}]: not built (arm-none-eabi-gcc absent)")
+            continue
+        p, lib = m4["program"], m4["library"]
+        gen_stack = sum(v for k, v in m4["stack_bytes"].items() if k.startswith("r3pc__f"))
+        api_stack = sum(v for k, v in m4["stack_bytes"].items() if k in ("r3pc_step", "r3pc_eval"))
+        flash, ram = p["text"] + p["data"], p["data"] + p["bss"] + gen_stack + api_stack
+        print(f"\nCortex-M4F [{name}] linked program (nano/nosys, gc-sections): .text {p['text']} B  .data {p['data']} B"
+              f"  .bss {p['bss']} B;  library objects: .text {lib['text']} B  .data {lib['data']} B  .bss {lib['bss']} B")
+        print(f"Cortex-M4F [{name}] stack: generated functions {gen_stack} B (sum of frames, an upper bound), API "
+              f"{api_stack} B;  flash {flash / 1024:.1f} KB (<= 32 KB: {'met' if flash <= 32768 else 'MISSED'}), "
+              f"RAM static + stack {ram / 1024:.2f} KB (<= 4 KB: {'met' if ram <= 4096 else 'MISSED'})")
     shutil.rmtree(work, ignore_errors=True)
     print(f"\nbenchmark wall time {time.time() - t0:.0f} s")
     return 0
