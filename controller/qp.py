@@ -147,9 +147,10 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
         if kinds[i] != HARD:
             ratios.append(ca.SX(big))
             continue
-        r_up = ca.if_else(d[i] > tol, (hi[i] - x[i]) / d[i], big)
-        r_dn = ca.if_else(d[i] < -tol, (lo[i] - x[i]) / d[i], big)
-        ratios.append(ca.if_else(fixed[i] > 0.5, big, ca.fmin(r_up, r_dn)))
+        # one division: the bound in the direction of motion
+        bound = ca.if_else(d[i] > 0, hi[i], lo[i])
+        moving = ca.logic_and(ca.fabs(d[i]) > tol, fixed[i] < 0.5)
+        ratios.append(ca.if_else(moving, (bound - x[i]) / ca.if_else(moving, d[i], 1), big))
     ratios = ca.vertcat(*ratios)
     alpha = ca.fmax(ca.fmin(ca.mmin(ratios), 1.0), 0.0)
     blocked = alpha < 1.0
@@ -227,9 +228,8 @@ def polish_fixed_set(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b:
 def _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg):
     m = a.shape[0]
     out = above + below
-    hh = h + rho * out
-    tgt = (h * target + rho * (above * hi + below * lo)) / hh
-    hinv = 1 / hh
+    hinv = 1 / (h + rho * out)
+    tgt = (h * target + rho * (above * hi + below * lo)) * hinv
     s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
     lam = spd_solve(s, b - ca.mtimes(a, tgt))
     return tgt + hinv * ca.mtimes(a.T, lam), lam
@@ -256,11 +256,12 @@ def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
     xh, _ = _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg)
     d = xh - x
     inside = 1 - above - below
-    r_in_up = ca.if_else(d > tol, (hi - x) / d, big)
-    r_in_dn = ca.if_else(d < -tol, (lo - x) / d, big)
-    r_ab = ca.if_else(d < -tol, (hi - x) / d, big)
-    r_be = ca.if_else(d > tol, (lo - x) / d, big)
-    ratio = inside * ca.fmin(r_in_up, r_in_dn) + above * r_ab + below * r_be
+    # the next breakpoint in the direction of motion (one division per variable): inside -> the bound
+    # ahead; above -> hi when moving down; below -> lo when moving up
+    up = d > 0
+    bound = ca.if_else(up, ca.if_else(below > 0.5, lo, hi), ca.if_else(above > 0.5, hi, lo))
+    valid = ca.logic_and(ca.fabs(d) > tol, ca.logic_or(inside > 0.5, ca.if_else(up, below, above) > 0.5))
+    ratio = ca.if_else(valid, (bound - x) / ca.if_else(valid, d, 1), big)
     ratio = ca.if_else(soft > 0.5, ca.fmax(ratio, 0), big)
     alpha = ca.fmin(ca.mmin(ratio), 1.0)
     blocked = alpha < 1.0
