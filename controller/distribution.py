@@ -19,7 +19,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .qp import FREE, HARD, SOFT, piecewise_active_set_qp, polish_fixed_set, primal_active_set_qp
+from .qp import FREE, HARD, SOFT, piecewise_active_set_qp, polish_fixed_set, primal_active_set_qp, spd_solve
 
 RHO_COP = 1e6  # 1/m^2: weight of the COP error against the load-share deviation in eq. (17)
 RHO_FRICTION = 1e2  # 1: weight of a friction-pyramid violation against the c deviation in eq. (18)
@@ -109,7 +109,7 @@ def c_star(jc_list, c_bn, tau_scale_list, cmax):
         g = -ca.mtimes(jc.T, c_bn) / ca.repmat(ts, 1, 3)  # dof x 3: weighted torque per unit force
         g2 = g[:, :2]
         g3 = g[:, 2]
-        cs = -ca.solve(ca.mtimes(g2.T, g2) + CSTAR_REG * ca.DM.eye(2), ca.mtimes(g2.T, g3))
+        cs = -spd_solve(ca.mtimes(g2.T, g2) + CSTAR_REG * ca.DM.eye(2), ca.mtimes(g2.T, g3))
         out.append(ca.fmin(ca.fmax(cs, -CSTAR_MARGIN * cmax), CSTAR_MARGIN * cmax))
     return ca.vertcat(*out)
 

@@ -14,6 +14,7 @@ import casadi as ca
 import numpy as np
 
 from .description import RobotDescription
+from .qp import spd_solve
 
 STANCE_THRESHOLD = 0.5  # a leg with stance weight above this counts as a stance leg
 PLANE_DET_MIN = 1e-10  # m^4 (weights 1): determinant of the plane-fit matrix below which the fit is singular
@@ -69,7 +70,7 @@ def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev):
     n_stance = ca.sum1(weight > STANCE_THRESHOLD)
     ok = ca.logic_and(n_stance >= 3, ca.fabs(det) > PLANE_DET_MIN)
     mat_safe = ca.if_else(ok, mat, ca.DM.eye(3))
-    abd = ca.solve(mat_safe, ca.if_else(ok, rhs, ca.DM.zeros(3, 1)))
+    abd = spd_solve(mat_safe, ca.if_else(ok, rhs, ca.DM.zeros(3, 1)))
     nb = ca.vertcat(-abd[0], -abd[1], 1)
     nb = nb / ca.norm_2(nb)
     pitch = ca.if_else(ok, -ca.asin(nb[0]), att_prev[1])

@@ -25,7 +25,7 @@ from .distribution import (
 )
 from .kinematics import leg_chain, robot_com
 from .pose import pose_estimate
-from .qp import make_folded_qp, make_qrqp_solver, polish_fixed_set
+from .qp import make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve
 
 S = itf.Status
 WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL
@@ -148,7 +148,7 @@ class _Stages:
             rhs = -ca.mtimes(R, ca.mtimes(jc[l], qd[leg.q_slice]))
             ata = ata + w[l] * ca.mtimes(a_l.T, a_l)
             atb = atb + w[l] * ca.mtimes(a_l.T, rhs)
-        vel = ca.solve(ata, atb)
+        vel = spd_solve(ata, atb)
         v_lin, omega = vel[:3], vel[3:]
         # --- step 3: virtual model with prefilter and height integral
         r_f = ca.if_else(M["started"] < 0.5, U["pose_cmd"], M["cmd_filt"])
@@ -244,7 +244,7 @@ class _Stages:
             tau = tau - P["gravity_comp"] * ca.mtimes(ctx["jm"][:, k - leg.dof:k].T, g_b)
             if leg.dof > 3:
                 jjt = ca.mtimes(jc, jc.T) + NULL_REG * ca.SX.eye(3)
-                proj = ca.SX.eye(leg.dof) - ca.mtimes(jc.T, ca.solve(jjt, jc))
+                proj = ca.SX.eye(leg.dof) - ca.mtimes(jc.T, ca.horzcat(*[spd_solve(jjt, jc[:, i]) for i in range(leg.dof)]))
                 q_nom = ca.DM(robot.nominal_q[leg.q_slice])
                 tau = tau + ca.mtimes(proj, -P["null_Kp"] * (ql - q_nom) - P["null_Kd"] * qdl) * w[l]
             # swing: Cartesian virtual spring on the foot centre, blended by (1 - w)
