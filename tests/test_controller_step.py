@@ -8,7 +8,6 @@ import pytest
 from controller import PostureController
 from controller import interface as itf
 from controller.actuator_fit import load_curve, logistic_force
-from controller.description.model import axis_angle  # noqa: F401  (numpy reference module)
 from tests._controller_support import nominal_inputs, posture_step, robot, split
 
 S = itf.Status
@@ -27,6 +26,19 @@ def _call(u, p=None, m=None, backend="unrolled"):
 
 def _flags(y):
     return S(int(y["status"][0]))
+
+
+def test_function_signature_and_backends():
+    f = posture_step()
+    assert f.name() == "posture_step" and f.is_a("SXFunction") and not f.has_free()
+    assert f.name_in() == ["u", "p", "m"] and f.name_out() == ["y", "m_next"]
+    sizes = [itf.total_size(s) for s in (itf.INPUTS, itf.PARAMS, itf.MEMORY)]
+    assert [f.size1_in(i) for i in range(3)] == sizes
+    assert [f.size1_out(i) for i in range(2)] == [itf.total_size(itf.OUTPUTS), sizes[2]]
+    from controller.step import make_posture_step
+
+    with pytest.raises(ValueError, match="qp_backend"):
+        make_posture_step(robot(), "osqp")
 
 
 def test_nominal_standing_pose():
