@@ -452,3 +452,38 @@ def test_fuzz_outputs_always_finite_and_bounded():
     assert not bad.any(), (nsum[bad][:5], status_of(y, bad))
     status = y[lay["status"]][0]
     assert np.all(status == np.round(status)) and status.max() < 2 ** len(list(S))
+
+
+def test_truly_collinear_stance_feet():
+    """LF, LM, LR feet placed on one line (joint angles solved with scipy on the numpy kinematics):
+    COLLINEAR_FEET and POSE_ESTIMATE_DEGRADED, the COP moved onto what the line allows, finite outputs."""
+    from scipy.optimize import least_squares
+
+    r = robot()
+    q = r.nominal_q.copy()
+    line_y, line_z = r.foot_positions(q)[2][1:]
+    for li, x in ((0, 0.17), (1, 0.0)):
+        leg = r.legs[li]
+
+        def miss(ql, leg=leg, li=li, x=x):
+            qq = q.copy()
+            qq[leg.q_slice] = ql
+            return r.foot_positions(qq)[li] - [x, line_y, line_z]
+
+        sol = least_squares(miss, q[leg.q_slice], bounds=([j.lower for j in leg.joints], [j.upper for j in leg.joints]),
+                            xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        q[leg.q_slice] = sol.x
+    feet = r.foot_positions(q)
+    assert np.abs(feet[:3, 1] - line_y).max() < 1e-9 and np.abs(feet[:3, 2] - line_z).max() < 1e-9
+    u = nominal_inputs()
+    u[LAY_U["q"]] = q
+    u[LAY_U["stance_weight"]] = [1, 1, 1, 0, 0, 0]
+    y, _ = _call(u)
+    f = _flags(y)
+    assert f & S.COLLINEAR_FEET and f & S.POSE_ESTIMATE_DEGRADED and f & S.COP_CLAMPED
+    assert not f & S.FEW_STANCE_LEGS
+    assert np.all(np.isfinite(np.concatenate(list(y.values()))))
+    assert y["n"].sum() == pytest.approx(1.0, abs=1e-9) and np.all(y["n"][3:] == 0)
+    p = y["feet"].reshape(6, 3)
+    assert p[:3, 1] @ y["n"][:3] == pytest.approx(y["cop"][1], abs=1e-9)  # the COP lies on the line
+    assert y["cop_error"][0] > 0.1
