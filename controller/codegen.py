@@ -218,31 +218,59 @@ def _locked(build_dir: Path) -> Iterator[None]:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+def _c_hash(gen_dir: Path, m4: bool) -> str:
+    """Hash of what the compile step depends on: generated and hand-written C, flags, compilers."""
+    h = hashlib.sha256()
+    for p in sorted(gen_dir.glob("*.[ch]")) + sorted(C_DIR.rglob("*.[ch]")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    for extra in (HOST_FLAGS, tc.M4_FLAGS, tc.M4_LINK, tc.GENERATED_EXTRA):
+        h.update(" ".join(extra).encode())
+    for extra in (tc.tool_version(tc.HOST_CC), tc.tool_version(tc.ARM_CC), str(_have_callgrind_h()), str(m4)):
+        h.update(extra.encode())
+    return h.hexdigest()
+
+
 def build_variant(build_dir: Path, qp_backend: str = "unrolled", force: bool = False,
                   factory: Callable[[str], ca.Function] | None = None, m4: bool = True) -> Path:
-    """Generate and compile into build_dir unless its stamp matches the inputs' hash; returns build_dir."""
+    """Generate and compile into build_dir; returns build_dir.
+
+    Two levels of caching: nothing is done if the stamp matches the hash of the Python/URDF/data/C
+    inputs; otherwise the C is regenerated, and recompiled only if the generated and hand-written C
+    (and the flags and compilers) differ from the last compile.
+    """
     if qp_backend not in QP_BACKENDS:
         raise ValueError(f"qp_backend={qp_backend!r}; use one of {QP_BACKENDS}")
     with _locked(build_dir):
         digest = _inputs_hash(qp_backend) + ("" if factory is None else f"+{factory.__module__}")
         stamp = build_dir / "stamp.json"
-        if not force and stamp.exists():
+        old: dict = {}
+        if stamp.exists():
             try:
                 old = json.loads(stamp.read_text())
-                if old.get("hash") == digest and (old.get("m4_requested") or not m4):
-                    return build_dir
             except json.JSONDecodeError:
-                pass
+                old = {}
+        if not force and old.get("hash") == digest and (old.get("m4_requested") or not m4):
+            return build_dir
+        f = (factory or _default_factory)(qp_backend)
+        new_gen = build_dir / "gen.new"
+        shutil.rmtree(new_gen, ignore_errors=True)
+        summary = generate(f, new_gen)
+        m4_eff = m4 or bool(old.get("m4_requested"))
+        c_hash = _c_hash(new_gen, m4_eff)
+        same_c = (not force and old.get("c_hash") == c_hash and (build_dir / "host" / "libr3pc.so").exists())
+        if same_c:  # inputs changed but not the C: keep the compiled products
+            shutil.rmtree(new_gen)
+            old.update(hash=digest)
+            stamp.write_text(json.dumps(old, indent=1))
+            return build_dir
         if stamp.exists():
             stamp.unlink()
         for sub in ("gen", "host", "m4"):
             shutil.rmtree(build_dir / sub, ignore_errors=True)
-        f = (factory or _default_factory)(qp_backend)
-        summary = generate(f, build_dir / "gen")
-        summary.update(build_libraries(build_dir, m4=m4))
-        summary["hash"] = digest
-        summary["m4_requested"] = m4
-        summary["qp_backend"] = qp_backend
+        new_gen.rename(build_dir / "gen")
+        summary.update(build_libraries(build_dir, m4=m4_eff))
+        summary.update(hash=digest, c_hash=c_hash, m4_requested=m4_eff, qp_backend=qp_backend)
         stamp.write_text(json.dumps(summary, indent=1))
     return build_dir
 
