@@ -1,9 +1,16 @@
-"""ctypes views of the two wrapped C APIs, built by their own packages (independent of the FMU binaries):
-``libr3pc.so`` from ``controller.codegen.build()`` and ``libr3pn.so`` from the pneumatics export."""
+"""ctypes views of the two wrapped C APIs, called directly (no FMI glue, no fmpy).
+
+The library is compiled here from the C API's sources *as shipped in the FMU* (everything in ``sources/``
+except the FMI glue ``r3fmu_*`` and the FMU's model hooks), so the comparison uses exactly the code the
+FMU wraps even while the controller or pneumatics packages are being rebuilt concurrently."""
 from __future__ import annotations
 
 import ctypes
 import functools
+import subprocess
+import tempfile
+import zipfile
+from pathlib import Path
 
 import numpy as np
 
@@ -16,13 +23,30 @@ N_OUT = itf.total_size(itf.OUTPUTS)
 N_PAR = itf.total_size(itf.PARAMS)
 
 
+MODEL_HOOKS = {"PostureController": "posture_model.c", "PneumaticActuators": "pneumatic_model.c"}
+
+
+@functools.cache
+def capi_library(name: str, version: int) -> Path:
+    """Compile the wrapped C API from the FMU's shipped sources into a plain shared library."""
+    from _fmu_support import fmu_file
+
+    d = Path(tempfile.mkdtemp(prefix=f"capi_{name}{version}_"))
+    with zipfile.ZipFile(fmu_file(name, version)) as z:
+        z.extractall(d)
+    src = d / "sources"
+    cs = [str(c) for c in sorted(src.glob("*.c")) if not c.name.startswith("r3fmu_") and c.name != MODEL_HOOKS[name]]
+    lib = d / f"lib{name}_capi.so"
+    subprocess.run(["gcc", "-std=c99", "-O2", "-fPIC", "-shared", "-I", str(src), *cs, "-o", str(lib), "-lm"],
+                   check=True)
+    return lib
+
+
 class Controller:
     """r3pc_ through ctypes: flat parameter, input and output vectors (interface order)."""
 
-    def __init__(self):
-        from controller import codegen
-
-        self.dll = ctypes.CDLL(str(codegen.build() / "host" / "libr3pc.so"))
+    def __init__(self, version: int = 2):
+        self.dll = ctypes.CDLL(str(capi_library("PostureController", version)))
         for name, res, args in [("r3pc_memory_size", ctypes.c_size_t, []), ("r3pc_init", ctypes.c_int, [_vp, _vp]),
                                 ("r3pc_set_params", ctypes.c_int, [_vp, _vp]),
                                 ("r3pc_step_flat", ctypes.c_int, [_vp, _vp, _vp]),
@@ -77,10 +101,8 @@ class Pneumatics:
 
     STATE_DOUBLES = 1 << 15  # > sizeof(r3pn_state) / 8 (about 4.5k doubles); r3pn_ writes only its struct
 
-    def __init__(self):
-        from pneumatics_modelica_export import codegen
-
-        self.dll = ctypes.CDLL(str(codegen.export().shared_lib))
+    def __init__(self, version: int = 2):
+        self.dll = ctypes.CDLL(str(capi_library("PneumaticActuators", version)))
         for name, res, args in [("r3pn_params_default", None, [_vp]), ("r3pn_init", ctypes.c_int, [_vp, _vp]),
                                 ("r3pn_step", ctypes.c_int, [_vp, _vp, _D, _vp]),
                                 ("r3pn_outputs", ctypes.c_int, [_vp, _vp, _vp])]:
@@ -118,7 +140,3 @@ class Pneumatics:
         rc = self.dll.r3pn_step(self.state, ctypes.byref(self.inp), h, ctypes.byref(self.out))
         return rc, self._read()
 
-
-@functools.cache
-def controller_lib() -> Controller:
-    return Controller()

@@ -1,6 +1,6 @@
-"""Each FMU through fmpy gives the same outputs as its C API called directly (the controller's own
-libr3pc.so, the pneumatics export's own libr3pn.so: separately compiled) for the same input sequence:
-bitwise or within 1e-12, in FMI 2 and FMI 3, with tunable-parameter changes and varying step sizes."""
+"""Each FMU through fmpy gives the same outputs as its C API called directly (compiled separately from the
+C API sources the FMU ships, without the FMI glue) for the same input sequence: within 1e-12 (in practice
+bitwise), in FMI 2 and FMI 3, with tunable-parameter changes and varying step sizes."""
 from __future__ import annotations
 
 import numpy as np
@@ -51,13 +51,15 @@ def test_controller_fmu_equals_c_api(version):
     n = 260
     us, hs = controller_inputs(n)
     lay = itf.layout(itf.PARAMS)
-    c = Controller()
+    c = Controller(version)
     p = c.default_params()
     np.testing.assert_array_equal(p, itf.defaults(itf.PARAMS))  # the FMU's start values are the C defaults
     p[lay["Kp"]] = [2500.0, 2800.0, 5200.0]
     assert c.init(p) == 0
     inst = Instance("PostureController", version)
-    inst.init({"Kp": p[lay["Kp"]]})
+    starts = np.concatenate([[float(inst.var[n].start) for n in inst.names(s.name)] for s in itf.PARAMS])
+    np.testing.assert_array_equal(starts, c.default_params())  # FMU parameter starts = C defaults
+    inst.init({s.name: p[lay[s.name]] for s in itf.PARAMS})
     p2 = p.copy()
     p2[lay["Ki_z"]] = 1e4
     p2[lay["sample_period"]] = 0.004
@@ -88,7 +90,7 @@ def _pn_fmu_outputs(inst: Instance) -> dict[str, np.ndarray]:
 @pytest.mark.parametrize("mode", [0, 1])
 def test_pneumatics_fmu_equals_c_api(version, mode):
     rng = np.random.default_rng(3 + mode)
-    c = Pneumatics()
+    c = Pneumatics(version)
     p = c.default_params()
     inst = Instance("PneumaticActuators", version)
     # the FMU's parameter start values are the C API's defaults (one source: the robot description)
