@@ -148,7 +148,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
         outcome: RunOutcome
         try:
             plant = Robot3Plant(robot, cfg)
-            plant.reset()
+            plant.reset(preload=True)  # start standing: the contacts already carry the weight at t = 0
             if plant_wrapper is not None:
                 plant = plant_wrapper(plant)
             sim = CoSimulation(robot, plant, paths["controller"], paths["actuators"], schedule,
