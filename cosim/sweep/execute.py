@@ -7,10 +7,11 @@ so one thread per process). ``scheduler="tcp://HOST:PORT"`` (or the Dask config 
 
 Robustness: every case ends as one journal record. Failures inside a run come back as ``error`` records
 (see :mod:`cosim.sweep.runner`). A worker process that dies mid-run makes Dask raise ``KilledWorker`` for
-the task it was running; the local cluster is configured with ``allowed-failures = 0`` and
-``worker-saturation = 1.0`` so exactly the run in flight on the dead worker is recorded (with that reason)
-and no other; the nanny restarts the worker and the sweep continues. Restarting a sweep with the same
-output folder skips every case already in the journal (``retry_errors=True`` re-runs the ``error`` ones).
+the task it was running: the client keeps at most one task per worker thread on the cluster (a client-side
+queue), and the local cluster is configured with ``allowed-failures = 0``, so exactly the run in flight on
+the dead worker is recorded (with that reason) and no other; the nanny restarts the worker and the sweep
+continues. Restarting a sweep with the same output folder skips every case already in the journal
+(``retry_errors=True`` re-runs the ``error`` ones).
 """
 from __future__ import annotations
 
@@ -48,6 +49,11 @@ def local_cluster(n_workers: int | None = None, **kwargs: Any) -> Any:
     from distributed import LocalCluster
 
     n = n_workers or default_workers()
+    # the workers import the same code as this process, installed or not (a source checkout on sys.path)
+    root = str(Path(__file__).resolve().parents[2])
+    path = os.environ.get("PYTHONPATH", "")
+    env = {"PYTHONPATH": root + (os.pathsep + path if path else "")}
+    env.update(kwargs.pop("env", {}))
     with dask.config.set(LOCAL_CLUSTER_CONFIG):
         return LocalCluster(
             n_workers=n,
@@ -55,6 +61,7 @@ def local_cluster(n_workers: int | None = None, **kwargs: Any) -> Any:
             processes=True,
             dashboard_address=kwargs.pop("dashboard_address", None),
             silence_logs=kwargs.pop("silence_logs", logging.ERROR),
+            env=env,
             **kwargs,
         )
 
@@ -239,21 +246,32 @@ def _run_dask(
             own_client = client = Client(own_cluster)
     try:
         client.register_plugin(FMUCachePlugin(cache.fmu_bytes), name=FMUCachePlugin.name)
-        futures = {}
-        for case in todo:
-            fut = client.submit(execute_case, case, run_fn, mcap_dir, key=f"robot3-run-{case.case_id}",
-                                pure=False, priority=-case.index)
-            futures[fut.key] = (fut, case)
-        pending = {f for f, _ in futures.values()}
+        futures: dict[str, tuple[Any, Case]] = {}
+        queue = list(todo)
+        pending: set = set()
         first_seen: dict[str, float] = {}
         timed_out: dict[str, float] = {}
+
+        def top_up() -> None:
+            # client-side queue: at most one task per worker thread is on the cluster, so a worker that dies
+            # takes exactly its running case with it, and a timeout measures the run, not time in a queue
+            slots = max(1, sum(client.nthreads().values())) - len(pending)
+            while queue and slots > 0:
+                case = queue.pop(0)
+                fut = client.submit(execute_case, case, run_fn, mcap_dir, key=f"robot3-run-{case.case_id}",
+                                    pure=False, priority=-case.index)
+                futures[fut.key] = (fut, case)
+                pending.add(fut)
+                slots -= 1
+
+        top_up()
         while pending:
             try:
                 wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
             except TimeoutError:  # nothing finished within the poll period
                 pass
             done = {f for f in pending if f.done()}
-            pending -= done
+            pending.difference_update(done)
             for fut in sorted(done, key=lambda f: futures[f.key][1].index):
                 case = futures[fut.key][1]
                 if fut.status == "finished":
@@ -267,6 +285,7 @@ def _run_dask(
                         rec.reason = f"timed out after {timed_out[fut.key]:.0f} s (worker restarted); " + rec.reason
                     record(rec)
                 fut.release()
+            top_up()
             if timeout_s is not None and pending:
                 _enforce_timeout(client, {f.key for f in pending}, first_seen, timed_out, timeout_s)
     finally:

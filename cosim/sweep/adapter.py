@@ -1,0 +1,78 @@
+"""The sweep's run function: one case through the co-simulation (``cosim.run.run_scenario``).
+
+A case's parameters are the co-simulation's namespaced override names (``scenario.shove.force``,
+``plant.mu``, ``controller.Kp[1]``, ``actuators.<name>``, ``master.h``); they go to ``run_scenario`` as its
+``sets`` mapping unchanged. The run uses the FMU folders the worker's cache extracted (no extraction per
+run), writes its MCAP into the run's scratch folder in the worker's local directory (moved to the sweep's
+``mcap/`` folder when per-run logs are requested, deleted otherwise) and makes no plots. The summary it
+returns is small: the verdict, ``{metric name: value}``, the run error if the run did not complete, and
+the names of the criteria that failed.
+"""
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+from typing import Any, Mapping
+
+from cosim.sweep.runner import RunContext
+from cosim.sweep.spec import Case
+
+_FMI_VERSION = re.compile(rb'fmiVersion\s*=\s*"(\d)')
+
+
+class SweepParameterError(ValueError):
+    """A sweep parameter name is not in one of the co-simulation's namespaces."""
+
+
+def default_fmus(fmi: int = 2, build: bool = True) -> dict[str, Path]:
+    """The FMU files of FMI version ``fmi`` by role (``controller``, ``actuators``), built if missing."""
+    from cosim.run import ensure_fmus
+
+    return dict(ensure_fmus(fmi, build))
+
+
+def split_params(params: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """``{"plant.mu": 0.6, "controller.Kp[1]": 3e3}`` -> ``{"plant": {"mu": 0.6}, "controller": {"Kp[1]": 3e3}, ...}``."""
+    from cosim.run import NAMESPACES
+
+    out: dict[str, dict[str, Any]] = {ns: {} for ns in NAMESPACES}
+    for name, value in params.items():
+        ns, _, key = name.partition(".")
+        if ns not in out or not key:
+            raise SweepParameterError(
+                f"sweep parameter {name!r}: the name must start with one of {', '.join(n + '.' for n in NAMESPACES)}"
+            )
+        out[ns][key] = value
+    return out
+
+
+def fmi_version(folder: Path) -> str:
+    """FMI major version ("2" or "3") of an extracted FMU folder, from its modelDescription.xml."""
+    head = (Path(folder) / "modelDescription.xml").read_bytes()[:4096]
+    m = _FMI_VERSION.search(head)
+    if not m:
+        raise ValueError(f"{folder}: modelDescription.xml has no fmiVersion attribute")
+    return m.group(1).decode()
+
+
+def run_cosim(case: Case, ctx: RunContext) -> dict[str, Any]:
+    """Run ``case`` with ``run_scenario`` and return the sweep summary (see the module docstring)."""
+    from cosim.run import run_scenario
+
+    missing = [r for r in ("controller", "actuators") if r not in ctx.fmus]
+    if missing:
+        raise FileNotFoundError(f"the sweep shipped no FMU for {missing}; pass fmus=default_fmus(...) to run_sweep")
+    sets = split_params(case.params)
+    fmi = fmi_version(ctx.fmus["controller"])
+    res = run_scenario(case.scenario, fmi=fmi, out_dir=ctx.tmpdir, sets=sets, fmus=dict(ctx.fmus), build=False,
+                       plots=False)
+    s = res.summary
+    if ctx.mcap_path is not None and res.mcap.exists():
+        ctx.mcap_path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(res.mcap), str(ctx.mcap_path))
+    metrics: dict[str, Any] = {m["name"]: m["value"] for m in s["metrics"]}
+    metrics["sim_time"] = s["sim_time"]
+    failing = [m["name"] + (f" ({m['error']})" if m.get("error") else "") for m in s["metrics"] if not m["passed"]]
+    reason = "criteria not met: " + ", ".join(failing) if failing else ""
+    return {"passed": bool(s["passed"]), "metrics": metrics, "error": s["error"], "reason": reason}

@@ -1,0 +1,167 @@
+"""Sweeps of real co-simulations (issue 7): parallel equals serial, failures and a killed worker are recorded,
+restart skips finished runs, the CLI runs a sweep end to end.
+
+Every run is a real ``robot3 run``-equivalent co-simulation (FMI 2 FMUs + Exudyn plant) of the ``shove``
+scenario, shortened to 30 ms of simulated time (one 10 ms shove after 10 ms) so a case costs about 2 s.
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from cosim.cli import main as robot3
+from cosim.run import FMU_NAMES
+from cosim.sweep.execute import local_cluster, run_sweep
+from cosim.sweep.results import Journal, read_table
+from cosim.sweep.runner import PLUGIN_NAME
+from cosim.sweep.spec import build_spec
+from fmus.build import build_fmu
+
+SHORT_SHOVE = [
+    "scenario.settle=0.01",
+    "scenario.duration=0.03",
+    "scenario.shove.count=1",
+    "scenario.shove.duration=0.01",
+    "scenario.shove.period=0.02",
+    "scenario.criteria.return_time=0.015",
+]
+
+
+@pytest.fixture(scope="module")
+def fmus() -> dict[str, Path]:
+    """FMI 2 FMUs by role (built once, file-locked and cached by fmus.build)."""
+    return {role: build_fmu(name, 2) for role, name in FMU_NAMES.items()}
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A 2-worker LocalCluster configured as run_sweep configures its own (allowed-failures 0, saturation 1)."""
+    from distributed import Client
+
+    cluster = local_cluster(2)
+    c = Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def _spec(grid: str):
+    return build_spec("shove", grids=[grid], sets=SHORT_SHOVE)
+
+
+@pytest.fixture(scope="module")
+def serial_reference(tmp_path_factory, fmus):
+    """Six shortened shoves (force 10 to 60 N) run serially in this process."""
+    out = tmp_path_factory.mktemp("serial")
+    spec = _spec("scenario.shove.force=10:60:6")
+    rep = run_sweep(spec, out, fmus=fmus, serial=True, progress=False)
+    return spec, out, rep
+
+
+def _metrics(df: pd.DataFrame) -> pd.DataFrame:
+    cols = [c for c in df.columns if c.startswith("metric.")]
+    return df.set_index("case_id")[cols + ["status"]].sort_index()
+
+
+def test_parallel_sweep_gives_the_serial_metrics(serial_reference, fmus, client, tmp_path):
+    spec, serial_dir, rep_s = serial_reference
+    assert rep_s.ran == 6 and rep_s.errors == 0, [r.reason for r in rep_s.records]
+    rep_p = run_sweep(spec, tmp_path, fmus=fmus, client=client, progress=False)
+    assert rep_p.ran == 6 and rep_p.errors == 0, [r.reason for r in rep_p.records]
+    a, b = _metrics(read_table(serial_dir)), _metrics(read_table(tmp_path))
+    assert list(a.index) == list(b.index) == sorted(c.case_id for c in spec.expand())
+    assert a.shape[1] > 5  # the shove criteria and sim_time
+    # same binaries, same inputs, one thread each: bit-identical metrics
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+    # the metrics do depend on the swept force (the runs are not trivially equal)
+    peak = a["metric.shove1.peak_displacement"]
+    assert peak.nunique() == 6
+    # both workers ran cases, each extracted each of the 2 FMUs once into its local directory
+    assert len({r.worker for r in rep_p.records}) == 2
+    info = client.run(lambda dask_worker: (dask_worker.plugins[PLUGIN_NAME].cache.extractions,
+                                           str(dask_worker.plugins[PLUGIN_NAME].cache.root),
+                                           dask_worker.local_directory))
+    for extractions, root, local in info.values():
+        assert extractions == 2
+        assert root.startswith(local)
+
+
+def test_invalid_case_and_killed_worker_are_recorded_and_the_rest_kept(fmus, client, tmp_path):
+    spec = _spec("plant.mu=0.8,0.7,-0.5,0.9,0.6,0.75")
+    bad_id = next(c.case_id for c in spec.expand() if c.params["plant.mu"] == -0.5)
+    pids = client.run(os.getpid)
+    killed: dict = {}
+
+    def kill_one_running_worker(_rec) -> None:
+        if killed:
+            return
+        for addr, keys in client.processing().items():
+            keys = [k for k in keys if bad_id not in k]
+            if keys and addr in pids:
+                killed["key"] = keys[0]
+                os.kill(pids[addr], signal.SIGKILL)
+                return
+
+    rep = run_sweep(spec, tmp_path, fmus=fmus, client=client, progress=False, on_record=kill_one_running_worker)
+    assert killed, "no run was in flight to kill"
+    df = read_table(tmp_path).set_index("case_id")
+    assert len(df) == 6 and rep.ran == 6
+    bad = df.loc[bad_id]
+    assert bad["status"] == "error" and "mu" in bad["reason"] and "PlantConfigError" in bad["reason"]
+    dead_id = killed["key"].removeprefix("robot3-run-")
+    assert df.loc[dead_id, "status"] == "error"
+    assert "worker process died" in df.loc[dead_id, "reason"]
+    rest = df.drop(index=[bad_id, dead_id])
+    assert len(rest) == 4
+    assert set(rest["status"]) <= {"passed", "failed"}
+    assert rest["metric.sim_time"].between(0.029, 0.031).all()
+    # the sweep goes on after the kill: the cluster has 2 workers again (the nanny restarted the dead one)
+    client.wait_for_workers(2, timeout=60)
+
+
+def test_restart_after_interruption_skips_completed_runs(fmus, client, tmp_path):
+    spec = _spec("scenario.shove.force=15,25,35,45")
+    seen = []
+
+    def interrupt_after_two(rec) -> None:
+        seen.append(rec.case_id)
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec, tmp_path, fmus=fmus, serial=True, progress=False, on_record=interrupt_after_two)
+    assert [r.case_id for r in Journal(tmp_path)] == seen
+    assert len(read_table(tmp_path)) == 2
+    # continue on the cluster: only the two missing cases run
+    rep = run_sweep(spec, tmp_path, fmus=fmus, client=client, progress=False)
+    assert rep.skipped == 2 and rep.ran == 2
+    assert {r.case_id for r in rep.records}.isdisjoint(seen)
+    df = read_table(tmp_path)
+    assert sorted(df["case_id"]) == sorted(c.case_id for c in spec.expand())
+    assert (df["status"] != "error").all(), list(df["reason"])
+    # a third start has nothing left to do
+    rep3 = run_sweep(spec, tmp_path, fmus=fmus, serial=True, progress=False)
+    assert rep3.skipped == 4 and rep3.ran == 0
+
+
+def test_cli_sweep_resumes_the_serial_sweep_and_plots(serial_reference, capsys):
+    spec, serial_dir, _ = serial_reference
+    argv = ["sweep", "shove", "--grid", "scenario.shove.force=10:60:6", "--serial", "--no-progress", "--fmi", "2",
+            "--out", str(serial_dir)]
+    for s in SHORT_SHOVE:
+        argv += ["--set", s]
+    assert robot3(argv + ["--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "6 cases" in out and all(c.case_id in out for c in spec.expand())
+    assert robot3(argv) == 0
+    out = capsys.readouterr().out
+    assert "6 already done, 0 run" in out
+    assert (serial_dir / "results.parquet").is_file()
+    assert (serial_dir / "plots" / "line_shove1.peak_displacement.png").is_file()
+    df = pd.read_parquet(serial_dir / "results.parquet")
+    assert len(df) == 6 and math.isclose(df["scenario.shove.force"].max(), 60.0)
