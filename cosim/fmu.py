@@ -78,10 +78,10 @@ class Port:
     values: ctypes.Array
     view: np.ndarray  # numpy view sharing ``values``' memory
     integer: bool = False
+    n: int = 0  # number of scalars (set from names)
 
-    @property
-    def n(self) -> int:
-        return len(self.names)
+    def __post_init__(self) -> None:
+        self.n = len(self.names)
 
 
 class Fmu:

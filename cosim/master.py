@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from math import isfinite
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -221,7 +222,7 @@ class CoSimulation:
                 k = state["k"]
                 t = k * h  # the master's clock: FMUs see exact communication points k h (the plant's
                 # exchange time may lie a cut sub-step later when its adaptive fallback halved a step)
-                if not (np.all(np.isfinite(s.q)) and np.all(np.isfinite(s.qd))):
+                if not (isfinite(s.q.sum()) and isfinite(s.qd.sum())):  # a NaN/inf makes the sum non-finite
                     bad = [self.robot.joints[i].name for i in np.flatnonzero(~np.isfinite(s.q) | ~np.isfinite(s.qd))]
                     raise SignalError(f"plant sensors q/qd not finite at t = {t:.6f} s (joints {', '.join(bad[:4])});"
                                       " the plant state diverged", "plant", "sensors", t)
@@ -236,7 +237,7 @@ class CoSimulation:
                 for p in c_out:
                     ctrl.get(p)
                 t2 = pc()
-                if not np.all(np.isfinite(duty)):
+                if not isfinite(duty.sum()):
                     raise SignalError(f"controller output duty not finite at t = {t:.6f} s: {duty}",
                                       "controller", "get outputs", t)
                 ain["duty"][:] = duty
@@ -248,7 +249,7 @@ class CoSimulation:
                 for p in a_out:
                     act.get(p)
                 t4 = pc()
-                if not np.all(np.isfinite(tau)):
+                if not isfinite(tau.sum()):
                     raise SignalError(f"actuators output tau not finite at t = {t:.6f} s: {tau}",
                                       "actuators", "get outputs", t)
                 self.plant.set_torques(tau)

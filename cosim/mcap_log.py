@@ -105,7 +105,8 @@ class RunLogger:
         sec, nsec = divmod(t_ns, 1_000_000_000)
         msg = {"timestamp": {"sec": sec, "nsec": nsec}}
         for f in fields:
-            msg[f] = np.atleast_1d(np.asarray(values[f], dtype=np.float64))
+            v = values[f]
+            msg[f] = v if isinstance(v, np.ndarray) and v.ndim == 1 else np.atleast_1d(np.asarray(v, dtype=np.float64))
         self._write(topic, t_ns, orjson.dumps(msg, option=_OPTS))
 
     def foxglove(self, topic: str, t_ns: int, message: dict) -> None:
