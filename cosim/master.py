@@ -37,6 +37,7 @@ PLANT_SIGNALS = {"body_pos": 3, "body_rpy": 3, "body_vel": 3, "body_omega": 3, "
                  "tau": 24, "shove": 3}
 COMMAND_SIGNALS = {"pose_cmd": 6, "stance_weight": 6, "swing_target": 18}
 _QUIET_BITS = int(Status.NEW_SAMPLE)
+STATUS_LOG_PERIOD = 0.25  # s, shortest interval between two /log entries about the controller status
 
 
 class SignalError(CosimError):
@@ -352,7 +353,10 @@ class CoSimulation:
         if st is None:
             return
         bits = int(round(float(st[0]))) & ~_QUIET_BITS
-        if bits != state["status"]:
+        # at most one status entry per STATUS_LOG_PERIOD: flags that chatter (e.g. a residual at its
+        # tolerance) would otherwise flood the Log panel; the full status is in /controller every step
+        if bits != state["status"] and t_ns >= state.get("status_next", 0):
+            state["status_next"] = t_ns + int(STATUS_LOG_PERIOD * 1e9)
             on = Status(bits & ~state["status"])
             off = Status(state["status"] & ~bits)
             parts = []
