@@ -96,6 +96,13 @@ def test_two_runs_are_identical(fmus3, tmp_path):
 
 
 def test_fmi2_and_fmi3_give_the_same_numbers(fmus2, fmus3, tmp_path):
+    from fmpy import read_model_description
+
+    for role in ("controller", "actuators"):
+        s2 = {v.name: v.start for v in read_model_description(str(fmus2[role])).modelVariables}
+        s3 = {v.name: v.start for v in read_model_description(str(fmus3[role])).modelVariables}
+        diff = {k: (s2[k], s3.get(k)) for k in s2 if k != "time" and float(s2[k] or 0) != float(s3.get(k) or 0)}
+        assert not diff, f"{role}: the FMI 2 and FMI 3 FMUs were built with different start values {diff}; rebuild"
     r2 = read_run(run_scenario("stand", fmi=2, out_dir=tmp_path / "2", duration=0.1, fmus=fmus2, plots=False).mcap)
     r3 = read_run(run_scenario("stand", fmi=3, out_dir=tmp_path / "3", duration=0.1, fmus=fmus3, plots=False).mcap)
     for f in ("duty", "tau_cmd", "n"):
