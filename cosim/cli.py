@@ -116,7 +116,7 @@ def make_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="co-simulate a scenario (FMUs + Exudyn plant), log MCAP, plot, summarise")
     r.add_argument("scenario", help="scenario name (see `robot3 list`) or path to a scenario .toml")
     r.add_argument("--fmi", choices=("2", "3"), default="3", help="FMI version of the FMUs (default 3)")
-    r.add_argument("--out", help="output folder (default results/SCENARIO)")
+    r.add_argument("--out", help="output folder (default ./results/SCENARIO)")
     r.add_argument("--duration", type=float, help="simulated time (s); default the scenario's length")
     r.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="parameter override, e.g. controller.Kp[1]=3000, plant.mu=0.6, scenario.shove.force=30")

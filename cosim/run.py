@@ -110,7 +110,8 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
                  plant_wrapper: Callable[[Any], Any] | None = None, fault: Mapping[str, float] | None = None,
                  robot: RobotDescription | None = None, mcap_name: str = "run.mcap",
                  connections: tuple[Connection, ...] = CONNECTIONS) -> RunResult:
-    """Run scenario ``name`` and write its MCAP log, summary.json and plots into ``out_dir``.
+    """Run scenario ``name`` and write its MCAP log, summary.json and plots into ``out_dir``
+    (default ``results/<scenario>`` under the current directory).
 
     ``fault`` injects a real FMU error for tests: ``{"controller": t}`` makes the master call the
     controller's DoStep with a negative step size from time ``t`` on (which the FMI standard forbids).
@@ -129,7 +130,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
     h = master["h"]
     params = {role: {**sc.part_overrides(role), **sets_d[role]} for role in ("controller", "actuators")}
     plant_over = {**sc.part_overrides("plant"), **sets_d["plant"]}
-    out = Path(out_dir) if out_dir is not None else REPO / "results" / sc.name
+    out = Path(out_dir) if out_dir is not None else Path.cwd() / "results" / sc.name
     out.mkdir(parents=True, exist_ok=True)
     mcap_path = out / mcap_name
     paths = dict(fmus) if fmus is not None else ensure_fmus(fmi, build)
