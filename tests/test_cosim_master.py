@@ -82,6 +82,15 @@ def test_topics_metadata_and_counts(fmus3, tmp_path):
     np.testing.assert_array_equal(a["duty"], c["duty"])  # the connection controller.duty -> actuators.duty
     p = run.signal("/plant")
     np.testing.assert_array_equal(p["tau"], a["tau"])  # actuators.tau -> plant
+    # a run cut mid-way (killed process) can still be inspected and plotted up to its last complete chunk
+    data = res.mcap.read_bytes()
+    cut = tmp_path / "cut" / "run.mcap"
+    cut.parent.mkdir()
+    cut.write_bytes(data[: int(0.7 * len(data))])
+    part = read_run(cut)
+    assert not part.finished and 0 < part.count("/plant") < n
+    np.testing.assert_array_equal(part.signal("/plant")["body_pos"], p["body_pos"][: part.count("/plant")])
+    assert robot3(["plot", str(cut)]) == 0 and (cut.parent / "summary.png").exists()
 
 
 def test_two_runs_are_identical(fmus3, tmp_path):
