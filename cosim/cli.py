@@ -34,7 +34,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             bar = tqdm(total=round(n * args.h, 3), unit="sim s", bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s "
                        "[{elapsed}<{remaining}{postfix}]", disable=args.quiet)
         bar.n = round(k * args.h, 3)
-        bar.set_postfix_str(f"RTF {k * args.h / wall:.2f}" if wall > 0 else "", refresh=True)
+        bar.set_postfix_str(f"RTF {k * args.h / wall:.3g}" if wall > 0 else "", refresh=True)
 
     try:
         res = run_scenario(args.scenario, fmi=args.fmi, out_dir=args.out, duration=args.duration,

@@ -211,7 +211,7 @@ def format_summary(summary: Mapping[str, Any]) -> str:
     lines = [f"scenario {summary['scenario']} ({summary['kind']}), FMI {summary['fmi']}, h = {summary['h']} s: "
              f"{'PASS' if summary['passed'] else 'FAIL'}",
              f"  simulated {summary['sim_time']:.3f} s of {summary['steps_planned'] * summary['h']:.3f} s, "
-             f"real-time factor {summary['real_time_factor']:.2f}"]
+             f"real-time factor {summary['real_time_factor']:.3g}"]
     if summary["error"]:
         lines.append(f"  ERROR: {summary['error']}")
     for m in summary["metrics"]:
