@@ -32,6 +32,7 @@ WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL
 FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
 VEL_REG = 1e-6  # regularisation of the body-velocity least squares
 NULL_REG = 1e-12  # regularisation of the null-space projector
+SWING_BLEND_W = 0.2  # 1: the swing spring acts with weight clip(1 - w / SWING_BLEND_W, 0, 1)
 FZ_ABS_MIN = 1e-3  # N: Fz is never below this, whatever Fz_min (the distribution divides by Fz)
 
 
@@ -247,11 +248,13 @@ class _Stages:
                 proj = ca.SX.eye(leg.dof) - ca.mtimes(jc.T, ca.horzcat(*[spd_solve(jjt, jc[:, i]) for i in range(leg.dof)]))
                 q_nom = ca.DM(robot.nominal_q[leg.q_slice])
                 tau = tau + ca.mtimes(proj, -P["null_Kp"] * (ql - q_nom) - P["null_Kd"] * qdl) * w[l]
-            # swing: Cartesian virtual spring on the foot centre, blended by (1 - w)
+            # swing: Cartesian virtual spring on the foot centre, faded in only over the last part of the
+            # lift-off ramp (w < SWING_BLEND_W) so it does not pull a still loaded foot off the ground
             w_target = U["swing_target"][3 * l:3 * l + 3]
             wdot = ca.mtimes(jw, qdl)
             f_sw = P["swing_Kp"] * (w_target - ctx["feet_b"][:, l]) - P["swing_Kd"] * wdot
-            tau = tau + (1 - w[l]) * ca.mtimes(jw.T, f_sw)
+            blend = ca.fmin(ca.fmax(1 - w[l] / SWING_BLEND_W, 0), 1)
+            tau = tau + blend * ca.mtimes(jw.T, f_sw)
             taus.append(tau)
         tau = ca.vertcat(*taus)
         duty, sat, _ = torque_to_duty(robot, q, tau, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
