@@ -38,8 +38,8 @@ def fig4(run: Run, path: Path) -> Path:
     """Paper Fig. 4: body y (plant truth) and y_cop (controller) with shove markers."""
     p, c = run.signal("/plant"), run.signal("/controller")
     fig, ax = plt.subplots(figsize=(8, 4))
-    ax.plot(p["t"], 1e3 * (p["body_pos"][:, 1] - p["body_pos"][0, 1]), label="body y (truth)")
-    ax.plot(c["t"], 1e3 * c["cop"][:, 1], label="y_cop (controller, eq. 16)")
+    ax.plot(p["t"], 1e3 * (p["body_pos"][:, 1] - p["body_pos"][0, 1]), label="body y (truth)", zorder=3, lw=2)
+    ax.plot(c["t"], 1e3 * c["cop"][:, 1], label="y_cop (controller, eq. 16)", lw=0.8)
     _shove_spans(ax, p)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("lateral position (mm)")
