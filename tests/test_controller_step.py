@@ -487,3 +487,22 @@ def test_truly_collinear_stance_feet():
     p = y["feet"].reshape(6, 3)
     assert p[:3, 1] @ y["n"][:3] == pytest.approx(y["cop"][1], abs=1e-9)  # the COP lies on the line
     assert y["cop_error"][0] > 0.1
+
+
+@pytest.mark.parametrize("w, blend", [(0.5, 0.0), (0.2, 0.0), (0.1, 0.5), (0.0, 1.0)])
+def test_swing_spring_fades_in_at_the_end_of_the_lift_off_ramp(w, blend):
+    """The swing spring's share is clip(1 - w / 0.2, 0, 1): a still loaded foot is not pulled up."""
+    r = robot()
+    p = _no_ff_params()
+    k_sw = p[LAY_P["swing_Kp"]][0]
+    u = nominal_inputs()
+    u[LAY_U["stance_weight"]] = [1, w, 1, 1, 1, 1]
+    y0, _ = _call(u, p)
+    target = r.foot_positions(r.nominal_q).copy()
+    target[1] += [0.0, 0.0, 0.02]
+    u[LAY_U["swing_target"]] = target.ravel()
+    y1, _ = _call(u, p)
+    leg = r.leg("LM")
+    jac = r.leg_jacobian("LM", r.nominal_q)
+    np.testing.assert_allclose(y1["tau_cmd"][leg.q_slice] - y0["tau_cmd"][leg.q_slice],
+                               blend * jac.T @ (k_sw * np.array([0.0, 0.0, 0.02])), atol=1e-12)
