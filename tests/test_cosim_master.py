@@ -200,3 +200,37 @@ def test_criteria_failure_gives_exit_code_1(fmus3, tmp_path):
                        sets=["scenario.settle=0.05", "scenario.criteria.height_error_max=1e-9"])
     assert res.summary["error"] is None and res.exit_code == EXIT_CRITERIA
     assert not next(m for m in res.summary["metrics"] if m["name"] == "height_error")["passed"]
+
+
+@pytest.mark.parametrize("fmi", ["2", "3"])
+def test_preallocated_ports_agree_with_fmpy_list_api(fmi, fmus2, fmus3):
+    """The raw ctypes buffers read exactly what fmpy's list-based getters read, for Real and Integer outputs."""
+    from controller.description import load_robot
+    from cosim.fmu import Fmu, element_names
+
+    path = (fmus2 if fmi == "2" else fmus3)["actuators"]
+    f = Fmu("actuators", path)
+    pin = f.port(element_names("duty", 24) + element_names("q", 24) + element_names("qd", 24), "input", "test")
+    outs = f.signal_names("output")
+    reals = [n for b in outs for n in outs[b] if f.variables[n].type in ("Real", "Float64")]
+    ints = [n for b in outs for n in outs[b] if f.variables[n].type in ("Integer", "Int32")]
+    pr, pi = f.port(reals, "output", "test"), f.port(ints, "output", "test")
+    f.instantiate()
+    f.initialize(0.0, 1.0)
+    rng = np.random.default_rng(0)
+    pin.view[:24] = rng.uniform(0.2, 0.8, 24)
+    pin.view[24:48] = load_robot().nominal_q
+    for k in range(5):
+        f.set(pin)
+        f.do_step(k * 1e-3, 1e-3)
+    f.get(pr)
+    f.get(pi)
+    s = f._slave
+    vr_r = [f.variables[n].valueReference for n in reals]
+    vr_i = [f.variables[n].valueReference for n in ints]
+    ref_r = s.getFloat64(vr_r) if fmi == "3" else s.getReal(vr_r)
+    ref_i = s.getInt32(vr_i) if fmi == "3" else s.getInteger(vr_i)
+    np.testing.assert_array_equal(pr.view, ref_r)
+    np.testing.assert_array_equal(pi.view, ref_i)
+    assert np.all(np.isfinite(pr.view)) and np.any(pr.view != 0)
+    f.close()
