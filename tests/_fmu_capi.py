@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import hashlib
 import subprocess
 import tempfile
 import zipfile
@@ -26,17 +27,26 @@ N_PAR = itf.total_size(itf.PARAMS)
 MODEL_HOOKS = {"PostureController": "posture_model.c", "PneumaticActuators": "pneumatic_model.c"}
 
 
-@functools.cache
 def capi_library(name: str, version: int) -> Path:
-    """Compile the wrapped C API from the FMU's shipped sources into a plain shared library."""
+    """Compile the wrapped C API from the FMU's shipped sources into a plain shared library (once per
+    distinct source content: the FMI 2 and FMI 3 FMUs ship the same API sources)."""
     from _fmu_support import fmu_file
 
     d = Path(tempfile.mkdtemp(prefix=f"capi_{name}{version}_"))
     with zipfile.ZipFile(fmu_file(name, version)) as z:
         z.extractall(d)
     src = d / "sources"
+    api = sorted(p for p in src.iterdir() if p.suffix in (".c", ".h") and not p.name.startswith(("r3fmu_", "fmi"))
+                 and p.name != MODEL_HOOKS[name])
+    h = hashlib.sha256(b"".join(p.name.encode() + p.read_bytes() for p in api)).hexdigest()
+    return _compile(name, h, str(src))
+
+
+@functools.cache
+def _compile(name: str, content_hash: str, src_dir: str) -> Path:
+    src = Path(src_dir)
     cs = [str(c) for c in sorted(src.glob("*.c")) if not c.name.startswith("r3fmu_") and c.name != MODEL_HOOKS[name]]
-    lib = d / f"lib{name}_capi.so"
+    lib = src.parent / f"lib{name}_capi.so"
     subprocess.run(["gcc", "-std=c99", "-O2", "-fPIC", "-shared", "-I", str(src), *cs, "-o", str(lib), "-lm"],
                    check=True)
     return lib

@@ -5,9 +5,10 @@
  *
  * Loads LIB (the FMU binary) with dlopen, instantiates it with TOKEN, initialises, and runs N_STEPS
  * doSteps of H (default 1e-3 s): each step sets the N_IN Real inputs from value reference IN_VR0 on to
- * their start values plus a small deterministic wiggle, calls doStep and reads the N_OUT Real outputs from
- * OUT_VR0 on. Every 100 steps it snapshots, serialises, deserialises and restores the FMU state. It also
- * checks that instantiating with a wrong token fails cleanly, then terminates, frees and dlcloses.
+ * their start values minus a small deterministic wiggle in [0, 1e-3] (starts lie at or below their max),
+ * calls doStep and reads the N_OUT Real outputs from OUT_VR0 on. Every 100 steps it snapshots,
+ * serialises, deserialises and restores the FMU state. It also checks that instantiating with a wrong
+ * token fails cleanly, then terminates, frees and dlcloses.
  * Prints the mean wall time of doStep alone and of the whole loop iteration (us) and the last output
  * checksum. Exit 0 on success.
  */
@@ -109,7 +110,7 @@ static int run2(void *lib, const char *token, long n, unsigned in0, unsigned nin
     H_CHECK(exiti(c));
     t0 = h_now();
     for (k = 0; k < n; k++) {
-        for (i = 0; i < nin; i++) u[i] = start[i] + 1e-3 * sin(0.01 * (double)k + (double)i);
+        for (i = 0; i < nin; i++) u[i] = start[i] - 5e-4 * (1.0 + sin(0.01 * (double)k + (double)i));
         H_CHECK(setr(c, vin, nin, u));
         t1 = h_now();
         H_CHECK(dostep(c, t, h, fmi2True));
@@ -179,7 +180,7 @@ static int run3(void *lib, const char *token, long n, unsigned in0, unsigned nin
     H_CHECK(exiti(c));
     t0 = h_now();
     for (k = 0; k < n; k++) {
-        for (i = 0; i < nin; i++) u[i] = start[i] + 1e-3 * sin(0.01 * (double)k + (double)i);
+        for (i = 0; i < nin; i++) u[i] = start[i] - 5e-4 * (1.0 + sin(0.01 * (double)k + (double)i));
         H_CHECK(setr(c, vin, nin, u, nin));
         t1 = h_now();
         H_CHECK(dostep(c, t, h, fmi3True, &ev, &ts, &er, &last));
