@@ -131,3 +131,21 @@ def test_wrong_guid_or_token_fails_instantiate_with_a_message(name, version):
     assert any(key in m and "00000000-1111" in m for m in msgs), msgs
     inst.step(1e-3)
     inst.free()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_null_instance_is_an_error_not_a_crash(version):
+    inst = Instance("PneumaticActuators", version)
+    f = inst.fmu
+    with pytest.raises(FMICallException) as e:
+        if version == 2:
+            f.fmi2DoStep(None, 0.0, 1e-3, 1)
+        else:
+            import ctypes
+
+            b, d = ctypes.c_bool(), ctypes.c_double()
+            f.fmi3DoStep(None, 0.0, 1e-3, True, ctypes.byref(b), ctypes.byref(b), ctypes.byref(b), ctypes.byref(d))
+    assert status_of(e.value) == ERROR
+    inst.init()
+    inst.step(1e-3)
+    inst.free()
