@@ -116,6 +116,10 @@ class TfTree:
     fixed_offset: np.ndarray  # (6, 3)
 
     def __post_init__(self) -> None:
+        # left-multiplication matrices L(a) with a (x) b = L(a) b, quaternions as (x, y, z, w)
+        x, y, z, w = self.q_origin.T
+        self._left = np.stack([np.stack([w, -z, y, x], -1), np.stack([z, w, -x, y], -1),
+                               np.stack([-y, x, w, z], -1), np.stack([-x, -y, -z, w], -1)], axis=1)
         self._edges = [(p, c, _xyz(o)) for p, c, o in zip(self.parents, self.children, self.origin)]
         self._fixed = [(p, c, _xyz(o)) for p, c, o in zip(self.fixed_parents, self.fixed_children, self.fixed_offset)]
 
@@ -135,8 +139,10 @@ class TfTree:
         """FrameTransform messages: world -> body, then every joint edge and foot edge of the tree."""
         ts = stamp(t_ns)
         half = 0.5 * np.asarray(q, dtype=float)[self.index]
-        q_axis = np.concatenate([self.axis * np.sin(half)[:, None], np.cos(half)[:, None]], axis=1)
-        rot = _quat_mul(self.q_origin, q_axis).tolist()
+        p = np.empty((len(half), 4))
+        p[:, :3] = self.axis * np.sin(half)[:, None]
+        p[:, 3] = np.cos(half)
+        rot = np.einsum("nij,nj->ni", self._left, p).tolist()  # q_origin (x) q_axis(q), eq. 3 per edge
         bp = [float(v) for v in body_pos]
         bq = [float(v) for v in body_quat]
         out = [{"timestamp": ts, "parent_frame_id": WORLD_FRAME, "child_frame_id": "body",
