@@ -147,6 +147,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
                                         "plant": dataclasses.asdict(cfg), "master": master, "fmi": str(fmi)})
         log.add_metadata("versions", package_versions())
         outcome: RunOutcome
+        plant_timing: dict[str, float] = {}
         try:
             plant = Robot3Plant(robot, cfg)
             plant.reset(preload=True)  # start standing: the contacts already carry the weight at t = 0
@@ -158,6 +159,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
             log.add_metadata("fmus", sim.fmu_info())
             cb = None if progress is None else (lambda k, w: progress(k, w, schedule.n_steps))
             outcome = sim.run(cb)
+            plant_timing = {k: float(v) for k, v in getattr(plant, "timing", {}).items()}
         except ConnectionTableError as exc:
             log.log(0, "FATAL", f"set-up failed: {exc}", name=f"robot3.{exc.component or 'cosim'}")
             outcome = RunOutcome(steps=0, sim_time=0.0, error=exc, timing=_zero_timing())
@@ -184,7 +186,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
         "fmi": str(fmi), "h": h, "steps": outcome.steps, "steps_planned": schedule.n_steps,
         "sim_time": outcome.sim_time, "wall_time": wall,
         "real_time_factor": outcome.sim_time / tm.total if tm.total > 0 else 0.0,
-        "timing": tm.as_dict(), "message_counts": counts, "metrics": metrics,
+        "timing": tm.as_dict(), "plant_timing": plant_timing, "message_counts": counts, "metrics": metrics,
         "parameters": {"controller": params["controller"], "actuators": params["actuators"], "plant": plant_over,
                        "scenario": sets_d["scenario"], "master": master},
         "mcap": str(mcap_path),

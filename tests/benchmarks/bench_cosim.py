@@ -47,6 +47,10 @@ def main() -> int:
           f"{100 * (overhead - t['actuators']) / max(t['plant'], 1e-12):.1f} % of plant time")
     print(f"  RTF target >= 1: {'met' if s['real_time_factor'] >= 1 else 'NOT met'}; "
           f"overhead target: {'met' if overhead <= 0.15 * t['plant'] else 'NOT met'}")
+    pt = s.get("plant_timing", {})
+    if pt.get("steps"):
+        print(f"  plant solver sub-steps per macro step {pt['steps'] / steps:.2f} (1.00 = no step cut by the "
+              f"plant's adaptive Newton fallback)")
     print(f"  MCAP {res.mcap} ({res.mcap.stat().st_size / 1e6:.1f} MB), end-to-end wall {s['wall_time']:.1f} s")
     return 0
 
