@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from cosim.cli import main as robot3
+from cosim.mcap_log import read_run
 from cosim.run import FMU_NAMES
 from cosim.sweep.execute import local_cluster, run_sweep
 from cosim.sweep.results import Journal, read_table
@@ -51,7 +52,8 @@ def client():
 
 
 def _spec(grid: str):
-    return build_spec("shove", grids=[grid], sets=SHORT_SHOVE)
+    name = grid.partition("=")[0]
+    return build_spec("shove", grids=[grid], sets=[s for s in SHORT_SHOVE if not s.startswith(name + "=")])
 
 
 @pytest.fixture(scope="module")
@@ -137,10 +139,15 @@ def test_restart_after_interruption_skips_completed_runs(fmus, client, tmp_path)
         run_sweep(spec, tmp_path, fmus=fmus, serial=True, progress=False, on_record=interrupt_after_two)
     assert [r.case_id for r in Journal(tmp_path)] == seen
     assert len(read_table(tmp_path)) == 2
-    # continue on the cluster: only the two missing cases run
-    rep = run_sweep(spec, tmp_path, fmus=fmus, client=client, progress=False)
+    # continue on the cluster: only the two missing cases run (these with per-run MCAP logs)
+    rep = run_sweep(spec, tmp_path, fmus=fmus, client=client, progress=False, mcap=True)
     assert rep.skipped == 2 and rep.ran == 2
     assert {r.case_id for r in rep.records}.isdisjoint(seen)
+    for r in rep.records:
+        log = tmp_path / "mcap" / f"shove-{r.case_id}.mcap"
+        assert r.mcap == str(log)
+        run = read_run(log)
+        assert run.finished and len(run.signal("/plant")["t"]) == 30
     df = read_table(tmp_path)
     assert sorted(df["case_id"]) == sorted(c.case_id for c in spec.expand())
     assert (df["status"] != "error").all(), list(df["reason"])
@@ -165,3 +172,15 @@ def test_cli_sweep_resumes_the_serial_sweep_and_plots(serial_reference, capsys):
     assert (serial_dir / "plots" / "line_shove1.peak_displacement.png").is_file()
     df = pd.read_parquet(serial_dir / "results.parquet")
     assert len(df) == 6 and math.isclose(df["scenario.shove.force"].max(), 60.0)
+
+
+def test_a_run_over_its_time_limit_is_recorded_and_its_worker_restarted(fmus, client, tmp_path):
+    # 0.03 s simulated takes a few seconds; 3 s simulated takes minutes: it must be stopped at the limit
+    spec = _spec("scenario.duration=0.03,3.0")
+    rep = run_sweep(spec, tmp_path, fmus=fmus, client=client, progress=False, timeout_s=30.0)
+    df = read_table(tmp_path).set_index("scenario.duration")
+    assert df.loc[0.03, "status"] != "error", df.loc[0.03, "reason"]
+    assert df.loc[3.0, "status"] == "error"
+    assert df.loc[3.0, "reason"].startswith("timed out after") and "worker process died" in df.loc[3.0, "reason"]
+    assert rep.wall_s < 120
+    client.wait_for_workers(2, timeout=60)

@@ -166,7 +166,6 @@ def run_sweep(
     if mcap_dir:
         Path(mcap_dir).mkdir(exist_ok=True)
     cache = FMUCache.from_files(fmus or {})
-    fmu_key = ",".join(sorted((fmus or {}).keys()))
     note = f" ({report.skipped} done before)" if report.skipped else ""
     t0 = time.perf_counter()
 
@@ -183,13 +182,14 @@ def run_sweep(
         with _progress(len(todo), note, progress) as bar:
             if serial:
                 for case in todo:
-                    record(execute_case(case, run_fn, mcap_dir, fmu_key, cache), bar)
+                    record(execute_case(case, run_fn, mcap_dir, cache), bar)
             elif todo:
                 _run_dask(todo, run_fn, mcap_dir, cache, client, scheduler, n_workers, lambda r: record(r, bar),
                           timeout_s)
     finally:  # also on Ctrl-C: the table then holds every journaled run
         report.wall_s = time.perf_counter() - t0
         table.flush()
+        cache.cleanup()
     return report
 
 

@@ -71,17 +71,29 @@ class FMUCache:
             data[name] = p.read_bytes()
         return cls(data)
 
-    def setup_root(self, local_directory: str | Path) -> None:
-        """Use ``local_directory`` for extracted FMUs and as the process's temporary-file folder."""
+    def setup_root(self, local_directory: str | Path, process_tempdir: bool = True) -> None:
+        """Use ``local_directory`` for extracted FMUs and run folders (and, if ``process_tempdir``, as this
+        process's temporary-file folder: on a Dask worker, everything a run writes stays in its local directory)."""
         self.root = Path(local_directory) / "robot3-sweep"
         (self.root / "tmp").mkdir(parents=True, exist_ok=True)
-        tempfile.tempdir = str(self.root / "tmp")
-        os.environ["TMPDIR"] = tempfile.tempdir
+        if process_tempdir:
+            tempfile.tempdir = str(self.root / "tmp")
+            os.environ["TMPDIR"] = tempfile.tempdir
+
+    def cleanup(self) -> None:
+        """Delete the extracted FMUs and run folders (the serial executor's cache, at the end of a sweep)."""
+        if self.root is not None:
+            import shutil
+
+            shutil.rmtree(self.root.parent if self.root.parent.name.startswith("robot3-sweep-") else self.root,
+                          ignore_errors=True)
+            self.root = None
+            self.folders.clear()
 
     def get(self) -> dict[str, Path]:
         """Every FMU's extracted folder, extracting those not yet extracted in this process."""
-        if self.root is None:
-            self.setup_root(tempfile.mkdtemp(prefix="robot3-sweep-"))
+        if self.root is None:  # outside Dask: a private folder, the process's tempdir left alone
+            self.setup_root(tempfile.mkdtemp(prefix="robot3-sweep-"), process_tempdir=False)
         assert self.root is not None
         for name, data in self.fmu_bytes.items():
             if name in self.folders:
@@ -122,12 +134,8 @@ class FMUCachePlugin(WorkerPlugin):  # type: ignore[misc]
         self.cache.setup_root(worker.local_directory)
 
 
-# the cache used outside Dask (serial runs in this process)
-_LOCAL_CACHE: dict[str, FMUCache] = {}
-
-
-def _current_cache(fmu_bytes_key: str, fallback: FMUCache | None) -> tuple[FMUCache, str]:
-    """The FMU cache of the calling Dask worker (plugin) or of this process, and the worker's name."""
+def _current_cache(local: FMUCache | None) -> tuple[FMUCache, str]:
+    """The FMU cache of the calling Dask worker (its plugin), else ``local``, and the worker's name."""
     try:
         from distributed import get_worker
 
@@ -138,12 +146,10 @@ def _current_cache(fmu_bytes_key: str, fallback: FMUCache | None) -> tuple[FMUCa
         plugin = w.plugins.get(PLUGIN_NAME)
         if plugin is not None:
             return plugin.cache, str(w.name)
-        name = str(w.name)
-    else:
-        name = f"serial-{os.getpid()}"
-    if fmu_bytes_key not in _LOCAL_CACHE:
-        _LOCAL_CACHE[fmu_bytes_key] = fallback or FMUCache()
-    return _LOCAL_CACHE[fmu_bytes_key], name
+        raise SweepRunError(f"Dask worker {w.name} has no {PLUGIN_NAME!r} plugin; submit cases through run_sweep")
+    if local is None:
+        raise SweepRunError("execute_case outside Dask needs its FMU cache (local_fmus)")
+    return local, f"serial-{os.getpid()}"
 
 
 def resolve(path: str) -> RunFunction:
@@ -194,12 +200,14 @@ def execute_case(
     case: Case,
     run_fn: str,
     mcap_dir: str | None = None,
-    fmu_key: str = "",
     local_fmus: FMUCache | None = None,
 ) -> RunRecord:
-    """Run one case with the run function ``run_fn`` ("module:function") and return its record."""
+    """Run one case with the run function ``run_fn`` ("module:function") and return its record.
+
+    On a Dask worker the FMUs come from the worker's plugin; in serial mode from ``local_fmus``.
+    """
     t0 = time.perf_counter()
-    cache, worker = _current_cache(fmu_key, local_fmus)
+    cache, worker = _current_cache(local_fmus)
     base = dict(case_id=case.case_id, scenario=case.scenario, index=case.index, sample=case.sample,
                 params=dict(case.params), worker=worker)
     mcap_path = Path(mcap_dir) / f"{case.scenario}-{case.case_id}.mcap" if mcap_dir else None

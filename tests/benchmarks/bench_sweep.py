@@ -1,0 +1,60 @@
+"""Benchmark (issue 7): runs per minute of a 40-run sweep of shortened shoves, serial versus 2 local workers.
+
+Both sweeps run the same 40 cases (shove force swept over 40 values, duration shortened) in this one call,
+each into its own fresh output folder: first serially in this process, then on a Dask LocalCluster of two
+single-threaded worker processes (cluster start-up included in the timing). Prints runs/min and the ratio.
+
+    python tests/benchmarks/bench_sweep.py [--runs 40] [--duration 0.04] [--workers 2] [--fmi 2]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from cosim.sweep.adapter import default_fmus  # noqa: E402
+from cosim.sweep.execute import run_sweep  # noqa: E402
+from cosim.sweep.spec import build_spec  # noqa: E402
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=40)
+    ap.add_argument("--duration", type=float, default=0.04, help="simulated seconds per run (one shove at 10 ms)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--fmi", type=int, default=2, choices=(2, 3))
+    a = ap.parse_args()
+    spec = build_spec(
+        "shove",
+        grids=[f"scenario.shove.force=20:60:{a.runs}"],
+        sets=[f"scenario.duration={a.duration}", "scenario.settle=0.01", "scenario.shove.count=1",
+              "scenario.shove.duration=0.01", f"scenario.shove.period={a.duration - 0.01:.6g}",
+              f"scenario.criteria.return_time={min(0.02, a.duration - 0.01):.6g}"],
+    )
+    fmus = default_fmus(a.fmi)
+    print(f"{a.runs} shortened shoves ({a.duration} s simulated each), {spec.size()} cases; machine: "
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}", flush=True)
+    rates = {}
+    with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+        for mode in ("serial", f"{a.workers} workers"):
+            t0 = time.perf_counter()
+            rep = run_sweep(spec, Path(tmp) / mode.replace(" ", "_"), fmus=fmus, serial=(mode == "serial"),
+                            n_workers=a.workers, progress=False)
+            wall = time.perf_counter() - t0
+            rates[mode] = 60.0 * rep.ran / wall
+            print(f"{mode:>10}: {rep.ran} runs in {wall:6.1f} s = {rates[mode]:6.1f} runs/min "
+                  f"({rep.passed} passed, {rep.failed} failed, {rep.errors} errors; "
+                  f"mean run {sum(r.duration_s for r in rep.records) / max(1, rep.ran):.2f} s)", flush=True)
+    par = f"{a.workers} workers"
+    print(f"ratio {par} / serial: {rates[par] / rates['serial']:.2f}x "
+          f"(shove, {a.duration} s simulated per run, FMI {a.fmi})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
