@@ -18,6 +18,7 @@ from cosim.cli import main as robot3
 from cosim.mcap_log import read_run
 from cosim.run import FMU_NAMES
 from cosim.sweep.execute import local_cluster, run_sweep
+from cosim.sweep.plots import plot_sweep
 from cosim.sweep.results import Journal, read_table
 from cosim.sweep.runner import PLUGIN_NAME
 from cosim.sweep.spec import build_spec
@@ -127,7 +128,7 @@ def test_invalid_case_and_killed_worker_are_recorded_and_the_rest_kept(fmus, cli
 
 
 def test_restart_after_interruption_skips_completed_runs(fmus, client, tmp_path):
-    spec = _spec("scenario.shove.force=15,25,35,45")
+    spec = build_spec("shove", grids=["scenario.shove.force=15,45", "plant.mu=0.6,0.9"], sets=SHORT_SHOVE)
     seen = []
 
     def interrupt_after_two(rec) -> None:
@@ -154,6 +155,17 @@ def test_restart_after_interruption_skips_completed_runs(fmus, client, tmp_path)
     # a third start has nothing left to do
     rep3 = run_sweep(spec, tmp_path, fmus=fmus, serial=True, progress=False)
     assert rep3.skipped == 4 and rep3.ran == 0
+    # maps over the two grid parameters from the real table; the boundary agrees with the table itself
+    made = {p.name for p in plot_sweep(tmp_path)}
+    assert {"pass_map.png", "map_shove1.peak_displacement.png", "boundary.csv"} <= made
+    b = pd.read_csv(tmp_path / "plots" / "boundary.csv").set_index("plant.mu")
+    for mu in (0.6, 0.9):
+        rows = df[df["plant.mu"] == mu].sort_values("scenario.shove.force")
+        ok = list(rows["passed"])
+        expect = rows["scenario.shove.force"].iloc[0] if ok[0] else float("nan")
+        expect = rows["scenario.shove.force"].iloc[1] if all(ok) else expect
+        got = b.loc[mu, "x_pass_max"]
+        assert (math.isnan(expect) and math.isnan(got)) or got == expect
 
 
 def test_cli_sweep_resumes_the_serial_sweep_and_plots(serial_reference, capsys):

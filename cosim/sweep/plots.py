@@ -138,6 +138,7 @@ def plot_line(df: pd.DataFrame, x: str, metric: str, path: str | Path) -> Path:
         ax.scatter(sub[x], sub[col], marker=marker, c=color, label=f"{status} ({len(sub)})")
     ax.set_xlabel(x)
     ax.set_ylabel(col)
+    ax.set_title(f"{df['scenario'].iloc[0]}: {col.removeprefix(METRIC_PREFIX)}")
     ax.legend(fontsize="small")
     fig.tight_layout()
     p = Path(path)
@@ -164,6 +165,7 @@ def plot_distributions(df: pd.DataFrame, metrics: Sequence[str], path: str | Pat
         rate = 100.0 * len(ok) / max(1, len(ok) + len(bad))
         ax.set_title(f"{col.removeprefix(METRIC_PREFIX)} (pass {rate:.0f} %, n={len(v.dropna())})", fontsize="small")
         ax.legend(fontsize="x-small")
+        ax.locator_params(axis="x", nbins=4)
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
     fig.tight_layout()
@@ -202,6 +204,7 @@ def plot_sweep(out_dir: str | Path, metrics: Sequence[str] | None = None) -> lis
     elif len(grid) == 1 and len(done):
         for m in ms:
             made.append(plot_line(df, grid[0], m, plots / f"line_{m.removeprefix(METRIC_PREFIX)}.png"))
-    if (spec["sample"] or spec["samples"] > 1) and ms and len(done):
-        made.append(plot_distributions(df, ms, plots / "distributions.png"))
+    varying = [m for m in ms if pd.to_numeric(done[m], errors="coerce").replace([np.inf, -np.inf], np.nan).nunique() > 1]
+    if (spec["sample"] or spec["samples"] > 1) and varying:
+        made.append(plot_distributions(df, varying, plots / "distributions.png"))
     return made
