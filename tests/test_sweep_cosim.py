@@ -196,3 +196,14 @@ def test_a_run_over_its_time_limit_is_recorded_and_its_worker_restarted(fmus, cl
     assert df.loc[3.0, "reason"].startswith("timed out after") and "worker process died" in df.loc[3.0, "reason"]
     assert rep.wall_s < 120
     client.wait_for_workers(2, timeout=60)
+
+
+def test_an_fmu_error_is_an_error_record_with_the_fmu_and_call(fmus, tmp_path):
+    # the master's fault hook makes the controller FMU's DoStep fail at t = 15 ms (a real FMI error status)
+    spec = build_spec("shove", grids=["fault.controller=0.015"], sets=SHORT_SHOVE)
+    rep = run_sweep(spec, tmp_path, fmus=fmus, serial=True, progress=False)
+    (rec,) = rep.records
+    assert rec.status == "error"
+    assert "controller" in rec.reason and "DoStep" in rec.reason, rec.reason
+    assert "t = 0.015" in rec.reason
+    assert rec.metrics["sim_time"] == pytest.approx(0.015)  # the run stopped cleanly at the fault

@@ -6,7 +6,8 @@ A case's parameters are the co-simulation's namespaced override names (``scenari
 run), writes its MCAP into the run's scratch folder in the worker's local directory (moved to the sweep's
 ``mcap/`` folder when per-run logs are requested, deleted otherwise) and makes no plots. The summary it
 returns is small: the verdict, ``{metric name: value}``, the run error if the run did not complete, and
-the names of the criteria that failed.
+the names of the criteria that failed. ``fault.controller=T`` (or ``fault.actuators=T``) injects a real
+FMU error from simulated time T on through the master's fault hook.
 """
 from __future__ import annotations
 
@@ -19,6 +20,9 @@ from cosim.sweep.runner import RunContext
 from cosim.sweep.spec import Case
 
 _FMI_VERSION = re.compile(rb'fmiVersion\s*=\s*"(\d)')
+#: ``fault.controller=T`` / ``fault.actuators=T``: the master's fault hook (that FMU's DoStep gets a negative
+#: step size from simulated time T on, a real FMI error) to check what a sweep does with failing runs
+FAULT_PREFIX = "fault."
 
 
 class SweepParameterError(ValueError):
@@ -63,10 +67,16 @@ def run_cosim(case: Case, ctx: RunContext) -> dict[str, Any]:
     missing = [r for r in ("controller", "actuators") if r not in ctx.fmus]
     if missing:
         raise FileNotFoundError(f"the sweep shipped no FMU for {missing}; pass fmus=default_fmus(...) to run_sweep")
-    sets = split_params(case.params)
+    params = dict(case.params)
+    fault = {k.partition(".")[2]: float(params.pop(k)) for k in list(params) if k.startswith(FAULT_PREFIX)}
+    bad = sorted(set(fault) - {"controller", "actuators"})
+    if bad:
+        raise SweepParameterError(f"sweep parameters {[FAULT_PREFIX + b for b in bad]}: faults can be injected "
+                                  f"only into {FAULT_PREFIX}controller or {FAULT_PREFIX}actuators")
+    sets = split_params(params)
     fmi = fmi_version(ctx.fmus["controller"])
     res = run_scenario(case.scenario, fmi=fmi, out_dir=ctx.tmpdir, sets=sets, fmus=dict(ctx.fmus), build=False,
-                       plots=False)
+                       plots=False, fault=fault or None)
     s = res.summary
     if ctx.mcap_path is not None and res.mcap.exists():
         ctx.mcap_path.parent.mkdir(parents=True, exist_ok=True)
