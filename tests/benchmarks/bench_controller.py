@@ -3,13 +3,13 @@
 Over N (default 10^5) random inputs of every kind (feasible, bound-active, NaN/inf, 0/3 stance legs,
 collinear feet, infeasible COP, load ramps; dt = sample period so every call recomputes), on this machine:
 - ns per r3pc_step (median, p99, max) from the C timing harness (CLOCK_MONOTONIC around each call);
-- valgrind callgrind instructions per step (inclusive r3pc_step_flat): mean over all N, and median/max
+- valgrind callgrind instructions per step (inclusive r3pc_step_flat): mean over the first --cg-n, and median/max
   over per-step dumps of a set of inputs (the first ones plus the slowest by timing);
 - the same for the step built with qp_backend="qrqp", and the ratios;
 - Cortex-M4F .text/.data/.bss of the linked minimal program and of the library, step stack use.
 Targets (issue 2): median <= 3 us, worst-case instructions <= 1.5x median, <= 32 KB flash, <= 4 KB RAM.
 
-    python tests/benchmarks/bench_controller.py [--n 100000] [--dump 2000] [--qrqp-n 20000]
+    python tests/benchmarks/bench_controller.py [--n 100000] [--dump 2000] [--cg-n 20000]
 """
 from __future__ import annotations
 
@@ -75,7 +75,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100_000, help="inputs to time (and count instructions over)")
     ap.add_argument("--dump", type=int, default=2000, help="inputs with per-step callgrind counts")
-    ap.add_argument("--qrqp-n", type=int, default=20_000, help="inputs for the qrqp variant's callgrind run")
+    ap.add_argument("--cg-n", type=int, default=20_000, help="inputs for the mean-instructions callgrind runs")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--folded", action=argparse.BooleanOptionalAction, default=True,
                     help="also report Cortex-M4F sizes of the qp_backend='folded' build (QP loops, smaller code)")
@@ -101,7 +101,7 @@ def main() -> int:
         per_all, _ = callgrind(h, u[sel], sel.size, work)
         n_first = a.dump - slow.size
         per = per_all[:n_first]  # unbiased sample for the median; the max also covers the slowest inputs
-        n_cg = a.n if name == "unrolled" else min(a.n, a.qrqp_n)
+        n_cg = min(a.n, a.cg_n)
         _, tot = callgrind(h, u[:n_cg], 0, work)
         res[name] = {"t": t, "per": per, "max_ir": per_all.max(), "mean_ir": tot / n_cg, "n_cg": n_cg}
         print(f"\n[{name}] {a.n} steps, r3pc_step wall time: {stats_ns(t)}")

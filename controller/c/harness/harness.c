@@ -8,7 +8,8 @@
  *                                        the first K steps (one step per dump), the rest in the final dump
  *
  * IN.bin holds rows of R3PC_N_INPUT doubles (interface.INPUTS order), OUT.bin gets rows of R3PC_N_OUTPUT
- * doubles, NS.bin one double per row. Parameters are the defaults. Exit code 0 on success.
+ * doubles, NS.bin one double per row. Parameters are the defaults. Exit code 0 on success; in the time and
+ * callgrind modes a step returning R3PC_ERR_EVAL is counted (reported on stderr) instead of fatal.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -51,8 +52,8 @@ int main(int argc, char **argv) {
     static r3pc_memory mem;
     r3pc_params params;
     double *u, *out, y[R3PC_N_OUTPUT];
-    long n, k, k_dump = 0;
-    int rc, mode_time, mode_cg;
+    long n, k, k_dump = 0, n_eval_failed = 0;
+    int rc, mode_time, mode_cg, mode_run;
     FILE *fo = NULL;
     if (argc != 4) {
         fprintf(stderr, "usage: %s run|time|callgrind IN.bin OUT.bin|K\n", argv[0]);
@@ -60,7 +61,8 @@ int main(int argc, char **argv) {
     }
     mode_time = strcmp(argv[1], "time") == 0;
     mode_cg = strcmp(argv[1], "callgrind") == 0;
-    if (!mode_time && !mode_cg && strcmp(argv[1], "run") != 0) {
+    mode_run = strcmp(argv[1], "run") == 0;
+    if (!mode_time && !mode_cg && !mode_run) {
         fprintf(stderr, "r3pc_harness: unknown mode %s\n", argv[1]);
         return 2;
     }
@@ -91,11 +93,14 @@ int main(int argc, char **argv) {
             rc = r3pc_step_flat(&mem, u + k * R3PC_N_INPUT, out + k * R3PC_N_OUTPUT);
             if (mode_cg && k < k_dump) CALLGRIND_DUMP_STATS;
         }
-        if (rc < 0) {
+        if (rc == R3PC_ERR_EVAL && !mode_run) {
+            ++n_eval_failed; /* e.g. a qrqp-generated QP that did not converge: counted, not fatal */
+        } else if (rc < 0) {
             fprintf(stderr, "r3pc_harness: r3pc_step_flat returned %d at row %ld\n", rc, k);
             return 1;
         }
     }
+    if (n_eval_failed) fprintf(stderr, "r3pc_harness: %ld of %ld steps returned R3PC_ERR_EVAL\n", n_eval_failed, n);
     if (!mode_cg) {
         fo = fopen(argv[3], "wb");
         if (!fo || fwrite(out, sizeof(double) * (mode_time ? 1 : R3PC_N_OUTPUT), (size_t)n, fo) != (size_t)n) {
