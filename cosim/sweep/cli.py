@@ -34,7 +34,7 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> ar
     s.add_argument("--workers", type=int, help="local cluster size (default: one process per CPU)")
     s.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://HOST:8786")
     s.add_argument("--serial", action="store_true", help="run in this process, one case after another")
-    s.add_argument("--fmi", choices=("2", "3"), default="2", help="FMI version of the FMUs to run (default 2)")
+    s.add_argument("--fmi", choices=("2", "3"), default="3", help="FMI version of the FMUs to run (default 3, as robot3 run)")
     s.add_argument("--timeout", type=float, metavar="SECONDS",
                    help="wall-clock limit per run on Dask: the worker is restarted and the run recorded as an error")
     s.add_argument("--mcap", action="store_true", help="write one MCAP log per run to OUT/mcap/")
