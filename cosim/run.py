@@ -21,6 +21,7 @@ import orjson
 
 from controller.description import RobotDescription, load_robot
 from cosim.connections import CONNECTIONS, Connection
+from cosim.coupling import InterfaceDampedPlant
 from cosim.fmu import ConnectionTableError, CosimError
 from cosim.master import CoSimulation, RunOutcome, plant_config
 from cosim.mcap_log import RunLogger, read_run
@@ -122,7 +123,9 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
     sets_d = parse_sets(sets) if not isinstance(sets, Mapping) else {ns: dict(sets.get(ns, {})) for ns in NAMESPACES}
     sc: Scenario = load_scenario(name, sets_d["scenario"])
     robot = robot or load_robot()
-    master = {"h": 1e-3, "tf_rate": 100.0, "scene_rate": 50.0, "flush_period": 0.5}
+    # interface_damping: scale of the implicit interface damper (cosim.coupling) relative to the actuators'
+    # torque-velocity slope at stick; 0 couples the actuators fully explicitly (unstable at h = 1 ms)
+    master = {"h": 1e-3, "tf_rate": 100.0, "scene_rate": 50.0, "flush_period": 0.5, "interface_damping": 1.0}
     for k, v in sets_d["master"].items():
         if k not in master:
             raise ScenarioError(f"--set master.{k}: unknown; master settings are {sorted(master)}")
@@ -151,6 +154,10 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
         try:
             plant = Robot3Plant(robot, cfg)
             plant.reset(preload=True)  # start standing: the contacts already carry the weight at t = 0
+            if master["interface_damping"] > 0:
+                from pneumatics_modelica_export.coupling import torque_velocity_slope
+
+                plant = InterfaceDampedPlant(plant, master["interface_damping"] * torque_velocity_slope(robot=robot))
             if plant_wrapper is not None:
                 plant = plant_wrapper(plant)
             sim = CoSimulation(robot, plant, paths["controller"], paths["actuators"], schedule,
