@@ -47,7 +47,8 @@ def _compile(name: str, content_hash: str, src_dir: str) -> Path:
     src = Path(src_dir)
     cs = [str(c) for c in sorted(src.glob("*.c")) if not c.name.startswith("r3fmu_") and c.name != MODEL_HOOKS[name]]
     lib = src.parent / f"lib{name}_capi.so"
-    subprocess.run(["gcc", "-std=c99", "-O2", "-fPIC", "-shared", "-I", str(src), *cs, "-o", str(lib), "-lm"],
+    # -O0: a differently optimised build of the same C (3x faster to compile than -O2 for the generated file)
+    subprocess.run(["gcc", "-std=c99", "-O0", "-fPIC", "-shared", "-I", str(src), *cs, "-o", str(lib), "-lm"],
                    check=True)
     return lib
 

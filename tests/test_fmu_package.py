@@ -90,8 +90,10 @@ def test_fmpy_compile_rebuilds_from_sources(name, version, tmp_path):
         for item in zi.infolist():
             if not item.filename.startswith("binaries/"):
                 zo.writestr(item, zi.read(item.filename))
-    r = subprocess.run([sys.executable, "-m", "fmpy", "compile", str(dst)], capture_output=True, text=True,
-                       cwd=tmp_path)
+    # Debug (-O0) configuration: the point is that the shipped sources are complete; it compiles the large
+    # generated controller file about 3x faster than Release
+    r = subprocess.run([sys.executable, "-m", "fmpy", "compile", "--configuration", "Debug", str(dst)],
+                       capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     assert validate_fmu(str(dst)) == []
     kw = dict(stop_time=0.02, output_interval=1e-3)
