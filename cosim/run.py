@@ -44,15 +44,15 @@ def fmu_paths(fmi: int | str = 3) -> dict[str, Path]:
 
 
 def ensure_fmus(fmi: int | str = 3, build: bool = True) -> dict[str, Path]:
-    """The FMU paths, running ``robot3 build`` first if any is missing (and ``build``)."""
+    """The FMU paths; with ``build`` first runs ``robot3 build``, which is incremental (every step is keyed
+    by a hash of its inputs: a few seconds when nothing changed), so a run never uses FMUs that are stale
+    against the sources, the description or the fitted actuator curve."""
     paths = fmu_paths(fmi)
-    missing = [p for p in paths.values() if not p.exists()]
-    if missing and build:
+    if build:
         from cosim.build import build_all
 
-        print(f"[robot3 run] FMUs missing ({', '.join(p.name for p in missing)}): running robot3 build", flush=True)
         build_all(force=False, only=None)
-        missing = [p for p in paths.values() if not p.exists()]
+    missing = [p for p in paths.values() if not p.exists()]
     if missing:
         raise CosimError(f"FMUs not found: {', '.join(str(p) for p in missing)}; `robot3 build` did not produce "
                          f"them (is the fmus build step in cosim/build.py?)", "build", "robot3 build")
