@@ -187,14 +187,14 @@ def test_cli_sweep_resumes_the_serial_sweep_and_plots(serial_reference, capsys):
 
 
 def test_a_run_over_its_time_limit_is_recorded_and_its_worker_restarted(fmus, client, tmp_path):
-    # 0.03 s simulated takes a few seconds; 3 s simulated takes minutes: it must be stopped at the limit
-    spec = _spec("scenario.duration=0.03,3.0")
-    rep = run_sweep(spec, tmp_path, fmus=fmus, client=client, progress=False, timeout_s=30.0)
+    # 0.03 s simulated takes a few seconds; 60 s simulated takes far longer than the limit: it is stopped
+    spec = _spec("scenario.duration=0.03,60.0")
+    rep = run_sweep(spec, tmp_path, fmus=fmus, client=client, progress=False, timeout_s=15.0)
     df = read_table(tmp_path).set_index("scenario.duration")
     assert df.loc[0.03, "status"] != "error", df.loc[0.03, "reason"]
-    assert df.loc[3.0, "status"] == "error"
-    assert df.loc[3.0, "reason"].startswith("timed out after") and "worker process died" in df.loc[3.0, "reason"]
-    assert rep.wall_s < 120
+    assert df.loc[60.0, "status"] == "error"
+    assert df.loc[60.0, "reason"].startswith("timed out after") and "worker process died" in df.loc[60.0, "reason"]
+    assert rep.wall_s < 90
     client.wait_for_workers(2, timeout=60)
 
 
