@@ -2,7 +2,8 @@
 
 Both sweeps run the same 40 cases (shove force swept over 40 values, duration shortened) in this one call,
 each into its own fresh output folder: first serially in this process, then on a Dask LocalCluster of two
-single-threaded worker processes (cluster start-up included in the timing). Prints runs/min and the ratio.
+single-threaded worker processes (cluster start-up included in the timing, and also shown without it).
+Prints runs/min and the ratio.
 
     python tests/benchmarks/bench_sweep.py [--runs 40] [--duration 0.04] [--workers 2] [--fmi 2]
 """
@@ -18,8 +19,14 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from cosim.sweep.adapter import default_fmus  # noqa: E402
-from cosim.sweep.execute import run_sweep  # noqa: E402
+from cosim.sweep.execute import local_cluster, run_sweep  # noqa: E402
 from cosim.sweep.spec import build_spec  # noqa: E402
+
+
+def _line(mode: str, rep, wall: float) -> None:
+    print(f"{mode:>10}: {rep.ran} runs in {wall:6.1f} s = {60.0 * rep.ran / wall:6.1f} runs/min "
+          f"({rep.passed} passed, {rep.failed} failed, {rep.errors} errors; "
+          f"mean run {sum(r.duration_s for r in rep.records) / max(1, rep.ran):.2f} s)", flush=True)
 
 
 def main() -> int:
@@ -41,15 +48,29 @@ def main() -> int:
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}", flush=True)
     rates = {}
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
-        for mode in ("serial", f"{a.workers} workers"):
-            t0 = time.perf_counter()
-            rep = run_sweep(spec, Path(tmp) / mode.replace(" ", "_"), fmus=fmus, serial=(mode == "serial"),
-                            n_workers=a.workers, progress=False)
-            wall = time.perf_counter() - t0
-            rates[mode] = 60.0 * rep.ran / wall
-            print(f"{mode:>10}: {rep.ran} runs in {wall:6.1f} s = {rates[mode]:6.1f} runs/min "
-                  f"({rep.passed} passed, {rep.failed} failed, {rep.errors} errors; "
-                  f"mean run {sum(r.duration_s for r in rep.records) / max(1, rep.ran):.2f} s)", flush=True)
+        t0 = time.perf_counter()
+        rep = run_sweep(spec, Path(tmp) / "serial", fmus=fmus, serial=True, progress=False)
+        wall = time.perf_counter() - t0
+        rates["serial"] = 60.0 * rep.ran / wall
+        _line("serial", rep, wall)
+        from distributed import Client
+
+        t0 = time.perf_counter()
+        cluster = local_cluster(a.workers)
+        client = Client(cluster)
+        client.wait_for_workers(a.workers)
+        t_start = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        rep = run_sweep(spec, Path(tmp) / "parallel", fmus=fmus, client=client, progress=False)
+        t_end = time.perf_counter()
+        client.close()
+        cluster.close()
+        par = f"{a.workers} workers"
+        rates[par] = 60.0 * rep.ran / (t_end - t0)
+        _line(par, rep, t_end - t0)
+        steady = 60.0 * rep.ran / (t_end - t1)
+        print(f"{'':>10}  (cluster start-up {t_start:.1f} s; without it {steady:.1f} runs/min, "
+              f"{steady / rates['serial']:.2f}x serial)")
     par = f"{a.workers} workers"
     print(f"ratio {par} / serial: {rates[par] / rates['serial']:.2f}x "
           f"(shove, {a.duration} s simulated per run, FMI {a.fmi})")
