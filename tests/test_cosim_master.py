@@ -38,12 +38,12 @@ def fmus2():
 
 # Closed loop, the plant currently needs ~14 solver sub-steps per 1 ms macro step (its adaptive Newton
 # fallback halves the step again and again under the pneumatic torques; reproduced open loop by replaying
-# the logged torques), about 0.25 s of wall time per simulated millisecond on this machine: the shortened
-# scenarios (3-7 s simulated) then take 10-30 min each, beyond the suite's budget. They run on request.
+# the logged torques), 0.25-0.7 s of wall time per simulated millisecond on this machine: the shortened
+# scenarios (3-7 s simulated) then take 15-80 min each, beyond the suite's budget. They run on request.
 SCENARIOS_ON = os.environ.get("ROBOT3_SCENARIO_TESTS") == "1"
 
 
-@pytest.mark.skipif(not SCENARIOS_ON, reason="closed-loop scenario runs cost ~0.25 s wall per simulated ms with "
+@pytest.mark.skipif(not SCENARIOS_ON, reason="closed-loop scenario runs cost 0.25-0.7 s wall per simulated ms with "
                     "the current plant; set ROBOT3_SCENARIO_TESTS=1 to run them")
 @pytest.mark.parametrize("name", sorted(SHORT))
 def test_scenario_passes_its_criteria(name, fmus3, tmp_path):
