@@ -171,7 +171,7 @@ def test_restart_after_interruption_skips_completed_runs(fmus, client, tmp_path)
 def test_cli_sweep_resumes_the_serial_sweep_and_plots(serial_reference, capsys):
     spec, serial_dir, _ = serial_reference
     argv = ["sweep", "shove", "--grid", "scenario.shove.force=10:60:6", "--serial", "--no-progress", "--fmi", "2",
-            "--out", str(serial_dir)]
+            "--no-build", "--out", str(serial_dir)]
     for s in SHORT_SHOVE:
         argv += ["--set", s]
     assert robot3(argv + ["--dry-run"]) == 0

@@ -35,6 +35,8 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> ar
     s.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://HOST:8786")
     s.add_argument("--serial", action="store_true", help="run in this process, one case after another")
     s.add_argument("--fmi", choices=("2", "3"), default="3", help="FMI version of the FMUs to run (default 3, as robot3 run)")
+    s.add_argument("--no-build", action="store_true",
+                   help="use the FMUs in fmus/build as they are (default: incremental robot3 build first)")
     s.add_argument("--timeout", type=float, metavar="SECONDS",
                    help="wall-clock limit per run on Dask: the worker is restarted and the run recorded as an error")
     s.add_argument("--mcap", action="store_true", help="write one MCAP log per run to OUT/mcap/")
@@ -78,7 +80,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.run_function == DEFAULT_RUN_FUNCTION:
         from cosim.sweep.adapter import default_fmus
 
-        fmus = default_fmus(int(args.fmi))
+        fmus = default_fmus(int(args.fmi), build=not args.no_build)
     print(f"robot3 sweep: {len(cases)} cases of {spec.scenario!r} -> {out}", flush=True)
     try:
         report = run_sweep(spec, out, run_fn=args.run_function, fmus=fmus, serial=args.serial,
