@@ -5,8 +5,6 @@ runs are in tests/benchmarks/bench_cosim.py.
 """
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 
@@ -36,16 +34,28 @@ def fmus2():
     return ensure_fmus(2)
 
 
-# Closed loop, the plant currently needs ~14 solver sub-steps per 1 ms macro step (its adaptive Newton
-# fallback halves the step again and again under the pneumatic torques; reproduced open loop by replaying
-# the logged torques), 0.25-0.7 s of wall time per simulated millisecond on this machine: the shortened
-# scenarios (3-7 s simulated) then take 15-80 min each, beyond the suite's budget. They run on request.
-SCENARIOS_ON = os.environ.get("ROBOT3_SCENARIO_TESTS") == "1"
+# Measured verdicts of the shortened closed-loop scenarios (FMI 3, h = 1 ms, 19:10 UTC build). A criterion
+# that the current controller/plant misses is a strict xfail naming the measured value and the component
+# that seems at fault: the run still executes and is checked in full, the failure stays visible in the
+# report, and an XPASS (someone fixed it) fails the suite until the marker is removed. Never loosen a
+# criterion to make a scenario pass.
+KNOWN_FAILURES = {
+    "shove": "normal_force_min 4.6 N < 5 N: the controller's n_min = 0.02 plans feet down to 0.02 m g = 2.7 N "
+             "(controller parameters)",
+    "payload": "height RMS error 6.0 mm > 5 mm with 13.6 kg payload (controller height loop / integral action)",
+    "posture": "z: settling 2 s > 1.5 s, steady-state error 15 %; roll reaches 2.8 of 5 deg after the 2 s hold "
+               "(the estimate matches the truth: the controller's roll loop is slow); contact slip 2.5 mm > 2 mm "
+               "(controller posture loops; plant friction creep)",
+    "leg_lift": "plant Newton failure at t = 5.9 s during touch-down (plant solver / touch-down loading)",
+}
 
 
-@pytest.mark.skipif(not SCENARIOS_ON, reason="closed-loop scenario runs cost 0.25-0.7 s wall per simulated ms with "
-                    "the current plant; set ROBOT3_SCENARIO_TESTS=1 to run them")
-@pytest.mark.parametrize("name", sorted(SHORT))
+def _scenario_params():
+    return [pytest.param(n, marks=pytest.mark.xfail(strict=True, raises=AssertionError, reason=KNOWN_FAILURES[n]))
+            if n in KNOWN_FAILURES else n for n in sorted(SHORT)]
+
+
+@pytest.mark.parametrize("name", _scenario_params())
 def test_scenario_passes_its_criteria(name, fmus3, tmp_path):
     res = run_scenario(name, out_dir=tmp_path, sets=SHORT[name], fmus=fmus3)
     s = res.summary
