@@ -32,6 +32,8 @@ from cosim.sweep.spec import Case, SweepSpec
 LOCAL_CLUSTER_CONFIG = {
     "distributed.scheduler.allowed-failures": 0,
     "distributed.scheduler.worker-saturation": 1.0,
+    # no statistical profiler thread sampling the run every 10 ms (its gain was within noise on the shared machine)
+    "distributed.worker.profile.enabled": False,
 }
 
 
