@@ -211,6 +211,7 @@ class CoSimulation:
             fault_c = self.fault.get("controller", np.inf)
             fault_a = self.fault.get("actuators", np.inf)
             state = {"k": 0, "status": 0, "shove_on": False}
+            shove_changes = np.r_[True, np.any(np.diff(sch.shove, axis=0) != 0, axis=1)]
             pc = time.perf_counter
             ctrl_outs = self.outputs("controller")
             act_outs = self.outputs("actuators")
@@ -254,7 +255,8 @@ class CoSimulation:
                     raise SignalError(f"actuators output tau not finite at t = {t:.6f} s: {tau}",
                                       "actuators", "get outputs", t)
                 self.plant.set_torques(tau)
-                self.plant.set_shove(sch.shove[k])
+                if shove_changes[k]:  # the plant holds the shove until it is changed
+                    self.plant.set_shove(sch.shove[k])
                 t5 = pc()
                 if log is not None:
                     t_ns = k * self._h_ns
