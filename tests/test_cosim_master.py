@@ -40,13 +40,16 @@ def fmus2():
 # report, and an XPASS (someone fixed it) fails the suite until the marker is removed. Never loosen a
 # criterion to make a scenario pass.
 KNOWN_FAILURES = {
-    "shove": "normal_force_min 4.6 N < 5 N: the controller's n_min = 0.02 plans feet down to 0.02 m g = 2.7 N "
-             "(controller parameters)",
-    "payload": "height RMS error 6.0 mm > 5 mm with 13.6 kg payload (controller height loop / integral action)",
+    "shove": "normal_force_min 4.6 N < 5 N: during each push the right front foot carries 4.5 N while the "
+             "controller plans 16.8 N for it (the n_min bound is not active); the pneumatic torque lags the plan "
+             "(two-cylinder joints on one valve pair rise in ~50 ms) and cylinder stiction holds the error",
+    "payload": "height RMS error 6.0 mm > 5 mm with 13.6 kg payload: the height sticks, then jumps, apparently stick-slip (cylinder "
+               "stiction F_s = 10 N per cylinder against the height loop; m_est = 27.2 kg gives 5.9 mm)",
     "posture": "z: settling 2 s > 1.5 s, steady-state error 15 %; roll reaches 2.8 of 5 deg after the 2 s hold "
-               "(the estimate matches the truth: the controller's roll loop is slow); contact slip 2.5 mm > 2 mm "
-               "(controller posture loops; plant friction creep)",
-    "leg_lift": "plant Newton failure at t = 5.9 s during touch-down (plant solver / touch-down loading)",
+               "(the estimate matches the truth: stiction against the virtual springs, no integral action on "
+               "roll); contact slip 2.5 mm > 2 mm",
+    "leg_lift": "plant Newton failure at t = 5.9 s during touch-down (plant solver / touch-down loading); every "
+                "criterion passed before it",
 }
 
 
