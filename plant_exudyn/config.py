@@ -68,7 +68,9 @@ class PlantConfig:
     payload_model: str = "cables"  # "cables": 4 spring-damper cables; "linear": their linearisation (faster)
     spectral_radius: float = 0.8  # generalized-alpha rho_infinity
     newton_tolerance: float = 1e-6  # relative (1e-8 costs ~20 % more time; the tests pass with both)
-    max_newton_iterations: int = 20
+    # 60, not 20: a swing foot touching down at ~0.2 m/s (leg_lift) needs more than 20 modified-Newton
+    # iterations in the impact step, and with 20 the step-halving fallback gave up (steps that converge are unaffected)
+    max_newton_iterations: int = 60
     adaptive_fallback: bool = True  # halve the step on Newton failure instead of raising
     record_solver_contact: bool = False  # keep GeneralContact's generalized contact forces (slower; checks)
     fast_sensors: bool = False  # True: skip foot/contact sensors (filled with NaN) for speed

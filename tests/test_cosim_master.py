@@ -48,8 +48,6 @@ KNOWN_FAILURES = {
     "posture": "z: settling 2 s > 1.5 s, steady-state error 15 %; roll reaches 2.8 of 5 deg after the 2 s hold "
                "(the estimate matches the truth: stiction against the virtual springs, no integral action on "
                "roll); contact slip 2.5 mm > 2 mm",
-    "leg_lift": "plant Newton failure at t = 5.9 s during touch-down (plant solver / touch-down loading); every "
-                "criterion passed before it",
 }
 
 

@@ -49,7 +49,8 @@ def test_step_face_pushes_horizontally():
 
 
 def test_solver_failure_raises_with_time_and_reason(rb):
-    plant = Robot3Plant(rb, PlantConfig(adaptive_fallback=False))
+    # few Newton iterations and no step halving: the violent step below cannot converge (error-path test)
+    plant = Robot3Plant(rb, PlantConfig(adaptive_fallback=False, max_newton_iterations=10))
     plant.reset(preload=True)
     plant.set_torques(np.full(rb.n_joints, 50.0))  # far beyond what the light legs can take in one step
     with pytest.raises(PlantSolverError) as err:
