@@ -20,7 +20,6 @@ CasADi-generated file.
 from __future__ import annotations
 
 import argparse
-import fcntl
 import hashlib
 import json
 import os
@@ -28,13 +27,13 @@ import re
 import shutil
 import subprocess
 import sys
-from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable
 
 import casadi as ca
 
 from controller import cgen_interface as cgi
+from controller.build_lock import build_lock
 from controller import cgen_toolchain as tc
 
 PKG_DIR = Path(__file__).resolve().parent
@@ -207,17 +206,6 @@ def _inputs_hash(qp_backend: str) -> str:
     return h.hexdigest()
 
 
-@contextmanager
-def _locked(build_dir: Path) -> Iterator[None]:
-    build_dir.mkdir(parents=True, exist_ok=True)
-    with open(build_dir / ".lock", "w") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
 def _c_hash(gen_dir: Path, m4: bool) -> str:
     """Hash of what the compile step depends on: generated and hand-written C, flags, compilers."""
     h = hashlib.sha256()
@@ -241,7 +229,7 @@ def build_variant(build_dir: Path, qp_backend: str = "unrolled", force: bool = F
     """
     if qp_backend not in QP_BACKENDS:
         raise ValueError(f"qp_backend={qp_backend!r}; use one of {QP_BACKENDS}")
-    with _locked(build_dir):
+    with build_lock(build_dir):
         digest = _inputs_hash(qp_backend) + ("" if factory is None else f"+{factory.__module__}")
         stamp = build_dir / "stamp.json"
         old: dict = {}

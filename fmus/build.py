@@ -19,8 +19,6 @@ lock serialises concurrent builds (pytest-xdist).
 """
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import hashlib
 import importlib
 import os
@@ -29,10 +27,11 @@ import subprocess
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Sequence
 
 import fmpy
 
+from controller.build_lock import build_lock
 from fmus import ccode
 from fmus.model_description import (FmuSpec, fmi2_model_description, fmi3_build_description,
                                     fmi3_model_description, token_from_hash)
@@ -83,17 +82,6 @@ def fmu_module(name: str):
 def fmu_path(name: str, version: int, build_dir: Path = BUILD_DIR) -> Path:
     """Where ``robot3 build`` puts the FMU."""
     return build_dir / f"fmi{version}" / f"{name}.fmu"
-
-
-@contextlib.contextmanager
-def _locked(build_dir: Path) -> Iterator[None]:
-    build_dir.mkdir(parents=True, exist_ok=True)
-    with open(build_dir / ".lock", "w") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def _collect(name: str, version: int, plain: Sequence[Path], generated: Sequence[Path]) -> dict[str, Path]:
@@ -203,7 +191,7 @@ def build_fmu(name: str, version: int, force: bool = False, build_dir: Path = BU
         raise FmuBuildError(f"FMI version {version!r} not in {VERSIONS}")
     mod = fmu_module(name)
     plain, generated = mod.model_sources(force=False)
-    with _locked(build_dir):
+    with build_lock(build_dir):
         fmu = fmu_path(name, version, build_dir)
         st = stage(mod.SPEC, version, plain, generated, build_dir / "stage" / f"fmi{version}" / name)
         win = have_compiler(MINGW_CC) if windows is None else windows

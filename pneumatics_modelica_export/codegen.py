@@ -13,19 +13,18 @@ sources) and guarded by a file lock, so concurrent pytest workers build once.
 """
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import json
 import os
 import shutil
 import subprocess
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 
+from controller.build_lock import build_lock as file_lock
 from controller.description.model import DEFAULT_URDF
 
 from .discrete import DiscreteModel, build_discrete, stiffness_report
@@ -68,16 +67,9 @@ def input_hash() -> str:
     return h.hexdigest()[:16]
 
 
-@contextmanager
 def build_lock():
     """Exclusive file lock on the build folder (pytest-xdist workers, parallel `robot3 build`)."""
-    BUILD_DIR.mkdir(parents=True, exist_ok=True)
-    with open(BUILD_DIR / ".lock", "w") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
+    return file_lock(BUILD_DIR)
 
 
 def _run(cmd: list[str]) -> None:
