@@ -41,12 +41,7 @@ class PlantConfig:
     are the *effective* normal values of one foot contact (the plant splits
     them between sphere and triangles so that the series/parallel combination
     gives these numbers), ``mu`` the Coulomb coefficient, ``friction_regularisation``
-    the velocity (m/s) below which friction grows linearly with slip. A loaded foot below
-    the friction limit creeps at v_reg |f_t| / (mu f_n): with the controller's inward forces
-    (|f_t| / (mu f_n) about 0.7) 1e-3 m/s let every foot creep 0.7 mm/s, which the scenarios'
-    2 mm slip criteria then counted as slip; 5e-4 m/s halves that. Smaller values stiffen the
-    stick-slip transition: at 2e-4 m/s Newton fails when a pushed robot starts to slide
-    (tests/test_plant_contact.py), 3e-4 m/s still passes; 5e-4 m/s keeps a margin.
+    the velocity (m/s) below which friction grows linearly with slip.
     """
 
     step_size: float = 1e-3  # s, solver step = macro step of run()
@@ -54,7 +49,7 @@ class PlantConfig:
     contact_stiffness: float = 1e5  # N/m
     contact_damping: float = 500.0  # N s/m
     mu: float = 0.8
-    friction_regularisation: float = 5e-4  # m/s
+    friction_regularisation: float = 1e-3  # m/s
     ground: str = "flat"  # "flat" | "incline" | "step"
     ground_size: float = 3.0  # m, half width of the ground mesh
     incline_angle: float = 0.0  # rad, slope along +x for ground="incline"
