@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+import orjson
 
 from controller.description import RobotDescription
 
@@ -122,6 +123,11 @@ class TfTree:
                                np.stack([-y, x, w, z], -1), np.stack([-x, -y, -z, w], -1)], axis=1)
         self._edges = [(p, c, _xyz(o)) for p, c, o in zip(self.parents, self.children, self.origin)]
         self._fixed = [(p, c, _xyz(o)) for p, c, o in zip(self.fixed_parents, self.fixed_children, self.fixed_offset)]
+        # JSON templates of the encoded messages (see ``encoded``): the same bytes orjson writes for ``messages``
+        ts, num = b"%b", b"%b"
+        self._tpl_body = _tf_template(WORLD_FRAME, "body", None, ts, num)
+        self._tpl_edges = [_tf_template(p, c, tr, ts, num) for p, c, tr in self._edges]
+        self._tpl_fixed = [_tf_template(p, c, tr, ts, None) for p, c, tr in self._fixed]
 
     @classmethod
     def from_robot(cls, robot: RobotDescription) -> "TfTree":
@@ -138,11 +144,7 @@ class TfTree:
     def messages(self, t_ns: int, body_pos: np.ndarray, body_quat: np.ndarray, q: np.ndarray) -> list[dict]:
         """FrameTransform messages: world -> body, then every joint edge and foot edge of the tree."""
         ts = stamp(t_ns)
-        half = 0.5 * np.asarray(q, dtype=float)[self.index]
-        p = np.empty((len(half), 4))
-        p[:, :3] = self.axis * np.sin(half)[:, None]
-        p[:, 3] = np.cos(half)
-        rot = np.einsum("nij,nj->ni", self._left, p).tolist()  # q_origin (x) q_axis(q), eq. 3 per edge
+        rot = self._rotations(q).tolist()
         bp = [float(v) for v in body_pos]
         bq = [float(v) for v in body_quat]
         out = [{"timestamp": ts, "parent_frame_id": WORLD_FRAME, "child_frame_id": "body",
@@ -156,6 +158,43 @@ class TfTree:
             out.append({"timestamp": ts, "parent_frame_id": par, "child_frame_id": chi, "translation": tr,
                         "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}})
         return out
+
+
+    def _rotations(self, q: np.ndarray) -> np.ndarray:
+        """(24, 4) quaternions q_origin (x) q_axis(q) of the joint edges (eq. 3 per edge)."""
+        half = 0.5 * np.asarray(q, dtype=float)[self.index]
+        p = np.empty((len(half), 4))
+        p[:, :3] = self.axis * np.sin(half)[:, None]
+        p[:, 3] = np.cos(half)
+        return np.einsum("nij,nj->ni", self._left, p)
+
+    def encoded(self, t_ns: int, body_pos: np.ndarray, body_quat: np.ndarray, q: np.ndarray) -> list[bytes]:
+        """The messages of :meth:`messages`, JSON-encoded: byte for byte what ``orjson.dumps`` gives for each
+        dict, from per-edge templates with the time stamp and the numbers filled in (the numbers are
+        formatted by one ``orjson.dumps`` of a flat array, so a non-finite value is ``null`` as there)."""
+        sec, nsec = divmod(int(t_ns), 1_000_000_000)
+        ts = b'{"sec":%d,"nsec":%d}' % (sec, nsec)
+        vals = np.concatenate([np.asarray(body_pos, dtype=float)[:3], np.asarray(body_quat, dtype=float)[:4],
+                               self._rotations(q).ravel()])
+        tok = orjson.dumps(vals, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
+        out = [self._tpl_body % (ts, *tok[:7])]
+        for k, tpl in enumerate(self._tpl_edges):
+            i = 7 + 4 * k
+            out.append(tpl % (ts, tok[i], tok[i + 1], tok[i + 2], tok[i + 3]))
+        for tpl in self._tpl_fixed:
+            out.append(tpl % (ts,))
+        return out
+
+
+def _tf_template(parent: str, child: str, translation: dict | None, ts: bytes, num: bytes | None) -> bytes:
+    """orjson's encoding of a FrameTransform dict with ``%b`` slots: the time stamp, then (``translation``
+    None) 3 translation numbers, then (``num``) 4 rotation numbers, else the identity rotation."""
+    probe = {"timestamp": "\x00T", "parent_frame_id": parent, "child_frame_id": child,
+             "translation": translation if translation is not None else {"x": "\x00N", "y": "\x00N", "z": "\x00N"},
+             "rotation": ({"x": "\x00N", "y": "\x00N", "z": "\x00N", "w": "\x00N"} if num is not None
+                          else {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0})}
+    raw = orjson.dumps(probe).replace(b"%", b"%%")
+    return raw.replace(rb'"\u0000T"', ts).replace(rb'"\u0000N"', num or b"")
 
 
 def _arrow_pose(tail, direction) -> dict:

@@ -1,6 +1,7 @@
 """One MCAP file per run: Foxglove topics, batched signal topics, metadata, the URDF attachment; and its reader.
 
-Writing (DESIGN.md section 6): JSON messages encoded with orjson; each signal topic carries one message per
+Writing (DESIGN.md section 6): JSON messages encoded with orjson, written by :class:`cosim.mcap_writer.ChunkedWriter`
+(the mcap package's records with a cheap per-message path); each signal topic carries one message per
 macro step with all its fields (batched: one message per topic and step, not one per signal); ``/tf`` at
 ``tf_rate`` (default 100 Hz), ``/scene`` at ``scene_rate`` (default 50 Hz); ``Writer.flush()`` every
 ``flush_period`` of simulated time so a killed run loses at most the chunk in progress; :meth:`RunLogger.finish`
@@ -22,12 +23,16 @@ import orjson
 from mcap.exceptions import McapError
 from mcap.records import Attachment, Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType
 
 from cosim.foxglove import SCHEMAS, log_message
+from cosim.mcap_writer import ChunkedWriter
 
 _OPTS = orjson.OPT_SERIALIZE_NUMPY
 FOXGLOVE_TOPICS = {"/tf": "foxglove.FrameTransform", "/scene": "foxglove.SceneUpdate", "/log": "foxglove.Log"}
+#: zstd level of the chunks: 1 compresses the run log's JSON ~1.6x faster than mcap's default 3, ratio ~4 either way
+ZSTD_LEVEL = 1
+_COMPRESSION = {CompressionType.ZSTD: "zstd", CompressionType.LZ4: "lz4", CompressionType.NONE: ""}
 
 
 class LogError(RuntimeError):
@@ -46,11 +51,12 @@ class RunLogger:
     """Writer of one run's MCAP file (context manager; finishes on exit, also after an exception)."""
 
     def __init__(self, path: str | Path, *, flush_period: float = 0.5, chunk_size: int = 512 * 1024,
-                 compression: CompressionType = CompressionType.ZSTD):
+                 compression: CompressionType = CompressionType.ZSTD, zstd_level: int = ZSTD_LEVEL):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh = open(self.path, "wb")
-        self._w = Writer(self._fh, chunk_size=chunk_size, compression=compression)
+        self._w = ChunkedWriter(self._fh, chunk_size=chunk_size, compression=_COMPRESSION[compression],
+                                zstd_level=zstd_level)
         self._w.start(profile="", library="robot3-posture cosim")
         self._channels: dict[str, int] = {}
         self._fields: dict[str, dict[str, int]] = {}
@@ -92,9 +98,9 @@ class RunLogger:
         if self.finished:
             raise LogError(f"write to {topic!r} after the log was finished")
         seq = self._seq[topic]
-        self._w.add_message(self._channels[topic], log_time=t_ns, data=payload, publish_time=t_ns, sequence=seq)
+        self._w.add_message(self._channels[topic], t_ns, payload, t_ns, seq)
         self._seq[topic] = seq + 1
-        self.counts[topic] += 1
+        self.counts[topic] = seq + 1
 
     def signals(self, topic: str, t_ns: int, values: Mapping[str, object]) -> None:
         """One batched message on a declared signal topic: every declared field, as arrays."""
@@ -102,11 +108,10 @@ class RunLogger:
             fields = self._fields[topic]
         except KeyError:
             raise LogError(f"signal topic {topic!r} was not declared; call add_signal_topic first") from None
-        sec, nsec = divmod(t_ns, 1_000_000_000)
-        msg = {"timestamp": {"sec": sec, "nsec": nsec}}
+        msg: dict = {"timestamp": {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}}
         for f in fields:
             v = values[f]
-            msg[f] = v if isinstance(v, np.ndarray) and v.ndim == 1 else np.atleast_1d(np.asarray(v, dtype=np.float64))
+            msg[f] = v if type(v) is np.ndarray and v.ndim == 1 else np.atleast_1d(np.asarray(v, dtype=np.float64))
         self._write(topic, t_ns, orjson.dumps(msg, option=_OPTS))
 
     def foxglove(self, topic: str, t_ns: int, message: dict) -> None:
@@ -114,6 +119,13 @@ class RunLogger:
         if topic not in FOXGLOVE_TOPICS:
             raise LogError(f"{topic!r} is not a Foxglove topic ({sorted(FOXGLOVE_TOPICS)})")
         self._write(topic, t_ns, orjson.dumps(message, option=_OPTS))
+
+    def foxglove_encoded(self, topic: str, t_ns: int, payloads: Iterable[bytes]) -> None:
+        """Foxglove messages already JSON-encoded (e.g. :meth:`cosim.foxglove.TfTree.encoded`), one per payload."""
+        if topic not in FOXGLOVE_TOPICS:
+            raise LogError(f"{topic!r} is not a Foxglove topic ({sorted(FOXGLOVE_TOPICS)})")
+        for p in payloads:
+            self._write(topic, t_ns, p)
 
     def log(self, t_ns: int, level: str, message: str, name: str = "robot3.cosim") -> None:
         """A /log entry (foxglove.Log)."""
