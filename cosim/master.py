@@ -173,6 +173,27 @@ class CoSimulation:
                 ports.append((p, None))
             self.param_ports[role] = ports
 
+    def _command_rows(self, view: np.ndarray, slices: Mapping[str, slice],
+                      names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """The controller-input block fed by the scenario and the schedule's rows in that block's layout.
+
+        The commands' slices of the input buffer are contiguous (the connection table lists them one after
+        another); one (n_steps, width) array then feeds them with a single copy per step."""
+        sl = sorted(((slices[n].start, slices[n].stop), n) for n in names if n in slices)
+        if not sl:
+            return view[0:0], np.zeros((self.schedule.n_steps, 0))
+        lo, hi = sl[0][0][0], sl[-1][0][1]
+        rows = np.zeros((self.schedule.n_steps, hi - lo))
+        covered = 0
+        for (a, b), n in sl:
+            rows[:, a - lo:b - lo] = getattr(self.schedule, n)
+            covered += b - a
+        if covered != hi - lo:
+            raise ConnectionTableError(f"the scenario's command inputs {[n for _, n in sl]} of the controller are not "
+                                       "one contiguous block of its input buffer; list them one after another in "
+                                       "cosim/connections.py", "controller", "resolve")
+        return view[lo:hi], rows
+
     def _out(self, role: str, base: str) -> np.ndarray:
         k, sl = self.out_slices[role][base]
         return self.out_ports[role][k].view[sl]
@@ -201,22 +222,41 @@ class CoSimulation:
                 f.initialize(0.0, t_end, self.param_ports[role])
             c_in, a_in = self.in_ports["controller"], self.in_ports["actuators"]
             cs, as_ = self.in_slices["controller"], self.in_slices["actuators"]
-            cin = {k: c_in.view[s] for k, s in cs.items()}
-            ain = {k: a_in.view[s] for k, s in as_.items()}
+            # everything the step needs is resolved here, once: buffer views, bound calls, command rows
+            c_q, c_qd = c_in.view[cs["q"]], c_in.view[cs["qd"]]
+            a_duty, a_q, a_qd = a_in.view[as_["duty"]], a_in.view[as_["q"]], a_in.view[as_["qd"]]
+            cmd_names = ("stance_weight", "pose_cmd", "swing_target")
+            cmd_view, cmd_rows = self._command_rows(c_in.view, cs, cmd_names)
             ctrl, act = self.fmus["controller"], self.fmus["actuators"]
-            c_out, a_out = self.out_ports["controller"], self.out_ports["actuators"]
+            c_set, c_step, a_set, a_step = ctrl.set, ctrl.do_step, act.set, act.do_step
+            c_gets = [(ctrl.get, p) for p in self.out_ports["controller"]]
+            a_gets = [(act.get, p) for p in self.out_ports["actuators"]]
             duty, tau = self.duty_view, self.tau_view
+            plant = self.plant
+            set_torques, set_shove = plant.set_torques, plant.set_shove
             log = self.log
             tm = self.timing
             fault_c = self.fault.get("controller", np.inf)
             fault_a = self.fault.get("actuators", np.inf)
             state = {"k": 0, "status": 0, "shove_on": False}
-            shove_changes = np.r_[True, np.any(np.diff(sch.shove, axis=0) != 0, axis=1)]
+            shove = sch.shove
+            shove_changes = np.r_[True, np.any(np.diff(shove, axis=0) != 0, axis=1)].tolist()
             pc = time.perf_counter
             ctrl_outs = self.outputs("controller")
             act_outs = self.outputs("actuators")
-            c_names = list(ctrl_outs)
-            a_names = list(act_outs)
+            # the signal messages' value dicts, built once: FMU outputs are views of the port buffers, the
+            # commands and plant fields are replaced per step (no per-step dict of dicts)
+            cv = dict(ctrl_outs)
+            av = dict(act_outs)
+            av["duty"] = a_duty
+            pv: dict[str, Any] = dict.fromkeys(PLANT_SIGNALS)
+            pv["tau"] = tau
+            h_ns = self._h_ns = int(round(h * 1e9))
+            tf_every, scene_every = self._tf_every, self._scene_every
+            tf_encoded = self._tf.encoded
+            if log is not None:
+                log_signals, log_encoded, maybe_flush = log.signals, log.foxglove_encoded, log.maybe_flush
+            pose_cmd, stance_weight, swing_target = sch.pose_cmd, sch.stance_weight, sch.swing_target
 
             def exchange(t_plant: float, s: Any) -> None:
                 nonlocal steps_done
@@ -224,62 +264,59 @@ class CoSimulation:
                 k = state["k"]
                 t = k * h  # the master's clock: FMUs see exact communication points k h (the plant's
                 # exchange time may lie a cut sub-step later when its adaptive fallback halved a step)
-                if not (isfinite(s.q.sum()) and isfinite(s.qd.sum())):  # a NaN/inf makes the sum non-finite
-                    bad = [self.robot.joints[i].name for i in np.flatnonzero(~np.isfinite(s.q) | ~np.isfinite(s.qd))]
+                q, qd = s.q, s.qd
+                if not (isfinite(q.sum()) and isfinite(qd.sum())):  # a NaN/inf makes the sum non-finite
+                    bad = [self.robot.joints[i].name for i in np.flatnonzero(~np.isfinite(q) | ~np.isfinite(qd))]
                     raise SignalError(f"plant sensors q/qd not finite at t = {t:.6f} s (joints {', '.join(bad[:4])});"
                                       " the plant state diverged", "plant", "sensors", t)
-                cin["q"][:] = s.q
-                cin["qd"][:] = s.qd
-                cin["stance_weight"][:] = sch.stance_weight[k]
-                cin["pose_cmd"][:] = sch.pose_cmd[k]
-                cin["swing_target"][:] = sch.swing_target[k]
+                c_q[:] = q
+                c_qd[:] = qd
+                cmd_view[:] = cmd_rows[k]
                 t1 = pc()
-                ctrl.set(c_in)
-                ctrl.do_step(t, -h if t >= fault_c else h)
-                for p in c_out:
-                    ctrl.get(p)
+                c_set(c_in)
+                c_step(t, -h if t >= fault_c else h)
+                for get, p in c_gets:
+                    get(p)
                 t2 = pc()
                 if not isfinite(duty.sum()):
                     raise SignalError(f"controller output duty not finite at t = {t:.6f} s: {duty}",
                                       "controller", "get outputs", t)
-                ain["duty"][:] = duty
-                ain["q"][:] = s.q
-                ain["qd"][:] = s.qd
+                a_duty[:] = duty
+                a_q[:] = q
+                a_qd[:] = qd
                 t3 = pc()
-                act.set(a_in)
-                act.do_step(t, -h if t >= fault_a else h)
-                for p in a_out:
-                    act.get(p)
+                a_set(a_in)
+                a_step(t, -h if t >= fault_a else h)
+                for get, p in a_gets:
+                    get(p)
                 t4 = pc()
                 if not isfinite(tau.sum()):
                     raise SignalError(f"actuators output tau not finite at t = {t:.6f} s: {tau}",
                                       "actuators", "get outputs", t)
-                self.plant.set_torques(tau)
+                set_torques(tau)
                 if shove_changes[k]:  # the plant holds the shove until it is changed
-                    self.plant.set_shove(sch.shove[k])
+                    set_shove(shove[k])
                 t5 = pc()
                 if log is not None:
-                    t_ns = k * self._h_ns
-                    log.signals("/plant", t_ns, {
-                        "body_pos": s.body_pos, "body_rpy": s.body_rpy, "body_vel": s.body_vel,
-                        "body_omega": s.body_omega, "q": s.q, "qd": s.qd, "foot_pos": s.foot_pos.reshape(-1),
-                        "contact_point": s.contact_point.reshape(-1), "contact_force": s.contact_force.reshape(-1),
-                        "in_contact": s.in_contact.astype(float), "payload_pos": s.payload_pos, "tau": tau,
-                        "shove": sch.shove[k]})
-                    cv = {b: ctrl_outs[b] for b in c_names}
+                    t_ns = k * h_ns
+                    pv["body_pos"], pv["body_rpy"], pv["body_vel"] = s.body_pos, s.body_rpy, s.body_vel
+                    pv["body_omega"], pv["q"], pv["qd"] = s.body_omega, q, qd
+                    pv["foot_pos"] = s.foot_pos.reshape(-1)
+                    pv["contact_point"] = s.contact_point.reshape(-1)
+                    pv["contact_force"] = s.contact_force.reshape(-1)
+                    pv["in_contact"] = s.in_contact.astype(float)
+                    pv["payload_pos"], pv["shove"] = s.payload_pos, shove[k]
+                    log_signals("/plant", t_ns, pv)
                     cv["pose_cmd"], cv["stance_weight"], cv["swing_target"] = \
-                        sch.pose_cmd[k], sch.stance_weight[k], sch.swing_target[k]
-                    log.signals("/controller", t_ns, cv)
-                    av = {b: act_outs[b] for b in a_names}
-                    av["duty"] = ain["duty"]
-                    log.signals("/actuators", t_ns, av)
-                    if k % self._tf_every == 0:
-                        for m in self._tf.messages(t_ns, s.body_pos, quat_from_rpy(s.body_rpy), s.q):
-                            log.foxglove("/tf", t_ns, m)
-                    if k % self._scene_every == 0:
+                        pose_cmd[k], stance_weight[k], swing_target[k]
+                    log_signals("/controller", t_ns, cv)
+                    log_signals("/actuators", t_ns, av)
+                    if k % tf_every == 0:
+                        log_encoded("/tf", t_ns, tf_encoded(t_ns, s.body_pos, quat_from_rpy(s.body_rpy), q))
+                    if k % scene_every == 0:
                         self._scene(t_ns, s, ctrl_outs)
                         self._events(t_ns, k, ctrl_outs, state)
-                    log.maybe_flush(t_ns)
+                    maybe_flush(t_ns)
                 t6 = pc()
                 state["k"] = k + 1
                 steps_done = k + 1
@@ -290,7 +327,6 @@ class CoSimulation:
                 if progress is not None and (k + 1) % 100 == 0:
                     progress(k + 1, pc() - wall0)
 
-            self._h_ns = int(round(h * 1e9))
             if log is not None:
                 self._declare_topics(ctrl_outs, act_outs)
             run_t0 = pc()
