@@ -2,7 +2,8 @@
 
 ``export()`` writes into ``pneumatics_modelica_export/build/`` (git-ignored):
 
-- ``gen/r3pn_gen.c``, ``gen/r3pn_gen.h``: CasADi-generated ``r3pn_gen_substep`` and ``r3pn_gen_output``
+- ``gen/r3pn_gen.c``, ``gen/r3pn_gen.h``: CasADi-generated ``r3pn_gen_substep``, ``r3pn_gen_substep_avg``
+  (averaged drive mode) and ``r3pn_gen_output``
   (prefix ``r3pn_gen_``, no malloc, work arrays passed by the caller);
 - ``gen/r3pn_gen_defaults.h``: the run-time parameter defaults from the robot description;
 - ``libr3pn.so`` (shared, ``-fvisibility=hidden``, only ``r3pn_*`` exported) and ``libr3pn.a``;
@@ -37,7 +38,7 @@ C_DIR = PACKAGE_DIR / "c"
 STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 GENERATED_EXTRA = ["-Wno-unused-parameter"]
 CC = os.environ.get("CC", "gcc")
-DEFAULT_SUBSTEP = 1e-4  # s, averaged mode (see discrete.py for the stiffness argument)
+DEFAULT_SUBSTEP = 2e-4  # s, averaged mode (see discrete.py for the stiffness and accuracy argument)
 
 
 class BuildError(PneumaticsError):
@@ -112,7 +113,8 @@ def generate_c(model: DiscreteModel, gen_dir: Path) -> None:
     """Write the CasADi-generated C (prefixed r3pn_gen_) and the defaults header into gen_dir."""
     gen_dir.mkdir(parents=True, exist_ok=True)
     cg = ca.CodeGenerator("r3pn_gen.c", {"with_header": True, "prefix": "r3pn_gen_"})
-    for name, fn in (("r3pn_gen_substep", model.substep), ("r3pn_gen_output", model.output)):
+    for name, fn in (("r3pn_gen_substep", model.substep), ("r3pn_gen_substep_avg", model.substep_avg),
+                     ("r3pn_gen_output", model.output)):
         args = fn.mx_in()
         cg.add(ca.Function(name, args, fn.call(args), fn.name_in(), fn.name_out()))
     cg.generate(str(gen_dir) + "/")

@@ -19,13 +19,14 @@ from controller.actuator_fit import CURVE_PATH, fit_logistic, write_curve
 from controller.description import load_robot
 
 from . import clib
-from .codegen import DEFAULT_SUBSTEP, export
+from .codegen import export
 
 DUTIES = tuple(round(0.05 * i, 2) for i in range(21))
 SETTLE_TIME = 0.5  # s, start-up transient (fill time ~10 ms, valve lag 3 ms)
 N_PERIODS = 5  # PWM periods averaged
 H_SAMPLE = 1e-4  # s, macro step while averaging (trapezoidal mean)
-SUBSTEP_SWITCHING = DEFAULT_SUBSTEP  # s (PWM edges of DUTIES fall on the sub-step grid)
+SUBSTEP_SWITCHING = 1e-4  # s, finer than DEFAULT_SUBSTEP: the fit is computed once per build (PWM edges of DUTIES
+# fall on the sub-step grid); kept at 0.1 ms when the co-simulation's default went to 0.2 ms
 
 
 def _single_cylinder_joints() -> list[int]:

@@ -1,13 +1,18 @@
 """Fixed-step discretisation of the explicit joint-actuator ODE and the 24-joint functions.
 
-Integration method: classical explicit RK4 with a fixed sub-step (default 0.1 ms in both drive modes; each
-stage averages the right-hand side over PWM_SUBSAMPLES instants of the sub-step, see ``rk4_substep``).
+Integration method: classical explicit RK4 with a fixed sub-step (default 0.2 ms in both drive modes; in
+switching mode each stage averages the right-hand side over PWM_SUBSAMPLES instants of the sub-step, see
+``rk4_substep``; in averaged mode, where the right-hand side does not depend on time, the separately generated
+``substep_avg`` evaluates it once per stage: the same sub-step to round-off, about a quarter fewer operations).
 The measured stiffness (``stiffness_report``) decides it: the largest eigenvalue magnitude of the pressure
 dynamics is about 6.4e3 1/s (time constant ~0.16 ms, set by the laminar patch of the ISO 6358 flow near
 pressure ratio 1 in the dead volume; the closed form kRT/V_dead * C rho_ref phi(r_lam)/(1 - r_lam) gives the
 same), so RK4 (stability limit |lambda h| < 2.78, i.e. h < 0.43 ms) is stable
-with margin at 0.1 ms, while the chamber fill time is ~20 ms. A semi-implicit method would allow larger
-steps, but PWM edges (every 20 ms * duty) and the 3 ms valve lags need sub-steps well below 1 ms anyway,
+with margin at 0.2 ms (|lambda h| = 1.3; r3pn_param_error rejects |lambda h| > 2), while the chamber fill time
+is ~20 ms. Measured against CVODES (tests/test_pneumatics_reference.py, max relative pressure error): 2.6e-7
+at 0.1 ms and 1.1e-6 at 0.2 ms between PWM edges, 1.9e-3 and 3.5e-3 with PWM edges off the sub-step grid
+(switching mode, edge resolution h / PWM_SUBSAMPLES); 0.2 ms halves the co-simulation's actuator cost.
+A semi-implicit method would allow larger steps, but PWM edges (every 20 ms * duty) and the 3 ms valve lags need sub-steps well below 1 ms anyway,
 and explicit RK4 keeps the generated C free of linear solves.
 
 Within a macro step the joint angle seen by the model is q + qd (t - t_start), so that the chamber volume
@@ -42,6 +47,7 @@ class DiscreteModel:
     joint_ode: ca.Function      # (t, x6, u3, pj5, pr) -> (xdot6, y9)
     joint_substep: ca.Function  # (t, x6, duty, q, qd, h, pj5, pr) -> x6
     substep: ca.Function        # r3pn_gen_substep: (t, x[144], duty[24], q[24], qd[24], h, pr) -> x[144]
+    substep_avg: ca.Function    # r3pn_gen_substep_avg: the same for averaged mode (one sample per stage)
     output: ca.Function         # r3pn_gen_output: (t, x[144], duty[24], q[24], qd[24], pr) -> y[9x24]
     pj: np.ndarray              # 5 x 24 per-joint parameters (JOINT_PARAMS rows)
     pr_default: np.ndarray      # RUNTIME_PARAMS defaults from the description (averaged mode)
@@ -81,7 +87,7 @@ def joint_function(ode: ExplicitOde, robot: RobotDescription | None = None) -> t
                        ["xdot", "y"]), pr_default
 
 
-def rk4_substep(f: ca.Function) -> ca.Function:
+def rk4_substep(f: ca.Function, subsamples: int = PWM_SUBSAMPLES) -> ca.Function:
     """One classical RK4 step of the joint ODE with q advanced linearly by qd over the step.
 
     Model time enters the ODE only through the PWM carrier. Each RK4 stage uses the mean of the model's
@@ -89,7 +95,8 @@ def rk4_substep(f: ca.Function) -> ca.Function:
     is averaged over the sub-step with a resolution of h / PWM_SUBSAMPLES: the stages never see a PWM
     edge as a discontinuity (4th order between edges), and an edge inside a sub-step is resolved to
     h / PWM_SUBSAMPLES (the parts of the right-hand side that do not depend on time are shared by
-    common-subexpression elimination, so only the PWM/valve part is evaluated several times)."""
+    common-subexpression elimination, so only the PWM/valve part is evaluated several times).
+    ``subsamples=1`` is the averaged-mode variant (no time dependence: one evaluation per stage)."""
     t, h, duty, q, qd = (ca.SX.sym(n) for n in ("t", "h", "duty", "q", "qd"))
     x = ca.SX.sym("x", 6)
     pj = ca.SX.sym("pj", f.size1_in(3))
@@ -97,10 +104,12 @@ def rk4_substep(f: ca.Function) -> ca.Function:
 
     def rhs(dt, xx):
         u = ca.vertcat(duty, q + qd * dt, qd)
+        if subsamples == 1:
+            return f(t + 0.5 * h, xx, u, pj, pr)[0]
         acc = 0
-        for k in range(PWM_SUBSAMPLES):
-            acc = acc + f(t + (k + 0.5) * h / PWM_SUBSAMPLES, xx, u, pj, pr)[0]
-        return acc / PWM_SUBSAMPLES
+        for k in range(subsamples):
+            acc = acc + f(t + (k + 0.5) * h / subsamples, xx, u, pj, pr)[0]
+        return acc / subsamples
 
     k1 = rhs(0.0, x)
     k2 = rhs(h / 2, x + h / 2 * k1)
@@ -111,27 +120,40 @@ def rk4_substep(f: ca.Function) -> ca.Function:
                        ["t", "x", "duty", "q", "qd", "h", "pj", "pr"], ["x_next"], {"cse": True})
 
 
+def _map24(step1: ca.Function, pj: np.ndarray, name: str) -> ca.Function:
+    """The 24-joint sub-step (t, x[144], duty, q, qd, h, pr) -> x[144] of a one-joint sub-step."""
+    t, h = ca.MX.sym("t"), ca.MX.sym("h")
+    x = ca.MX.sym("x", 6 * N_JOINTS)
+    duty, q, qd = (ca.MX.sym(n, N_JOINTS) for n in ("duty", "q", "qd"))
+    pr = ca.MX.sym("pr", step1.size1_in(7))
+    ones = ca.DM.ones(1, N_JOINTS)
+    step24 = step1.map(N_JOINTS, "serial")
+    Xn = step24(t * ones, ca.reshape(x, 6, N_JOINTS), duty.T, q.T, qd.T, h * ones, ca.DM(pj),
+                ca.repmat(pr, 1, N_JOINTS))
+    return ca.Function(name, [t, x, duty, q, qd, h, pr], [ca.reshape(Xn, 6 * N_JOINTS, 1)],
+                       ["t", "x", "duty", "q", "qd", "h", "pr"], ["x_next"])
+
+
 def build_discrete(ode: ExplicitOde, robot: RobotDescription | None = None) -> DiscreteModel:
-    """The 24-joint sub-step and output functions with per-joint linkage data from the description."""
+    """The 24-joint sub-step (both drive modes; averaged-mode variant) and output functions with per-joint
+    linkage data from the description."""
     f, pr_default = joint_function(ode, robot)
     step1 = rk4_substep(f)
     pj = np.array([[jp[k] for k in JOINT_PARAMS] for jp in joint_params(robot)]).T  # 5 x 24
-    t, h = ca.MX.sym("t"), ca.MX.sym("h")
+    substep = _map24(step1, pj, "substep")
+    substep_avg = _map24(rk4_substep(f, subsamples=1), pj, "substep_avg")
+    t = ca.MX.sym("t")
     x = ca.MX.sym("x", 6 * N_JOINTS)
     duty, q, qd = (ca.MX.sym(n, N_JOINTS) for n in ("duty", "q", "qd"))
     pr = ca.MX.sym("pr", len(RUNTIME_PARAMS))
     X = ca.reshape(x, 6, N_JOINTS)
     ones = ca.DM.ones(1, N_JOINTS)
-    step24 = step1.map(N_JOINTS, "serial")
-    Xn = step24(t * ones, X, duty.T, q.T, qd.T, h * ones, ca.DM(pj), ca.repmat(pr, 1, N_JOINTS))
-    substep = ca.Function("substep", [t, x, duty, q, qd, h, pr], [ca.reshape(Xn, 6 * N_JOINTS, 1)],
-                          ["t", "x", "duty", "q", "qd", "h", "pr"], ["x_next"])
     out24 = f.map(N_JOINTS, "serial")
     U = ca.vertcat(duty.T, q.T, qd.T)
     _, Y = out24(t * ones, X, U, ca.DM(pj), ca.repmat(pr, 1, N_JOINTS))
     output = ca.Function("output", [t, x, duty, q, qd, pr], [Y], ["t", "x", "duty", "q", "qd", "pr"], ["y"])
-    return DiscreteModel(joint_ode=f, joint_substep=step1, substep=substep, output=output, pj=pj,
-                         pr_default=pr_default)
+    return DiscreteModel(joint_ode=f, joint_substep=step1, substep=substep, substep_avg=substep_avg,
+                         output=output, pj=pj, pr_default=pr_default)
 
 
 def stiffness_report(model: DiscreteModel, n_samples: int = 400, seed: int = 0) -> dict[str, float]:

@@ -114,7 +114,8 @@ static void r3pn_pack_params(const r3pn_params *p, int drive_mode, double pr[R3P
     pr[R3PN_GEN_PR_SWITCHING] = drive_mode == R3PN_MODE_SWITCHING ? 1.0 : 0.0;
 }
 
-/* One RK4 sub-step of all joints: x <- substep(t, x, duty, q, qd, h). */
+/* One RK4 sub-step of all joints: x <- substep(t, x, duty, q, qd, h); in averaged mode (pr's SWITCHING 0)
+ * the generated variant that evaluates the time-independent right-hand side once per RK4 stage. */
 static int r3pn_substep(r3pn_state *s, double t, const double *duty, const double *q, const double *qd,
                         double h, const double *pr)
 {
@@ -129,7 +130,11 @@ static int r3pn_substep(r3pn_state *s, double t, const double *duty, const doubl
     arg[5] = &h;
     arg[6] = pr;
     res[0] = xn;
-    if (r3pn_gen_substep(arg, res, s->iw, s->w, 0) != 0) return R3PN_ERR_INTERNAL;
+    if (pr[R3PN_GEN_PR_SWITCHING] > 0.5) {
+        if (r3pn_gen_substep(arg, res, s->iw, s->w, 0) != 0) return R3PN_ERR_INTERNAL;
+    } else {
+        if (r3pn_gen_substep_avg(arg, res, s->iw, s->w, 0) != 0) return R3PN_ERR_INTERNAL;
+    }
     memcpy(s->x, xn, sizeof xn);
     return R3PN_OK;
 }
@@ -138,6 +143,9 @@ static int r3pn_check_work(void)
 {
     casadi_int n_arg, n_res, n_iw, n_w;
     if (r3pn_gen_substep_work(&n_arg, &n_res, &n_iw, &n_w) != 0) return R3PN_ERR_INTERNAL;
+    if (n_arg > R3PN_MAX_ARG || n_res > R3PN_MAX_ARG || n_iw > R3PN_WORK_INTS || n_w > R3PN_WORK_DOUBLES)
+        return R3PN_ERR_INTERNAL;
+    if (r3pn_gen_substep_avg_work(&n_arg, &n_res, &n_iw, &n_w) != 0) return R3PN_ERR_INTERNAL;
     if (n_arg > R3PN_MAX_ARG || n_res > R3PN_MAX_ARG || n_iw > R3PN_WORK_INTS || n_w > R3PN_WORK_DOUBLES)
         return R3PN_ERR_INTERNAL;
     if (r3pn_gen_output_work(&n_arg, &n_res, &n_iw, &n_w) != 0) return R3PN_ERR_INTERNAL;

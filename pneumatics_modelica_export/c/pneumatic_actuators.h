@@ -100,7 +100,7 @@ typedef struct {
     long long iw[R3PN_WORK_INTS];
 } r3pn_state;
 
-/* Fill p with the defaults of the robot description (averaged mode, 0.1 ms sub-step). */
+/* Fill p with the defaults of the robot description (averaged mode, 0.2 ms sub-step). */
 void r3pn_params_default(r3pn_params *p);
 
 /* Check p; returns R3PN_OK or R3PN_ERR_PARAM. If msg is not NULL, a message naming the bad field
