@@ -27,6 +27,8 @@ solver's own generalized contact forces on the base coordinates.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .ground import Ground
@@ -36,20 +38,37 @@ def contact_forces(ground: Ground, centres: np.ndarray, velocities: np.ndarray, 
                    radius: np.ndarray, k: float, d: float, mu: float, v_reg: float):
     """Ground-on-foot forces (K, 3), contact points p on the ground (K, 3),
     in-contact flags (K,) and gaps (K,) (m, negative = penetration) for sphere
-    ``centres``, centre ``velocities`` and world angular velocities ``omegas``."""
+    ``centres``, centre ``velocities`` and world angular velocities ``omegas``.
+
+    Scalar Python per foot (K = 6 rows: faster than two dozen numpy calls on 6 x 3 arrays, and the same
+    operations in the same order, so the same numbers)."""
     p, dist = ground.closest(centres)
-    rel = centres - p
-    n = rel / np.maximum(dist, 1e-12)[:, None]  # a centre exactly on the ground has no normal: n = 0
-    gap = dist - radius
-    gd = (velocities * n).sum(axis=1)
-    fn = np.maximum(-(k * gap + d * gd), 0.0) * (gap < 0.0)
-    lever = p - centres  # omega x lever, written out (np.cross is slow for 6 rows)
-    w = omegas
-    vp = velocities + np.stack([w[:, 1] * lever[:, 2] - w[:, 2] * lever[:, 1],
-                                w[:, 2] * lever[:, 0] - w[:, 0] * lever[:, 2],
-                                w[:, 0] * lever[:, 1] - w[:, 1] * lever[:, 0]], axis=1)
-    vt = vp - gd[:, None] * n
-    speed = np.sqrt((vt * vt).sum(axis=1))
-    ft = -(mu * fn / np.maximum(speed, v_reg))[:, None] * vt
-    force = fn[:, None] * n + ft
-    return force, p, fn > 0.0, gap
+    n_feet = len(centres)
+    cs, ps, vs, ws = (np.asarray(a, dtype=float).tolist() for a in (centres, p, velocities, omegas))
+    ds = np.asarray(dist, dtype=float).tolist()
+    r = np.asarray(radius, dtype=float)
+    rs = r.tolist() if r.ndim else [float(r)] * n_feet
+    k, d, mu, v_reg = float(k), float(d), float(mu), float(v_reg)
+    forces, gaps, loaded = [], [], []
+    for i in range(n_feet):
+        cx, cy, cz = cs[i]
+        px, py, pz = ps[i]
+        vx, vy, vz = vs[i]
+        wx, wy, wz = ws[i]
+        di = ds[i]
+        s = di if di > 1e-12 else 1e-12  # a centre exactly on the ground has no normal: n = 0
+        nx, ny, nz = (cx - px) / s, (cy - py) / s, (cz - pz) / s
+        gap = di - rs[i]
+        gd = vx * nx + vy * ny + vz * nz
+        fn = max(-(k * gap + d * gd), 0.0) * (gap < 0.0)
+        lx, ly, lz = px - cx, py - cy, pz - cz  # lever from the centre to the ground point
+        tx = vx + (wy * lz - wz * ly) - gd * nx  # slip v_t = v_c + omega x lever - gd n
+        ty = vy + (wz * lx - wx * lz) - gd * ny
+        tz = vz + (wx * ly - wy * lx) - gd * nz
+        speed = math.sqrt(tx * tx + ty * ty + tz * tz)
+        c = -(mu * fn / (speed if speed > v_reg else v_reg))
+        forces.append((fn * nx + c * tx, fn * ny + c * ty, fn * nz + c * tz))
+        gaps.append(gap)
+        loaded.append(fn > 0.0)
+    force = np.array(forces, dtype=float).reshape(n_feet, 3)
+    return force, p, np.array(loaded, dtype=bool), np.array(gaps, dtype=float)

@@ -66,6 +66,8 @@ class Robot3Plant:
         self._servo_kd = np.zeros(self.n_joints)
         self._servo_ref = np.zeros(self.n_joints)
         self._servo_changed = True
+        self._any_stop = False  # some entry of _stops is non-zero
+        self._tvec = np.zeros(lay.n)  # generalized force buffer (jointForceVector)
         self.timing = {"exchange": 0.0, "sensors": 0.0, "apply": 0.0, "run": 0.0, "steps": 0}
         self._build()
         self.reset()
@@ -285,6 +287,7 @@ class Robot3Plant:
         self._shove_force[:] = 0.0
         self._shove_point[:] = 0.0
         self._stops[:] = 0
+        self._any_stop = False
         self._servo_kp[:] = 0.0
         self._servo_kd[:] = 0.0
         self._servo_changed = True
@@ -333,15 +336,16 @@ class Robot3Plant:
         """Write torques, joint-limit stops and the shove into the Exudyn model."""
         cfg, lay, mbs = self.config, self.layout, self.mbs
         n0 = N_BASE
-        tvec = np.zeros(lay.n)
+        tvec = self._tvec
         tvec[n0:] = self._tau
         mbs.SetObjectParameter(self._tree, "jointForceVector", tvec)
         q = x[n0:lay.n]
-        if cfg.limit_stiffness > 0:
+        stops = self._stops
+        # joint-limit stops: recomputed only when a joint is beyond a limit now or a stop was engaged
+        if cfg.limit_stiffness > 0 and (self._any_stop or (q > lay.upper).any() or (q < lay.lower).any()):
             stops = np.where(q > lay.upper, 1, np.where(q < lay.lower, -1, 0)).astype(np.int8)
-        else:
-            stops = self._stops
-        if self._servo_changed or np.any(stops != self._stops):
+        if self._servo_changed or stops is not self._stops and np.any(stops != self._stops):
+            self._any_stop = bool(stops.any())
             # soft stops and the optional servo act implicitly within the step, as
             # Exudyn's joint P(D) control: f = P (u_off - q) + D (0 - qdot)
             self._stops, self._servo_changed = stops, False
@@ -409,8 +413,9 @@ class Robot3Plant:
             data = [gc.GetSphereMarkerBased(k) for k in range(len(self._foot_markers))]
             pos = np.array([d["position"] for d in data])
             vel = np.array([d["velocity"] for d in data])
-            w = np.array([d["orientation"] @ d["angularVelocity"] for d in data])  # local -> world
-            return pos, vel, w
+            rot = np.array([d["orientation"] for d in data])
+            omega = np.array([d["angularVelocity"] for d in data])
+            return pos, vel, np.matmul(rot, omega[:, :, None])[:, :, 0]  # local -> world, one batched product
         mbs, ovt = self.mbs, exu.OutputVariableType
         pos = np.array([mbs.GetMarkerOutput(m, ovt.Position) for m in self._foot_markers])
         vel = np.array([mbs.GetMarkerOutput(m, ovt.Velocity) for m in self._foot_markers])
