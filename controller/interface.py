@@ -97,6 +97,13 @@ PARAMS: tuple[Signal, ...] = (
     Signal("Cr", 3, "N.m.s/rad", "virtual torsion damper on body angular velocity", (7.0, 14.0, 16.0), 0.0, 1e3),
     Signal("Ki_z", 1, "N/(m.s)", "integral gain on body height", 2e4, 0.0, 1e6),
     Signal("Fi_z_max", 1, "N", "anti-windup limit of the height integral force", 200.0, 0.0, 1e4),
+    Signal("Ki_att", 3, "N.m/(rad.s)", "integral gain on body attitude (roll pitch yaw); 0 = off", 0.0,
+           0.0, 1e5),
+    Signal("Mi_max", 3, "N.m", "anti-windup limit of the attitude integral moments", (10.0, 15.0, 10.0), 0.0, 1e3),
+    Signal("int_gate_rate", 2, "m/s|rad/s", "the pose integrators are frozen while a prefiltered command rate "
+           "(position, attitude) exceeds this", (1e3, 1e3), 0.0, 1e3),
+    Signal("cmd_ff", 1, "1", "feed-forward of the prefiltered command's rate (dampers) and acceleration (m_est): "
+           "1 on, 0 = the paper's dampers on absolute velocity", 0.0, 0.0, 1.0),
     Signal("m_est", 1, "kg", "estimated supported mass (gravity feed-forward)", 13.6, 0.0, 200.0),
     Signal("n_min", 1, "1", "lower bound of each stance leg's load share", 0.02, 0.0, 0.15),
     Signal("mu", 1, "1", "friction coefficient used for the friction pyramid", 0.8, 0.05, 2.0),
@@ -132,6 +139,7 @@ MEMORY: tuple[Signal, ...] = (
     Signal("cmd_filt", 6, "m|rad", "prefiltered posture command (critically damped)"),
     Signal("cmd_rate", 6, "m/s|rad/s", "rate of the prefiltered posture command"),
     Signal("z_int", 1, "N", "height integral force (anti-windup limited)"),
+    Signal("att_int", 3, "N.m", "attitude integral moments (roll pitch yaw, anti-windup limited)"),
     Signal("w_ramp", N_LEGS, "1", "ramped stance weight per leg (lift-off/touch-down load ramps)", 1.0),
     Signal("att_prev", 2, "rad", "previous roll, pitch estimate (held in degraded mode, rolling-foot normal)"),
 )

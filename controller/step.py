@@ -151,22 +151,33 @@ class _Stages:
             atb = atb + w[l] * ca.mtimes(a_l.T, rhs)
         vel = spd_solve(ata, atb)
         v_lin, omega = vel[:3], vel[3:]
-        # --- step 3: virtual model with prefilter and height integral
+        # --- step 3: virtual model with prefilter, command feed-forward, height and attitude integrals
         r_f = ca.if_else(M["started"] < 0.5, U["pose_cmd"], M["cmd_filt"])
         rd_f = ca.if_else(M["started"] < 0.5, ca.DM.zeros(6, 1), M["cmd_rate"])
         r_next, rd_next = _cmd_prefilter(r_f, rd_f, U["pose_cmd"], P["cmd_omega"], ts)
         target = r_next + ca.DM([0, 0, robot.nominal_body_height, 0, 0, 0])
         e_pos = target[:3] - pose[:3]
         e_att = ca.vertcat(*[_wrap(target[3 + i] - pose[3 + i]) for i in range(3)])
-        zi = M["z_int"] + P["Ki_z"] * e_pos[2] * ts
+        # integrators run only while the prefiltered command is (nearly) at rest: during a commanded motion
+        # the tracking lag of the pneumatic legs would wind them up into an overshoot
+        resting = ca.logic_and(ca.mmax(ca.fabs(rd_next[:3])) < P["int_gate_rate"][0],
+                               ca.mmax(ca.fabs(rd_next[3:])) < P["int_gate_rate"][1])
+        zi = M["z_int"] + resting * P["Ki_z"] * e_pos[2] * ts
         zi_next = ca.fmin(ca.fmax(zi, -P["Fi_z_max"]), P["Fi_z_max"])
-        int_limited = ca.fabs(zi) > P["Fi_z_max"]
+        ai = M["att_int"] + resting * P["Ki_att"] * e_att * ts
+        ai_next = ca.fmin(ca.fmax(ai, -P["Mi_max"]), P["Mi_max"])
+        int_limited = ca.logic_or(ca.fabs(zi) > P["Fi_z_max"], ca.mmax(ca.fabs(ai) - P["Mi_max"]) > 0)
         weight_force = P["m_est"] * self.g
-        force = P["Kp"] * e_pos - P["Kd"] * v_lin + ca.vertcat(0, 0, weight_force + zi_next)
+        # reference rate and acceleration of the prefiltered command (feed-forward, cmd_ff = 1): the
+        # dampers act on the velocity error and m_est r'' drives the body along the prefiltered path
+        ff = P["cmd_ff"]
+        rdd = P["cmd_omega"] ** 2 * (U["pose_cmd"] - r_next) - 2 * P["cmd_omega"] * rd_next
+        force = (P["Kp"] * e_pos - P["Kd"] * (v_lin - ff * rd_next[:3]) + ff * P["m_est"] * rdd[:3]
+                 + ca.vertcat(0, 0, weight_force + zi_next))
         # whole-robot COM moment feed-forward: sum p x f must balance the weight at the COM
         com_b = robot_com(robot, chains)
         m_ff = ca.cross(ca.mtimes(R, com_b), ca.vertcat(0, 0, weight_force))
-        moment = P["Kr"] * e_att - P["Cr"] * omega + P["gravity_comp"] * m_ff
+        moment = P["Kr"] * e_att - P["Cr"] * (omega - ff * rd_next[3:]) + P["gravity_comp"] * m_ff + ai_next
         fz_floor = ca.fmax(P["Fz_min"], FZ_ABS_MIN)
         fz_low = force[2] < fz_floor
         fz = ca.fmax(force[2], fz_floor)
@@ -182,7 +193,7 @@ class _Stages:
         lo, hi = load_bounds(w, P["n_min"])
         ctx.update(dict(us=us, ps=ps, m=m, p_bad=p_bad, u_bad=u_bad, new=new, clock_next=clock_next, w=w,
                         pose=pose, R=R, pts=pts, degraded=pe["degraded"], n_stance=pe["n_stance"],
-                        v_lin=v_lin, omega=omega, r_next=r_next, rd_next=rd_next, zi_next=zi_next,
+                        v_lin=v_lin, omega=omega, r_next=r_next, rd_next=rd_next, zi_next=zi_next, ai_next=ai_next,
                         int_limited=int_limited, force=force_c, moment=moment, fz_low=fz_low, zbar=zbar,
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
                         jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
@@ -286,10 +297,10 @@ class _Stages:
                               + S.INPUT_INVALID * ca.logic_and(compute, ca.logic_not(y_ok))
                               + S.PARAM_INVALID * ctx["p_bad"] * (1 - ca.fmod(ca.floor(held_status / S.PARAM_INVALID), 2)))
         y[st] = y_status
-        m_new = ca.vertcat(ctx["clock_next"], 1, y, ctx["r_next"], ctx["rd_next"], ctx["zi_next"], w,
-                           ctx["pose"][3:5])
+        m_new = ca.vertcat(ctx["clock_next"], 1, y, ctx["r_next"], ctx["rd_next"], ctx["zi_next"],
+                           ctx["ai_next"], w, ctx["pose"][3:5])
         m_hold = ca.vertcat(ctx["clock_next"], M["started"], M["y_held"], M["cmd_filt"], M["cmd_rate"],
-                            M["z_int"], M["w_ramp"], M["att_prev"])
+                            M["z_int"], M["att_int"], M["w_ramp"], M["att_prev"])
         m_next = ca.if_else(use_new, m_new, m_hold)
         return y, m_next
 

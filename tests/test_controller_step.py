@@ -506,3 +506,83 @@ def test_swing_spring_fades_in_at_the_end_of_the_lift_off_ramp(w, blend):
     jac = r.leg_jacobian("LM", r.nominal_q)
     np.testing.assert_allclose(y1["tau_cmd"][leg.q_slice] - y0["tau_cmd"][leg.q_slice],
                                blend * jac.T @ (k_sw * np.array([0.0, 0.0, 0.02])), atol=1e-12)
+
+
+def _prefilter_closed_form(step: float, w: float, t: float) -> tuple[float, float, float]:
+    """Critically damped prefilter response to a step of height ``step`` at t = 0: (r, r', r'')."""
+    e = np.exp(-w * t)
+    return step * (1 - (1 + w * t) * e), step * w * w * t * e, step * w * w * (1 - w * t) * e
+
+
+def test_command_feed_forward_is_damper_on_rate_plus_mass_times_acceleration():
+    """cmd_ff = 1 adds Kd r' + m_est r'' to F and Cr r' to M (closed form of the prefilter), nothing else."""
+    defaults = itf.defaults(itf.PARAMS)
+    w, ts = defaults[LAY_P["cmd_omega"]][0], 0.005
+    kd, cr = defaults[LAY_P["Kd"]], defaults[LAY_P["Cr"]]
+    m_est = defaults[LAY_P["m_est"]][0]
+    cmd = np.array([0.01, -0.02, 0.03, 0.05, -0.04, 0.03])
+    u = nominal_inputs()
+    u[LAY_U["dt"]] = ts
+    u[LAY_U["pose_cmd"]] = cmd
+    ctl0 = PostureController(function=posture_step())
+    ctl1 = PostureController(function=posture_step(), params={"cmd_ff": 1.0})
+    u0 = nominal_inputs()
+    u0[LAY_U["dt"]] = ts
+    for ctl in (ctl0, ctl1):
+        ctl.step_vector(u0)  # first sample at a zero command: the prefilter starts from rest at 0
+    for k in range(1, 40):
+        y0, y1 = split(ctl0.step_vector(u), itf.OUTPUTS), split(ctl1.step_vector(u), itf.OUTPUTS)
+        _, rd, rdd = (np.array(v) for v in zip(*[_prefilter_closed_form(c, w, ts * k) for c in cmd]))
+        expect_f = kd * rd[:3] + m_est * rdd[:3]
+        expect_m = cr * rd[3:]
+        assert np.allclose(y1["F"] - y0["F"], expect_f, rtol=1e-9, atol=1e-9), k
+        assert np.allclose(y1["M"] - y0["M"], expect_m, rtol=1e-9, atol=1e-9), k
+
+
+def test_attitude_integral_accumulates_and_is_limited():
+    """Ki_att: M gains Ki e ts per sample (held error, nothing moves here) up to Mi_max, then INTEGRATOR_LIMITED."""
+    ki = np.array([200.0, 400.0, 300.0])
+    ctl = PostureController(function=posture_step(), params={"Ki_att": ki, "cmd_omega": 100.0})
+    u = nominal_inputs()
+    u[LAY_U["dt"]] = 0.005
+    att = np.array([0.02, -0.03, 0.01])
+    u[LAY_U["pose_cmd"]] = [0, 0, 0, *att]
+    u0 = u.copy()
+    u0[LAY_U["pose_cmd"]] = 0.0
+    ctl.step_vector(u0)
+    for _ in range(60):  # the prefilter (100 rad/s) settles to the command first
+        ctl.step_vector(u)
+    ai0 = ctl.memory[LAY_M["att_int"]].copy()
+    ctl.step_vector(u)
+    assert np.allclose(ctl.memory[LAY_M["att_int"]] - ai0, ki * att * 0.005, rtol=1e-4, atol=1e-6)
+    flags = S(0)
+    for _ in range(4000):
+        flags = S(int(ctl.step_vector(u)[-1]))
+    mi = itf.defaults(itf.PARAMS)[LAY_P["Mi_max"]]
+    assert np.allclose(np.abs(ctl.memory[LAY_M["att_int"]]), mi) and flags & S.INTEGRATOR_LIMITED
+    assert np.allclose(np.sign(ctl.memory[LAY_M["att_int"]]), np.sign(att))
+
+
+def test_integrators_frozen_while_the_command_moves():
+    """int_gate_rate: no integration while the prefiltered rate exceeds the gate, integration once it is below."""
+    ctl = PostureController(function=posture_step(), params={"int_gate_rate": [2e-3, 0.02],
+                                                             "Ki_att": [300.0, 300.0, 300.0]})
+    w = itf.defaults(itf.PARAMS)[LAY_P["cmd_omega"]][0]
+    u = nominal_inputs()
+    u[LAY_U["dt"]] = 0.005
+    u[LAY_U["pose_cmd"]] = [0, 0, 0.03, 0.05, 0, 0]
+    u0 = u.copy()
+    u0[LAY_U["pose_cmd"]] = 0.0
+    ctl.step_vector(u0)
+    zi0, ai0 = ctl.memory[LAY_M["z_int"]][0], ctl.memory[LAY_M["att_int"]][0]
+    moving = []
+    for k in range(1, 200):
+        ctl.step_vector(u)
+        _, rd_z, _ = _prefilter_closed_form(0.03, w, 0.005 * k)
+        _, rd_r, _ = _prefilter_closed_form(0.05, w, 0.005 * k)
+        frozen = abs(rd_z) >= 2e-3 or abs(rd_r) >= 0.02
+        zi, ai = ctl.memory[LAY_M["z_int"]][0], ctl.memory[LAY_M["att_int"]][0]
+        if frozen:
+            moving.append(k)
+            assert zi == zi0 and ai == ai0, k
+    assert len(moving) > 20 and zi > zi0 + 1.0 and ai > ai0 + 0.1  # integrated after the command came to rest
