@@ -34,20 +34,17 @@ def fmus2():
     return ensure_fmus(2)
 
 
-# Measured verdicts of the shortened closed-loop scenarios (FMI 3, h = 1 ms, 19:10 UTC build). A criterion
+# Measured verdicts of the shortened closed-loop scenarios (FMI 3, h = 1 ms, 2026-12-13 22:00 UTC build). A criterion
 # that the current controller/plant misses is a strict xfail naming the measured value and the component
 # that seems at fault: the run still executes and is checked in full, the failure stays visible in the
 # report, and an XPASS (someone fixed it) fails the suite until the marker is removed. Never loosen a
 # criterion to make a scenario pass.
 KNOWN_FAILURES = {
-    "shove": "normal_force_min 4.6 N < 5 N: during each push the right front foot carries 4.5 N while the "
-             "controller plans 16.8 N for it (the n_min bound is not active); the pneumatic torque lags the plan "
-             "(two-cylinder joints on one valve pair rise in ~50 ms) and cylinder stiction holds the error",
     "payload": "height RMS error 6.0 mm > 5 mm with 13.6 kg payload: the height sticks, then jumps, apparently stick-slip (cylinder "
                "stiction F_s = 10 N per cylinder against the height loop; m_est = 27.2 kg gives 5.9 mm)",
-    "posture": "z: settling 2 s > 1.5 s, steady-state error 15 %; roll reaches 2.8 of 5 deg after the 2 s hold "
-               "(the estimate matches the truth: stiction against the virtual springs, no integral action on "
-               "roll); contact slip 2.5 mm > 2 mm",
+    "posture": "z and roll settle only after the 2 s hold (> 1.5 s): the cylinders stick, then jump (stick-slip); roll "
+               "steady-state error 32 % even with the attitude integral; contact slip 2.5 mm > 2 mm, nearly all of it the "
+               "plant's regularised-friction creep (0.7 mm/s under the inward foot forces at v_reg = 1e-3 m/s)",
 }
 
 
