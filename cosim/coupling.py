@@ -37,6 +37,7 @@ class InterfaceDampedPlant:
         self._plant = plant
         self.damping = c
         self._qd = np.zeros(plant.n_joints)
+        self._tau = np.zeros(plant.n_joints)  # buffer of the applied torque (no allocation per step)
         plant.set_joint_servo(0.0, c)  # the implicit half: -c qd(t) inside the plant's step
 
     def run(self, t_end: float, exchange: Callable[[float, Any], None] | None = None, **kw: Any) -> None:
@@ -52,7 +53,9 @@ class InterfaceDampedPlant:
 
     def set_torques(self, tau: np.ndarray) -> None:
         """The actuators' torque plus the explicit half of the interface correction, + c qd_k."""
-        self._plant.set_torques(np.asarray(tau, dtype=float) + self.damping * self._qd)
+        out = np.multiply(self.damping, self._qd, out=self._tau)
+        out += tau  # c qd_k + tau: the same sum as tau + c qd_k
+        self._plant.set_torques(out)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._plant, name)

@@ -23,6 +23,7 @@ tests/test_plant_statics.py):
 """
 from __future__ import annotations
 
+import math
 import time
 from typing import Any, Callable, Optional, Sequence
 
@@ -201,7 +202,7 @@ class Robot3Plant:
     def _settings(self) -> None:
         cfg = self.config
         s = exu.SimulationSettings()
-        s.timeIntegration.verboseMode = 0
+        s.timeIntegration.verboseMode = 1
         s.timeIntegration.generalizedAlpha.spectralRadius = cfg.spectral_radius
         s.timeIntegration.newton.useModifiedNewton = True
         s.timeIntegration.newton.relativeTolerance = cfg.newton_tolerance
@@ -304,7 +305,8 @@ class Robot3Plant:
     def set_torques(self, tau: Sequence[float]) -> None:
         """Joint torques (N m, 24, description order) held until changed."""
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (self.n_joints,) or not np.all(np.isfinite(tau)):
+        # a NaN/inf makes the sum non-finite; the element check only when the sum is not finite (overflow)
+        if tau.shape != (self.n_joints,) or not (math.isfinite(tau.sum()) or np.all(np.isfinite(tau))):
             raise PlantConfigError(f"set_torques: tau must be {self.n_joints} finite values (N m), got {tau!r}")
         self._tau[:] = tau
 
