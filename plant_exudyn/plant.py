@@ -202,7 +202,7 @@ class Robot3Plant:
     def _settings(self) -> None:
         cfg = self.config
         s = exu.SimulationSettings()
-        s.timeIntegration.verboseMode = 1
+        s.timeIntegration.verboseMode = 0
         s.timeIntegration.generalizedAlpha.spectralRadius = cfg.spectral_radius
         s.timeIntegration.newton.useModifiedNewton = True
         s.timeIntegration.newton.relativeTolerance = cfg.newton_tolerance
