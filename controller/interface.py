@@ -113,6 +113,8 @@ PARAMS: tuple[Signal, ...] = (
     Signal("cmd_omega", 1, "rad/s", "natural frequency of the critically damped posture-command prefilter",
            8.0, 0.1, 100.0),
     Signal("transition_time", 1, "s", "load ramp time for lift-off and touch-down", 0.3, 0.0, 5.0),
+    Signal("touchdown_height", 1, "m", "a touching-down leg's stance weight rises only once its foot centre is "
+           "less than this above the stance feet's plane (touch-down by kinematics)", 0.001, 0.0, 1.0),
     Signal("swing_Kp", 1, "N/m", "swing-foot Cartesian virtual spring", 600.0, 0.0, 1e4),
     Signal("swing_Kd", 1, "N.s/m", "swing-foot Cartesian virtual damper", 4.0, 0.0, 1e3),
     Signal("null_Kp", 1, "N.m/rad", "null-space joint stiffness on redundant legs toward the nominal pose", 1.0,

@@ -24,7 +24,7 @@ from .distribution import (
     solve_horizontal, solve_vertical, vertical_hard_qp_data, vertical_qp_data, vertical_start, wrench_of,
 )
 from .kinematics import leg_chain, robot_com
-from .pose import pose_estimate
+from .pose import ground_normal_in_body, pose_estimate
 from .qp import make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve
 
 S = itf.Status
@@ -93,6 +93,18 @@ def _cmd_prefilter(r, rd, cmd, omega, ts):
     return cmd + e1, rd1
 
 
+def _feet_near_ground(feet_b, w_prev, att_prev, h_td):
+    """Touch-down by kinematics (beyond the paper): 1 for each foot whose centre is less than ``h_td`` above
+    the support plane of the previous stance weights, levelled with the previous roll and pitch; a rising
+    stance weight waits for this, so a swing foot is loaded only once it reaches the ground instead of
+    being driven into it by its stance force. With no stance weight every foot counts as near."""
+    normal_b = ground_normal_in_body(att_prev[0], att_prev[1])
+    z_lev = ca.mtimes(normal_b.T, feet_b).T  # 6 x 1: foot-centre heights along the ground normal
+    wsum = ca.sum1(w_prev)
+    ground = ca.dot(w_prev, z_lev) / ca.fmax(wsum, 1e-9)
+    return ca.logic_or(z_lev - ground < h_td, wsum < 1e-9)
+
+
 def _wrap(a):
     return ca.atan2(ca.sin(a), ca.cos(a))
 
@@ -119,15 +131,17 @@ class _Stages:
         new = ca.logic_or(clock >= ts - 1e-12, M["started"] < 0.5)
         after = clock - ts
         clock_next = ca.if_else(new, ca.if_else(ca.logic_and(after < ts, after > 0), after, 0), clock)
-        # --- step 9: stance weight ramps
-        rate = ts / ca.fmax(P["transition_time"], ts)
-        w_prev = ca.if_else(M["started"] < 0.5, U["stance_weight"], M["w_ramp"])
-        w = w_prev + ca.fmin(ca.fmax(U["stance_weight"] - w_prev, -rate), rate)
         # --- step 1: kinematics
         q = U["q"]
         qd = U["qd"]
         chains = [leg_chain(robot, leg, q[leg.q_slice]) for leg in robot.legs]
         feet_b = ca.horzcat(*[ch.foot for ch in chains])
+        # --- step 9: stance weight ramps, touch-down by kinematics
+        rate = ts / ca.fmax(P["transition_time"], ts)
+        w_prev = ca.if_else(M["started"] < 0.5, U["stance_weight"], M["w_ramp"])
+        dw = ca.fmin(ca.fmax(U["stance_weight"] - w_prev, -rate), rate)
+        near = _feet_near_ground(feet_b, w_prev, M["att_prev"], P["touchdown_height"])
+        w = w_prev + ca.if_else(dw > 0, dw * near, dw)
         # --- step 2: pose estimate
         pe = pose_estimate(robot, feet_b, w, M["att_prev"])
         pose = pe["pose"]

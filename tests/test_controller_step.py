@@ -586,3 +586,45 @@ def test_integrators_frozen_while_the_command_moves():
             moving.append(k)
             assert zi == zi0 and ai == ai0, k
     assert len(moving) > 20 and zi > zi0 + 1.0 and ai > ai0 + 0.1  # integrated after the command came to rest
+
+
+def test_touchdown_waits_for_the_foot_to_reach_the_ground():
+    """Touch-down by kinematics: a rising stance weight is held while the foot centre is more than
+    touchdown_height above the other stance feet (heights from the numpy reference kinematics), then rises
+    at the load-ramp rate."""
+    r = robot()
+    ts = 0.005
+    params = itf.defaults(itf.PARAMS)
+    rate = ts / params[LAY_P["transition_time"]][0]
+    h_td = params[LAY_P["touchdown_height"]][0]
+    leg = r.legs[5]  # RR
+
+    def raised(dq: float) -> tuple[np.ndarray, float]:
+        q = r.nominal_q.copy()
+        q[leg.q_slice.start + 1] += dq  # femur joint
+        feet = r.foot_positions(q)
+        return q, float(feet[5, 2] - feet[:5, 2].mean())
+
+    q_up, lift = max((raised(dq) for dq in (0.08, -0.08)), key=lambda ql: ql[1])
+    assert lift > 5 * h_td
+    ctl = PostureController(function=posture_step())
+    u = nominal_inputs()
+    u[LAY_U["dt"]] = ts
+    u[LAY_U["stance_weight"]] = [1, 1, 1, 1, 1, 0]
+    u[LAY_U["q"]] = q_up
+    ctl.step_vector(u)
+    assert ctl.memory[LAY_M["w_ramp"]][5] == 0.0
+    u[LAY_U["stance_weight"]] = 1.0  # touch-down commanded while the foot is still in the air
+    for _ in range(20):
+        ctl.step_vector(u)
+        assert ctl.memory[LAY_M["w_ramp"]][5] == 0.0
+    u[LAY_U["q"]] = r.nominal_q  # the foot reaches the ground: the load ramps at its rate
+    for k in range(1, 11):
+        ctl.step_vector(u)
+        assert ctl.memory[LAY_M["w_ramp"]][5] == pytest.approx(k * rate, abs=1e-12)
+    # lift-off is never held: the weight falls at the ramp rate whatever the foot height
+    u[LAY_U["stance_weight"]] = [1, 1, 1, 1, 1, 0]
+    u[LAY_U["q"]] = q_up
+    w0 = ctl.memory[LAY_M["w_ramp"]][5]
+    ctl.step_vector(u)
+    assert ctl.memory[LAY_M["w_ramp"]][5] == pytest.approx(max(w0 - rate, 0.0), abs=1e-12)
