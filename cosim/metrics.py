@@ -290,6 +290,14 @@ def eval_leg_lift(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule
         fp = p["foot_pos"][win].reshape(-1, 6, 3)[:, k, 2]
         gz = p["contact_point"][win].reshape(-1, 6, 3)[:, k, 2]
         out.append(Metric(f"{leg}.clearance_min", float(np.min(fp - radius[k] - gz)), c["clearance_min"], ">", "m"))
+    # touch-down completed: every lifted foot carries load again at the end of the run (the return to 6 legs)
+    ramp = float(sc.data["leg_lift"]["ramp"])
+    if c.get("touchdown_load_min") is not None and sch.events["touchdown"] and \
+            t[-1] >= sch.events["touchdown"][0] + 3.0 * ramp:
+        fz_end = p["contact_force"][-1].reshape(6, 3)[:, 2]
+        for leg, _, _ in sch.events["lifted"]:
+            out.append(Metric(f"{leg}.touchdown_load", float(fz_end[names.index(leg)]), c["touchdown_load_min"],
+                              ">=", "N"))
     rng = torque_ranges(robot, params)
     tau = ctl["tau_cmd"][on]
     step = float(np.max(np.abs(np.diff(tau, axis=0)) / rng)) if len(tau) > 1 else 0.0

@@ -188,6 +188,9 @@ class Scenario:
     def _leg_lift(self, sch: Schedule, t: np.ndarray, dur: float) -> None:
         p = self.data["leg_lift"]
         phase, ramp, lift = float(p["phase"]), float(p["ramp"]), float(p["lift_height"])
+        depth = float(p.get("touchdown_depth", 0.0))
+        if not depth >= 0:
+            raise ScenarioError(f"scenario.leg_lift.touchdown_depth {depth} m: must be >= 0")
         order = list(p["order"])
         for leg in order:
             if leg not in LEG_NAMES:
@@ -198,17 +201,23 @@ class Scenario:
         def ramp_up(t0: float) -> np.ndarray:
             return np.clip((t - t0) / ramp, 0.0, 1.0) if ramp > 0 else (t >= t0).astype(float)
 
+        def smooth_up(t0: float) -> np.ndarray:
+            """Smoothstep 3 x^2 - 2 x^3 of ramp_up: the swing target starts and stops at zero velocity, so a
+            foot reaches the ground slowly instead of at the ramp's lift/ramp speed (a hard touch-down)."""
+            x = ramp_up(t0)
+            return x * x * (3.0 - 2.0 * x)
+
         t_down = self.settle + len(order) * phase
         lifted = []
         for k, leg in enumerate(order):
             i = LEG_NAMES.index(leg)
             t0 = self.settle + k * phase
             # lift: load ramps 1 -> 0 over [t0, t0+ramp], then the swing target rises over [t0+ramp, t0+2 ramp]
-            # touch-down at t_down: the target lowers over [t_down, t_down+ramp], then the load ramps back
+            # touch-down at t_down: the target lowers over [t_down, t_down+ramp] to touchdown_depth below the
+            # nominal foot (the swing spring presses the foot onto the ground), then the load ramps back
             w = 1.0 - ramp_up(t0) + ramp_up(t_down + ramp)
-            s = ramp_up(t0 + ramp) - ramp_up(t_down)
             sch.stance_weight[:, i] = np.clip(w, 0.0, 1.0)
-            sch.swing_target[:, 3 * i + 2] += lift * np.clip(s, 0.0, 1.0)
+            sch.swing_target[:, 3 * i + 2] += lift * smooth_up(t0 + ramp) - (lift + depth) * smooth_up(t_down)
             if t0 < dur:
                 lifted.append((leg, t0 + 2 * ramp, min(t_down, dur)))  # fully lifted interval
         sch.events["lifted"] = lifted

@@ -80,6 +80,16 @@ def test_leg_lift_reaches_the_tripod_and_back(robot):
     assert counts == [5, 4, 3, 6]
     # the load ramps are continuous: no jump larger than h / ramp per step
     assert np.max(np.abs(np.diff(sch.stance_weight, axis=0))) <= H / p["ramp"] + 1e-12
+    # swing targets: smoothstep profiles (peak speed 1.5 x the ramp's mean speed, zero speed where they start
+    # and stop, so a foot arrives slowly), ending touchdown_depth below the nominal foot
+    t_down = sc.settle + 3 * p["phase"]
+    for i in (LEG_NAMES.index(x) for x in ("RF", "LM", "RR")):
+        z = sch.swing_target[:, 3 * i + 2]
+        v = np.diff(z) / H
+        assert np.max(np.abs(v)) == pytest.approx(1.5 * (p["lift_height"] + p["touchdown_depth"]) / p["ramp"], rel=1e-2)
+        k_end = int(round((t_down + p["ramp"]) / H))
+        assert abs(v[k_end - 1]) < 0.02 * np.max(np.abs(v))  # one step before the end: 6 h / ramp of the peak
+        assert z[-1] == pytest.approx(nominal[i, 2] - p["touchdown_depth"], abs=1e-12)
 
 
 def test_payload_pushups(robot):
