@@ -189,6 +189,10 @@ class Scenario:
         p = self.data["leg_lift"]
         phase, ramp, lift = float(p["phase"]), float(p["ramp"]), float(p["lift_height"])
         depth = float(p.get("touchdown_depth", 0.0))
+        td_ramp = float(p.get("touchdown_ramp", ramp))
+        if not td_ramp >= 0 or ramp + td_ramp > phase:
+            raise ScenarioError(f"scenario.leg_lift.touchdown_ramp {td_ramp} s: must be >= 0 and fit in one phase "
+                                f"({phase} s) with the load ramp ({ramp} s)")
         if not depth >= 0:
             raise ScenarioError(f"scenario.leg_lift.touchdown_depth {depth} m: must be >= 0")
         order = list(p["order"])
@@ -201,10 +205,10 @@ class Scenario:
         def ramp_up(t0: float) -> np.ndarray:
             return np.clip((t - t0) / ramp, 0.0, 1.0) if ramp > 0 else (t >= t0).astype(float)
 
-        def smooth_up(t0: float) -> np.ndarray:
-            """Smoothstep 3 x^2 - 2 x^3 of ramp_up: the swing target starts and stops at zero velocity, so a
+        def smooth_up(t0: float, length: float = ramp) -> np.ndarray:
+            """Smoothstep 3 x^2 - 2 x^3 over ``length``: the swing target starts and stops at zero velocity, so a
             foot reaches the ground slowly instead of at the ramp's lift/ramp speed (a hard touch-down)."""
-            x = ramp_up(t0)
+            x = np.clip((t - t0) / length, 0.0, 1.0) if length > 0 else (t >= t0).astype(float)
             return x * x * (3.0 - 2.0 * x)
 
         t_down = self.settle + len(order) * phase
@@ -213,11 +217,12 @@ class Scenario:
             i = LEG_NAMES.index(leg)
             t0 = self.settle + k * phase
             # lift: load ramps 1 -> 0 over [t0, t0+ramp], then the swing target rises over [t0+ramp, t0+2 ramp]
-            # touch-down at t_down: the target lowers over [t_down, t_down+ramp] to touchdown_depth below the
-            # nominal foot (the swing spring presses the foot onto the ground), then the load ramps back
-            w = 1.0 - ramp_up(t0) + ramp_up(t_down + ramp)
+            # touch-down at t_down: the target lowers over [t_down, t_down+touchdown_ramp] to touchdown_depth
+            # below the nominal foot (the swing spring presses the foot onto the ground), then the load ramps back
+            w = 1.0 - ramp_up(t0) + ramp_up(t_down + td_ramp)
             sch.stance_weight[:, i] = np.clip(w, 0.0, 1.0)
-            sch.swing_target[:, 3 * i + 2] += lift * smooth_up(t0 + ramp) - (lift + depth) * smooth_up(t_down)
+            sch.swing_target[:, 3 * i + 2] += (lift * smooth_up(t0 + ramp)
+                                               - (lift + depth) * smooth_up(t_down, td_ramp))
             if t0 < dur:
                 lifted.append((leg, t0 + 2 * ramp, min(t_down, dur)))  # fully lifted interval
         sch.events["lifted"] = lifted

@@ -40,9 +40,6 @@ def fmus2():
 # report, and an XPASS (someone fixed it) fails the suite until the marker is removed. Never loosen a
 # criterion to make a scenario pass.
 KNOWN_FAILURES = {
-    "leg_lift": "RF.touchdown_load 0 N < 5 N: the right front foot stays 5 mm above the ground after the touch-down "
-                "(swing spring 600 N/m x 15 mm = 9 N against cylinder stiction; 1000 N/m destabilises the lift, and "
-                "letting the load ramp push the foot down hits the plant's touch-down Newton failure)",
     "payload": "height RMS error 6.0 mm > 5 mm with 13.6 kg payload: the height sticks, then jumps, apparently stick-slip (cylinder "
                "stiction F_s = 10 N per cylinder against the height loop; m_est = 27.2 kg gives 5.9 mm)",
     "posture": "z and roll settle only after the 2 s hold (> 1.5 s): the cylinders stick, then jump (stick-slip); roll "

@@ -83,13 +83,16 @@ def test_leg_lift_reaches_the_tripod_and_back(robot):
     # swing targets: smoothstep profiles (peak speed 1.5 x the ramp's mean speed, zero speed where they start
     # and stop, so a foot arrives slowly), ending touchdown_depth below the nominal foot
     t_down = sc.settle + 3 * p["phase"]
+    k_down, k_end = int(round(t_down / H)), int(round((t_down + p["touchdown_ramp"]) / H))
     for i in (LEG_NAMES.index(x) for x in ("RF", "LM", "RR")):
         z = sch.swing_target[:, 3 * i + 2]
         v = np.diff(z) / H
-        assert np.max(np.abs(v)) == pytest.approx(1.5 * (p["lift_height"] + p["touchdown_depth"]) / p["ramp"], rel=1e-2)
-        k_end = int(round((t_down + p["ramp"]) / H))
-        assert abs(v[k_end - 1]) < 0.02 * np.max(np.abs(v))  # one step before the end: 6 h / ramp of the peak
+        peak = 1.5 * (p["lift_height"] + p["touchdown_depth"]) / p["touchdown_ramp"]
+        assert np.max(np.abs(v[k_down:k_end])) == pytest.approx(peak, rel=1e-2)
+        assert abs(v[k_end - 1]) < 0.02 * peak  # one step before the end: 6 h / touchdown_ramp of the peak
         assert z[-1] == pytest.approx(nominal[i, 2] - p["touchdown_depth"], abs=1e-12)
+        # the load ramps back only once the target has stopped
+        assert sch.stance_weight[k_end, i] < 1e-12 and sch.stance_weight[-1, i] == 1.0
 
 
 def test_payload_pushups(robot):
