@@ -40,8 +40,6 @@ def fmus2():
 # report, and an XPASS (someone fixed it) fails the suite until the marker is removed. Never loosen a
 # criterion to make a scenario pass.
 KNOWN_FAILURES = {
-    "payload": "height RMS error 6.0 mm > 5 mm with 13.6 kg payload: the height sticks, then jumps, apparently stick-slip (cylinder "
-               "stiction F_s = 10 N per cylinder against the height loop; m_est = 27.2 kg gives 5.9 mm)",
     "posture": "z and roll settle only after the 2 s hold (> 1.5 s): the cylinders stick, then jump (stick-slip); roll "
                "steady-state error 32 % even with the attitude integral; contact slip 2.5 mm > 2 mm, nearly all of it the "
                "plant's regularised-friction creep (0.7 mm/s under the inward foot forces at v_reg = 1e-3 m/s)",
