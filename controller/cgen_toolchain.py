@@ -15,7 +15,8 @@ STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 #: extra flag for CasADi-generated files only (their functions take unused arguments)
 GENERATED_EXTRA = ["-Wno-unused-parameter"]
 M4_ARCH = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"]
-M4_FLAGS = M4_ARCH + STRICT + ["-ffunction-sections", "-fdata-sections", "-fstack-usage"]
+#: -Os (after STRICT's -O2, so it wins): flash is the scarce resource on the target
+M4_FLAGS = M4_ARCH + STRICT + ["-Os", "-ffunction-sections", "-fdata-sections", "-fstack-usage"]
 M4_LINK = M4_ARCH + ["--specs=nano.specs", "--specs=nosys.specs", "-Wl,--gc-sections"]
 
 HOST_CC = os.environ.get("CC", "gcc")

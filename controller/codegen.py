@@ -41,7 +41,8 @@ C_DIR = PKG_DIR / "c"
 BUILD_DIR = PKG_DIR / "build"
 FUNCTION_NAME = "r3pc_posture_step"
 CASADI_INT = "int"
-QP_BACKENDS = ("unrolled", "folded", "qrqp")
+#: the backends, and the one of the library the FMU, the example and embedders use
+from controller.step import DEFAULT_BACKEND, QP_BACKENDS  # noqa: E402
 _ALLOC_RE = re.compile(r"\b(malloc|calloc|realloc|free|alloca)\s*\(")
 
 
@@ -219,7 +220,7 @@ def _c_hash(gen_dir: Path, m4: bool) -> str:
     return h.hexdigest()
 
 
-def build_variant(build_dir: Path, qp_backend: str = "unrolled", force: bool = False,
+def build_variant(build_dir: Path, qp_backend: str = DEFAULT_BACKEND, force: bool = False,
                   factory: Callable[[str], ca.Function] | None = None, m4: bool = True) -> Path:
     """Generate and compile into build_dir; returns build_dir.
 
@@ -264,8 +265,8 @@ def build_variant(build_dir: Path, qp_backend: str = "unrolled", force: bool = F
 
 
 def build(force: bool = False) -> Path:
-    """Generate and compile the controller C (default unrolled QPs) into controller/build/; returns it."""
-    return build_variant(BUILD_DIR, "unrolled", force=force)
+    """Generate and compile the controller C (the default backend) into controller/build/; returns it."""
+    return build_variant(BUILD_DIR, DEFAULT_BACKEND, force=force)
 
 
 def run_example(n_steps: int = 400) -> int:
@@ -278,10 +279,10 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m controller.codegen [--force] [--qp-backend qrqp] [--out DIR]``."""
     ap = argparse.ArgumentParser(prog="python -m controller.codegen", description=__doc__.splitlines()[0])
     ap.add_argument("--force", action="store_true", help="rebuild even if the inputs' hash is unchanged")
-    ap.add_argument("--qp-backend", default="unrolled", choices=QP_BACKENDS)
+    ap.add_argument("--qp-backend", default=DEFAULT_BACKEND, choices=QP_BACKENDS)
     ap.add_argument("--out", type=Path, default=None, help="build folder (default controller/build[/qrqp])")
     a = ap.parse_args(argv)
-    out = a.out or (BUILD_DIR if a.qp_backend == "unrolled" else BUILD_DIR / a.qp_backend)
+    out = a.out or (BUILD_DIR if a.qp_backend == DEFAULT_BACKEND else BUILD_DIR / a.qp_backend)
     d = build_variant(out, a.qp_backend, force=a.force)
     print(json.dumps(json.loads((d / "stamp.json").read_text()), indent=1))
     return 0

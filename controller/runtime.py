@@ -21,7 +21,7 @@ class PostureController:
     """Stateful controller: ``step(**inputs) -> dict of outputs`` (signals of controller.interface)."""
 
     def __init__(self, robot: RobotDescription | None = None, params: Mapping[str, object] | None = None,
-                 qp_backend: str = "unrolled", function: ca.Function | None = None):
+                 qp_backend: str = "compact", function: ca.Function | None = None):
         from .step import make_posture_step
 
         self.robot = load_robot() if robot is None else robot

@@ -34,6 +34,11 @@ VEL_REG = 1e-6  # regularisation of the body-velocity least squares
 NULL_REG = 1e-12  # regularisation of the null-space projector
 SWING_BLEND_W = 0.2  # 1: the swing spring acts with weight clip(1 - w / SWING_BLEND_W, 0, 1)
 FZ_ABS_MIN = 1e-3  # N: Fz is never below this, whatever Fz_min (the distribution divides by Fz)
+#: "compact" (default): MX composition of common-subexpression-eliminated SX stages around the QP
+#: iterations as ``fold`` loops (small C, fast from cache); "unrolled": one straight-line SX Function;
+#: "folded": as compact without the CSE of the stages; "qrqp": CasADi qrqp for the QPs (comparison)
+QP_BACKENDS = ("compact", "unrolled", "folded", "qrqp")
+DEFAULT_BACKEND = "compact"
 
 
 def _split(vec, signals):
@@ -294,16 +299,19 @@ class _Stages:
         return y, m_next
 
 
-def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = "unrolled") -> ca.Function:
+def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = DEFAULT_BACKEND) -> ca.Function:
     """The controller step ``posture_step(u, p, m) -> (y, m_next)`` (DESIGN.md section 2, steps 1-11).
 
-    ``qp_backend``: "unrolled" (one SX Function, fixed-iteration active-set QPs inlined: self-contained
-    straight-line C), "folded" (the same arithmetic with the QP iterations as ``fold`` loops over one
-    SX body each: MX of SX Functions, much smaller C) or "qrqp" (the same QPs by CasADi qpsol 'qrqp').
+    ``qp_backend``: "compact" (default: the QP iterations as ``fold`` loops over one SX body each, the
+    stages before, between and after them SX Functions with common subexpressions eliminated; an MX
+    composition whose C calls each body in a loop: small code that runs from cache), "unrolled" (one SX
+    Function, fixed-iteration active-set QPs inlined: self-contained straight-line C, the same
+    arithmetic), "folded" (compact without the CSE of the stages) or "qrqp" (the same QPs by CasADi
+    qpsol 'qrqp').
     """
     robot = load_robot() if robot is None else robot
-    if qp_backend not in ("unrolled", "folded", "qrqp"):
-        raise ValueError(f"qp_backend must be 'unrolled', 'folded' or 'qrqp', got {qp_backend!r}")
+    if qp_backend not in QP_BACKENDS:
+        raise ValueError(f"qp_backend must be one of {QP_BACKENDS}, got {qp_backend!r}")
     nu, npar, nm = (itf.total_size(s) for s in (itf.INPUTS, itf.PARAMS, itf.MEMORY))
     st = _Stages(robot)
     names_in, names_out = ["u", "p", "m"], ["y", "m_next"]
@@ -333,8 +341,10 @@ def _unpack(keys, shapes, vec):
 
 
 def _make_staged_step(robot, st, nu, npar, nm, backend):
-    """MX composition of the SX stages around the QP solvers: ``backend`` 'qrqp' (CasADi qpsol) or
-    'folded' (the unrolled methods as loops: identical arithmetic, the iteration body generated once)."""
+    """MX composition of the SX stages around the QP solvers: ``backend`` 'qrqp' (CasADi qpsol),
+    'folded' (the unrolled methods as loops: identical arithmetic, the iteration body generated once) or
+    'compact' (as folded, each stage's common subexpressions eliminated: the same values, fewer operations)."""
+    cse = ca.cse if backend == "compact" else (lambda e: e)
     u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
     ctx = st.stage_a(u, p, m)
     qp1 = ctx.pop("qp1")
@@ -342,7 +352,7 @@ def _make_staged_step(robot, st, nu, npar, nm, backend):
     x0v = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
     ctx = {k: ca.SX(v) for k, v in ctx.items()}
     keys_a, vec_a, shapes_a = _pack(ctx)
-    fa = ca.Function("stage_a", [u, p, m], [vec_a, *qp1, *hard, x0v])
+    fa = ca.Function("stage_a", [u, p, m], cse([vec_a, *qp1, *hard, x0v]))
     za = ca.SX.sym("za", vec_a.shape[0])
     x1 = ca.SX.sym("x1", 8)
     x1h = ca.SX.sym("x1h", 6)
@@ -351,11 +361,11 @@ def _make_staged_step(robot, st, nu, npar, nm, backend):
     qp2 = ctx_b.pop("qp2")
     ctx_b = {k: ca.SX(v) for k, v in ctx_b.items()}
     keys_b, vec_b, shapes_b = _pack(ctx_b)
-    fb = ca.Function("stage_b", [za, x1, x1h, ok], [vec_b, *qp2])
+    fb = ca.Function("stage_b", [za, x1, x1h, ok], cse([vec_b, *qp2]))
     zb = ca.SX.sym("zb", vec_b.shape[0])
     x2 = ca.SX.sym("x2", 14)
     y, m_next = st.stage_c(_unpack(keys_b, shapes_b, zb), x2)
-    fc = ca.Function("stage_c", [zb, x2], [y, m_next])
+    fc = ca.Function("stage_c", [zb, x2], cse([y, m_next]))
     U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
     ra = fa(U, Pm, Mm)
     if backend == "qrqp":

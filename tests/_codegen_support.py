@@ -28,7 +28,7 @@ ERR_NULL, ERR_PARAM, ERR_NOT_INIT = -1, -2, -3
 _D = ctypes.POINTER(ctypes.c_double)
 
 
-def step_function(qp_backend: str = "unrolled") -> ca.Function:
+def step_function(qp_backend: str = "compact") -> ca.Function:
     """The CasADi reference: controller.step.make_posture_step (the function that was generated)."""
     from controller.step import make_posture_step
 
@@ -195,18 +195,18 @@ def casadi_trajectory(f: ca.Function, p: np.ndarray, u: np.ndarray, m0: np.ndarr
 
 
 @functools.lru_cache(maxsize=None)
-def built(qp_backend: str = "unrolled", m4: bool = False) -> Path:
+def built(qp_backend: str = "compact", m4: bool = False) -> Path:
     """controller.codegen build folder for qp_backend (built if its inputs' hash changed); the default
     build always includes Cortex-M4F, the variants only if m4."""
     from controller import codegen
 
-    if qp_backend == "unrolled":
+    if qp_backend == codegen.DEFAULT_BACKEND:
         return codegen.build()
     return codegen.build_variant(codegen.BUILD_DIR / qp_backend, qp_backend, m4=m4)
 
 
 @functools.lru_cache(maxsize=None)
-def cached_step_function(qp_backend: str = "unrolled") -> ca.Function:
+def cached_step_function(qp_backend: str = "compact") -> ca.Function:
     return step_function(qp_backend)
 
 

@@ -96,4 +96,4 @@ def test_rebuild_is_skipped_when_inputs_unchanged(codegen_build):
     before = stamp.stat().st_mtime_ns
     assert codegen.build() == codegen_build
     assert stamp.stat().st_mtime_ns == before
-    assert json.loads(stamp.read_text())["hash"] == codegen._inputs_hash("unrolled")
+    assert json.loads(stamp.read_text())["hash"] == codegen._inputs_hash(codegen.DEFAULT_BACKEND)
