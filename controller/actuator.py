@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from . import numerics as num
 from .actuator_fit import logistic_force
 from .description import RobotDescription
 
@@ -35,7 +36,7 @@ def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0):
         force = tau[j.index] / (j.actuator.n_cylinders * arm)
         fc = ca.fmin(ca.fmax(force, f0), f1)
         ratio = (f_hi - f_lo) / ca.fmax(fc - f_lo, 1e-12) - 1
-        d = d0 - ca.log(ca.fmax(ratio, 1e-300)) / k
+        d = d0 - ca.log(ca.fmax(ratio, num.tol("tiny"))) / k
         duties.append(ca.fmin(ca.fmax(d, 0), 1))
         sat.append(ca.logic_or(force > f1, force < f0))
         forces.append(force)

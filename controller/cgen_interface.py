@@ -62,20 +62,21 @@ def _struct(cname: str, doc: str, signals: Sequence[itf.Signal]) -> str:
     return "\n".join(lines)
 
 
-def _pack(fn: str, cname: str, signals: Sequence[itf.Signal], to_flat: bool) -> str:
-    """C function copying struct fields to a flat vector (``to_flat``) or back."""
+def _pack(fn: str, cname: str, signals: Sequence[itf.Signal], to_flat: bool, flat: str = "double") -> str:
+    """C function copying struct fields to a flat vector of ``flat`` (``to_flat``) or back."""
     if to_flat:
-        head = f"void {fn}(const {cname} *s, double *v)"
+        head = f"void {fn}(const {cname} *s, {flat} *v)"
     else:
-        head = f"void {fn}(const double *v, {cname} *s)"
+        head = f"void {fn}(const {flat} *v, {cname} *s)"
+    cast = "" if flat == "double" else f"({flat})"
     body = []
     k = 0
     for s in signals:
         if s.size == 1:
-            body.append(f"    v[{k}] = s->{s.name};" if to_flat else f"    s->{s.name} = v[{k}];")
+            body.append(f"    v[{k}] = {cast}s->{s.name};" if to_flat else f"    s->{s.name} = v[{k}];")
         else:
             if to_flat:
-                body.append(f"    for (i = 0; i < {s.size}; ++i) v[{k} + i] = s->{s.name}[i];")
+                body.append(f"    for (i = 0; i < {s.size}; ++i) v[{k} + i] = {cast}s->{s.name}[i];")
             else:
                 body.append(f"    for (i = 0; i < {s.size}; ++i) s->{s.name}[i] = v[{k} + i];")
         k += s.size
@@ -120,8 +121,8 @@ def memory_start(n_memory: int) -> np.ndarray:
     return start
 
 
-def header_text(n_memory: int, work: WorkSizes, casadi_int: str) -> str:
-    """Text of the generated ``r3pc_interface.h``."""
+def header_text(n_memory: int, work: WorkSizes, casadi_int: str, real: str = "double") -> str:
+    """Text of the generated ``r3pc_interface.h``; ``real`` is the generated code's casadi_real."""
     n_in, n_out, n_par = (itf.total_size(t) for t in (itf.INPUTS, itf.OUTPUTS, itf.PARAMS))
     status = [f"    R3PC_STATUS_{b.name} = {int(b.value)}," for b in itf.Status]
     status[-1] = status[-1].rstrip(",")
@@ -144,6 +145,10 @@ extern "C" {{
 
 /** Integer type of the generated CasADi code (its casadi_int). */
 typedef {casadi_int} r3pc_casadi_int;
+/** Real type of the generated CasADi code (its casadi_real): double on the host, float on the target.
+ *  The public structs and flat vectors of the API are always double. */
+typedef {real} r3pc_real;
+#define R3PC_REAL_IS_FLOAT {1 if real == "float" else 0}
 
 /* Flat-vector lengths of the CasADi function posture_step(u, p, m) -> (y, m_next). */
 #define R3PC_N_INPUT {n_in}
@@ -189,6 +194,11 @@ R3PC_API void r3pc_params_pack(const r3pc_params *s, double *v);
 R3PC_API void r3pc_params_unpack(const double *v, r3pc_params *s);
 R3PC_API void r3pc_output_pack(const r3pc_output *s, double *v);
 R3PC_API void r3pc_output_unpack(const double *v, r3pc_output *s);
+/* The same to/from vectors of the generated code's r3pc_real (used by the API implementation). */
+R3PC_API void r3pc_input_pack_real(const r3pc_input *s, r3pc_real *v);
+R3PC_API void r3pc_params_pack_real(const r3pc_params *s, r3pc_real *v);
+R3PC_API void r3pc_output_unpack_real(const r3pc_real *v, r3pc_output *s);
+R3PC_API void r3pc_memory_start_real(r3pc_real *m);
 
 #ifdef __cplusplus
 }} /* extern "C" */
@@ -229,6 +239,9 @@ static const char *const r3pc_params_names[R3PC_N_PARAMS] = {{
 {_pack("r3pc_params_unpack", "r3pc_params", itf.PARAMS, False)}
 {_pack("r3pc_output_pack", "r3pc_output", itf.OUTPUTS, True)}
 {_pack("r3pc_output_unpack", "r3pc_output", itf.OUTPUTS, False)}
+{_pack("r3pc_input_pack_real", "r3pc_input", itf.INPUTS, True, "r3pc_real")}
+{_pack("r3pc_params_pack_real", "r3pc_params", itf.PARAMS, True, "r3pc_real")}
+{_pack("r3pc_output_unpack_real", "r3pc_output", itf.OUTPUTS, False, "r3pc_real")}
 
 R3PC_API void r3pc_params_default(r3pc_params *params) {{
     if (params) r3pc_params_unpack(r3pc_params_default_v, params);
@@ -256,5 +269,10 @@ R3PC_API void r3pc_input_standing(r3pc_input *in) {{
 R3PC_API void r3pc_memory_start(double *m) {{
     int i;
     for (i = 0; i < R3PC_N_MEMORY; ++i) m[i] = r3pc_memory_start_v[i];
+}}
+
+R3PC_API void r3pc_memory_start_real(r3pc_real *m) {{
+    int i;
+    for (i = 0; i < R3PC_N_MEMORY; ++i) m[i] = (r3pc_real)r3pc_memory_start_v[i];
 }}
 """

@@ -44,16 +44,21 @@ CASADI_INT = "int"
 #: the backends, and the one of the library the FMU, the example and embedders use
 from controller.step import DEFAULT_BACKEND, QP_BACKENDS  # noqa: E402
 _ALLOC_RE = re.compile(r"\b(malloc|calloc|realloc|free|alloca)\s*\(")
+#: C99 <math.h> double functions the CasADi C may call; the float variant calls their float versions
+_MATH_RE = re.compile(r"\b(sin|cos|tan|asin|acos|atan|atan2|sinh|cosh|tanh|asinh|acosh|atanh|exp|expm1|log|log1p|"
+                      r"log10|sqrt|cbrt|pow|fabs|fmin|fmax|floor|ceil|fmod|round|trunc|copysign|erf|hypot)\(")
+#: the single-precision target variant (Cortex-M4F) is generated into this sub-folder of a build folder
+FLOAT_GEN = "gen_f32"
 
 
 class CodegenError(RuntimeError):
     """Code generation produced something the target contract forbids (allocation, bad signature)."""
 
 
-def _default_factory(qp_backend: str) -> ca.Function:
+def _default_factory(qp_backend: str, real: str = "double") -> ca.Function:
     from controller.step import make_posture_step
 
-    return make_posture_step(qp_backend=qp_backend)
+    return make_posture_step(qp_backend=qp_backend, real=real)
 
 
 def _renamed(f: ca.Function, name: str) -> ca.Function:
@@ -94,36 +99,43 @@ def _parse_work(header: str) -> cgi.WorkSizes:
     return cgi.WorkSizes(vals["ARG"], vals["RES"], vals["IW"], vals["W"])
 
 
-def generate(f: ca.Function, gen_dir: Path) -> dict:
-    """Write the CasADi C and the interface C for step function ``f`` into gen_dir; returns a summary."""
+def generate(f: ca.Function, gen_dir: Path, real: str = "double") -> dict:
+    """Write the CasADi C and the interface C for step function ``f`` into gen_dir; returns a summary.
+
+    ``real`` "float" generates casadi_real float and calls the float versions of the <math.h>
+    functions (sinf, ...), so that single-precision FPUs run the whole step in hardware."""
     from controller.description import load_robot
 
     n_mem = check_signature(f)
     gen_dir.mkdir(parents=True, exist_ok=True)
     g = _renamed(f, FUNCTION_NAME)
-    opts = {"with_header": True, "prefix": "r3pc_", "casadi_int": CASADI_INT, "casadi_real": "double",
+    opts = {"with_header": True, "prefix": "r3pc_", "casadi_int": CASADI_INT, "casadi_real": real,
             "main": False, "mex": False, "with_mem": False, "verbose": False}
     cg = ca.CodeGenerator(FUNCTION_NAME, opts)
     cg.add(g)
     cg.generate(str(gen_dir) + os.sep)
     c_text = (gen_dir / f"{FUNCTION_NAME}.c").read_text()
+    if real == "float":
+        c_text = _MATH_RE.sub(lambda m: m.group(1) + "f(", c_text)
+        (gen_dir / f"{FUNCTION_NAME}.c").write_text(c_text)
     h_text = (gen_dir / f"{FUNCTION_NAME}.h").read_text()
     hit = _ALLOC_RE.search(c_text)
     if hit:
         raise CodegenError(f"generated {FUNCTION_NAME}.c calls {hit.group(1)}(): dynamic memory is forbidden on "
                            "the target; use a code-generatable, allocation-free formulation")
     work = _parse_work(h_text)
-    (gen_dir / "r3pc_interface.h").write_text(cgi.header_text(n_mem, work, CASADI_INT))
+    (gen_dir / "r3pc_interface.h").write_text(cgi.header_text(n_mem, work, CASADI_INT, real))
     (gen_dir / "r3pc_interface.c").write_text(cgi.source_text(n_mem, load_robot().nominal_q))
-    summary = {"n_memory": n_mem, "work": work.__dict__, "casadi": ca.__version__,
+    summary = {"n_memory": n_mem, "work": work.__dict__, "casadi": ca.__version__, "real": real,
                "function": str(f), "c_lines": c_text.count("\n")}
     (gen_dir / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary
 
 
-def sources(build_dir: Path = BUILD_DIR) -> tc.CSources:
-    """The controller library's C sources (after ``build()``): for the FMU and other embedders."""
-    gen = build_dir / "gen"
+def sources(build_dir: Path = BUILD_DIR, real: str = "double") -> tc.CSources:
+    """The controller library's C sources (after ``build()``): for the FMU and other embedders.
+    ``real`` "float": the single-precision variant (built with the Cortex-M4F products)."""
+    gen = build_dir / ("gen" if real == "double" else FLOAT_GEN)
     return tc.CSources(generated=(gen / f"{FUNCTION_NAME}.c",),
                        handwritten=(gen / "r3pc_interface.c", C_DIR / "posture_controller.c"),
                        include_dirs=(gen, C_DIR))
@@ -138,14 +150,25 @@ HOST_FLAGS = tc.STRICT + ["-fPIC", "-fvisibility=hidden"]
 
 
 def build_libraries(build_dir: Path, m4: bool = True) -> dict:
-    """Compile host and (if requested and available) Cortex-M4F objects concurrently, then link."""
+    """Compile host and (if requested and available) Cortex-M4F objects concurrently, then link. With m4,
+    the single-precision variant (gen_f32/) is what the Cortex-M4F library is built from; it is also
+    built for the host (host_f32/libr3pc_f32.so) so that tests can compare it with CasADi."""
     src = sources(build_dir)
     host_jobs = tc.start_objects(tc.HOST_CC, HOST_FLAGS, src, build_dir / "host" / "obj")
-    m4_jobs = None
-    if m4 and tc.have_arm():
-        m4_jobs = tc.start_objects(tc.ARM_CC, tc.M4_FLAGS, src, build_dir / "m4" / "obj")
+    m4_jobs = f32_jobs = None
+    if m4 and (build_dir / FLOAT_GEN).exists():
+        src32 = sources(build_dir, "float")
+        f32_jobs = tc.start_objects(tc.HOST_CC, HOST_FLAGS, src32, build_dir / "host_f32" / "obj")
+        if tc.have_arm():
+            m4_jobs = tc.start_objects(tc.ARM_CC, tc.M4_FLAGS, src32, build_dir / "m4" / "obj")
     host_objs, host_log = tc.finish_objects(host_jobs)
     out = {"host": build_host(build_dir, host_objs), "compile_log": {"host": host_log}}
+    if f32_jobs is not None:
+        f32_objs, f32_log = tc.finish_objects(f32_jobs)
+        lib_f32 = build_dir / "host_f32" / "libr3pc_f32.so"
+        tc.run([tc.HOST_CC, "-shared", "-fvisibility=hidden", "-o", lib_f32, *f32_objs, "-lm"])
+        out["host_f32"] = {"lib_so": str(lib_f32)}
+        out["compile_log"]["host_f32"] = f32_log
     if m4_jobs is not None:
         m4_objs, m4_log = tc.finish_objects(m4_jobs)
         out["m4"] = build_m4(build_dir, m4_objs)
@@ -177,8 +200,9 @@ def build_host(build_dir: Path, objs: list[Path]) -> dict:
 
 
 def build_m4(build_dir: Path, objs: list[Path]) -> dict:
-    """Cortex-M4F library and minimal linked program from compiled objects; sizes in m4/size.json."""
-    src = sources(build_dir)
+    """Cortex-M4F library (single precision) and minimal linked program from compiled objects; sizes in
+    m4/size.json."""
+    src = sources(build_dir, "float")
     m4 = build_dir / "m4"
     lib = tc.archive("arm-none-eabi-ar", m4 / "libr3pc_m4.a", objs)
     incs = [f"-I{d}" for d in src.include_dirs]
@@ -210,7 +234,8 @@ def _inputs_hash(qp_backend: str) -> str:
 def _c_hash(gen_dir: Path, m4: bool) -> str:
     """Hash of what the compile step depends on: generated and hand-written C, flags, compilers."""
     h = hashlib.sha256()
-    for p in sorted(gen_dir.glob("*.[ch]")) + sorted(C_DIR.rglob("*.[ch]")):
+    for p in (sorted(gen_dir.glob("*.[ch]")) + sorted((gen_dir.parent / FLOAT_GEN).glob("*.[ch]"))
+              + sorted(C_DIR.rglob("*.[ch]"))):
         h.update(p.name.encode())
         h.update(p.read_bytes())
     for extra in (HOST_FLAGS, tc.M4_FLAGS, tc.M4_LINK, tc.GENERATED_EXTRA):
@@ -221,7 +246,7 @@ def _c_hash(gen_dir: Path, m4: bool) -> str:
 
 
 def build_variant(build_dir: Path, qp_backend: str = DEFAULT_BACKEND, force: bool = False,
-                  factory: Callable[[str], ca.Function] | None = None, m4: bool = True) -> Path:
+                  factory: Callable[..., ca.Function] | None = None, m4: bool = True) -> Path:
     """Generate and compile into build_dir; returns build_dir.
 
     Two levels of caching: nothing is done if the stamp matches the hash of the Python/URDF/data/C
@@ -241,23 +266,29 @@ def build_variant(build_dir: Path, qp_backend: str = DEFAULT_BACKEND, force: boo
                 old = {}
         if not force and old.get("hash") == digest and (old.get("m4_requested") or not m4):
             return build_dir
-        f = (factory or _default_factory)(qp_backend)
-        new_gen = build_dir / "gen.new"
-        shutil.rmtree(new_gen, ignore_errors=True)
-        summary = generate(f, new_gen)
+        make = factory or _default_factory
+        new = build_dir / "new"
+        shutil.rmtree(new, ignore_errors=True)
+        new_gen = new / "gen"
+        summary = generate(make(qp_backend), new_gen)
         m4_eff = m4 or bool(old.get("m4_requested"))
+        if m4_eff:
+            summary["float"] = generate(make(qp_backend, "float"), new / FLOAT_GEN, real="float")
         c_hash = _c_hash(new_gen, m4_eff)
         same_c = (not force and old.get("c_hash") == c_hash and (build_dir / "host" / "libr3pc.so").exists())
         if same_c:  # inputs changed but not the C: keep the compiled products
-            shutil.rmtree(new_gen)
+            shutil.rmtree(new)
             old.update(hash=digest)
             stamp.write_text(json.dumps(old, indent=1))
             return build_dir
         if stamp.exists():
             stamp.unlink()
-        for sub in ("gen", "host", "m4"):
+        for sub in ("gen", FLOAT_GEN, "host", "host_f32", "m4"):
             shutil.rmtree(build_dir / sub, ignore_errors=True)
-        new_gen.rename(build_dir / "gen")
+        for sub in ("gen", FLOAT_GEN):
+            if (new / sub).exists():
+                (new / sub).rename(build_dir / sub)
+        shutil.rmtree(new, ignore_errors=True)
         summary.update(build_libraries(build_dir, m4=m4_eff))
         summary.update(hash=digest, c_hash=c_hash, m4_requested=m4_eff, qp_backend=qp_backend)
         stamp.write_text(json.dumps(summary, indent=1))

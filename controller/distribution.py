@@ -19,6 +19,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from . import numerics as num
 from .qp import FREE, HARD, SOFT, piecewise_active_set_qp, polish_fixed_set, primal_active_set_qp, spd_solve
 
 RHO_COP = 1e6  # 1/m^2: weight of the COP error against the load-share deviation in eq. (17)
@@ -29,7 +30,7 @@ VERTICAL_ITER = 8  # primal active-set iterations of the vertical QP (fixed: dat
 HORIZONTAL_ITER = 14  # active-piece iterations of the horizontal QP
 CSTAR_REG = 1e-9  # regularisation of the 2x2 c* least squares
 CSTAR_MARGIN = 0.9  # c* is clamped to this fraction of the friction-pyramid half-width mu/sqrt(2)
-QP_REG = 1e-12  # Tikhonov term of the QP Schur complements
+QP_REG = 1e-12  # Tikhonov term of the QP Schur complements (double; numerics.tol("qp_reg") when building)
 
 VERTICAL_KINDS = (HARD,) * 6 + (FREE,) * 2
 VERTICAL_HARD_KINDS = (HARD,) * 6
@@ -81,9 +82,9 @@ def solve_vertical(p, n_star, lo, hi, cop_req):
     (``hard_ok`` certifies that answer as the exact solution of the hard problem)."""
     t, h, l, u, a, b = vertical_qp_data(p, n_star, lo, hi, cop_req)
     soft = primal_active_set_qp(t, h, l, u, a, b, VERTICAL_KINDS, vertical_start(lo, hi, p),
-                                n_iter=VERTICAL_ITER, reg=QP_REG)
+                                n_iter=VERTICAL_ITER, reg=num.tol("qp_reg"))
     th, hh, lh, uh, ah, bh = vertical_hard_qp_data(p, n_star, lo, hi, cop_req)
-    xh, ok = polish_fixed_set(th, hh, lh, uh, ah, bh, soft.at_lo[:6], soft.at_hi[:6], reg=QP_REG)
+    xh, ok = polish_fixed_set(th, hh, lh, uh, ah, bh, soft.at_lo[:6], soft.at_hi[:6], reg=num.tol("qp_reg"))
     return soft.x, xh, ok
 
 
@@ -92,9 +93,10 @@ def select_vertical(x_soft, n_hard, hard_ok, p, n_star, lo, hi, cop_req, any_sta
     Returns (n, cop, cop_error, cop_clamped)."""
     t, h, l, u, a, b = vertical_hard_qp_data(p, n_star, lo, hi, cop_req)
     hard_res = ca.mmax(ca.fabs(ca.mtimes(a, n_hard) - b))
-    hard_in = ca.logic_and(ca.mmin(n_hard - lo) > -1e-12, ca.mmin(hi - n_hard) > -1e-12)
+    eb = num.tol("bound")
+    hard_in = ca.logic_and(ca.mmin(n_hard - lo) > -eb, ca.mmin(hi - n_hard) > -eb)
     cop_soft = x_soft[6:8]
-    feasible = ca.logic_and(ca.logic_and(ca.norm_2(cop_soft - cop_req) < COP_FEASIBLE_TOL, hard_res < 1e-9),
+    feasible = ca.logic_and(ca.logic_and(ca.norm_2(cop_soft - cop_req) < COP_FEASIBLE_TOL, hard_res < num.tol("kkt_res")),
                             ca.logic_and(hard_in, hard_ok))
     n = ca.if_else(feasible, n_hard, x_soft[:6]) * any_stance
     cop = ca.if_else(feasible, cop_req, cop_soft)
@@ -150,7 +152,7 @@ def solve_horizontal(qp2):
     """Eq. (18) with the soft friction pyramid: the unrolled active-piece solve of ``horizontal_qp_data``."""
     t, h, lo, hi, a, b = qp2
     return piecewise_active_set_qp(t, h, lo, hi, a, b, HORIZONTAL_KINDS, RHO_FRICTION, n_iter=HORIZONTAL_ITER,
-                                   reg=QP_REG).x
+                                   reg=num.tol("qp_reg")).x
 
 
 def leg_forces(n, c, fz):

@@ -29,7 +29,10 @@ from typing import Sequence
 
 import casadi as ca
 
+from . import numerics as num
+
 HARD, SOFT, FREE = "hard", "soft", "free"
+BIG = 1e30  # "no bound / no blocking": larger than any ratio or multiplier, finite in float
 
 
 @dataclass(frozen=True)
@@ -137,7 +140,7 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
     n = target.shape[0]
     m = a.shape[0]
     hard = ca.DM([1.0 if k == HARD else 0.0 for k in kinds])
-    big = 1e300
+    big = BIG
     fixed = at_lo + at_hi
     xh, lam = _eqp(target, h, a, b, x, fixed, m, reg)
     d = xh - x
@@ -156,7 +159,7 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
     blocked = alpha < 1.0
     x = x + alpha * d
     # newly blocking variables join the working set
-    hit = ca.logic_and(ratios <= alpha * (1 + 1e-12) + 1e-15, blocked)
+    hit = ca.logic_and(ratios <= alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs"), blocked)
     new_hi = ca.logic_and(hit, d > 0)
     new_lo = ca.logic_and(hit, d < 0)
     # full step: bound multipliers of the working set; release the most negative
@@ -164,7 +167,7 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
     mu = at_hi * (atl - h * (x - target)) + at_lo * (h * (x - target) - atl)
     mu_m = ca.if_else(fixed > 0.5, mu, big)
     mu_min = ca.mmin(mu_m)
-    release = ca.logic_and(ca.logic_and(mu_m <= mu_min, mu_min < -1e-13), ca.logic_not(blocked))
+    release = ca.logic_and(ca.logic_and(mu_m <= mu_min, mu_min < -num.tol("release")), ca.logic_not(blocked))
     at_hi = ca.if_else(blocked, ca.fmax(at_hi, new_hi), at_hi * (1 - release)) * hard
     at_lo = ca.if_else(blocked, ca.fmax(at_lo, new_lo), at_lo * (1 - release)) * hard
     # snap working-set variables exactly onto their bounds
@@ -173,8 +176,8 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
 
 
 def primal_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX,
-                         kinds: Sequence[str], x0: ca.SX, n_iter: int = 10, reg: float = 1e-12,
-                         tol: float = 1e-12) -> QPResult:
+                         kinds: Sequence[str], x0: ca.SX, n_iter: int = 10, reg: float | None = None,
+                         tol: float | None = None) -> QPResult:
     """Primal active-set method (hard boxes and free variables), unrolled for ``n_iter`` iterations.
 
     Starts from a point ``x0`` that satisfies A x0 = b and the bounds; every iterate stays feasible and
@@ -184,6 +187,8 @@ def primal_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX
     working-set bound with the most negative multiplier. Converged answers are the exact KKT point.
     """
     n = target.shape[0]
+    reg = num.tol("qp_reg") if reg is None else reg
+    tol = num.tol("as_step") if tol is None else tol
     x, at_lo, at_hi = x0, ca.SX.zeros(n, 1), ca.SX.zeros(n, 1)
     lam = ca.SX.zeros(a.shape[0], 1)
     for _ in range(n_iter):
@@ -204,16 +209,19 @@ def _pas_finish(x, at_lo, at_hi, h, lo, hi, a, b, kinds, reg):
     xc = x
     for _ in range(2):
         xc = xc + hinv * ca.mtimes(a.T, spd_solve(s, b - ca.mtimes(a, xc)))
-    inside = ca.logic_and(ca.mmin(hard * (xc - lo)) > -1e-12, ca.mmin(hard * (hi - xc)) > -1e-12)
+    eb = num.tol("bound")
+    inside = ca.logic_and(ca.mmin(hard * (xc - lo)) > -eb, ca.mmin(hard * (hi - xc)) > -eb)
     return ca.if_else(inside, xc, x)
 
 
 def polish_fixed_set(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX, at_lo: ca.SX,
-                     at_hi: ca.SX, reg: float = 1e-12, tol: float = 1e-12):
+                     at_hi: ca.SX, reg: float | None = None, tol: float | None = None):
     """Solve the equality QP with a given working set (hard boxes) and certify it: returns (x, ok) with
     ok = 1 when x is within the bounds, satisfies A x = b, and the bound multipliers are >= 0, i.e.
     x is the exact KKT point of the hard QP."""
     m = a.shape[0]
+    reg = num.tol("qp_reg") if reg is None else reg
+    tol = num.tol("bound") if tol is None else tol
     fixed = at_lo + at_hi
     x0 = at_lo * lo + at_hi * hi
     x, lam = _eqp(target, h, a, b, x0, fixed, m, reg)
@@ -221,7 +229,8 @@ def polish_fixed_set(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b:
     mu = at_hi * (atl - h * (x - target)) + at_lo * (h * (x - target) - atl)
     scale = 1 + ca.mmax(ca.fabs(atl))
     ok = ca.logic_and(ca.logic_and(ca.mmin(x - lo) > -tol, ca.mmin(hi - x) > -tol),
-                      ca.logic_and(ca.mmin(mu) > -1e-9 * scale, ca.mmax(ca.fabs(ca.mtimes(a, x) - b)) < 1e-9))
+                      ca.logic_and(ca.mmin(mu) > -num.tol("kkt_mu") * scale,
+                                   ca.mmax(ca.fabs(ca.mtimes(a, x) - b)) < num.tol("kkt_res")))
     return x, ok
 
 
@@ -246,8 +255,8 @@ def _pw_init(target, h, lo, hi, a, b, kinds, rho, reg):
 def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
     """One iteration of :func:`piecewise_active_set_qp`; returns (x, above, below)."""
     soft = ca.DM([1.0 if k == SOFT else 0.0 for k in kinds])
-    big = 1e300
-    tol = 1e-15
+    big = BIG
+    tol = num.tol("pw_step")
 
     def cost(xx):
         over = ca.fmax(xx - hi, 0) + ca.fmax(lo - xx, 0)
@@ -267,7 +276,7 @@ def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
     blocked = alpha < 1.0
     # candidate 1: step to the first breakpoint, the blocking variable changes piece
     x_lim = x + alpha * d
-    hit = ca.logic_and(ratio <= alpha * (1 + 1e-12) + 1e-15, blocked)
+    hit = ca.logic_and(ratio <= alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs"), blocked)
     ab_lim = ca.if_else(hit, inside * (d > 0), above) * soft
     be_lim = ca.if_else(hit, inside * (d < 0), below) * soft
     # candidate 2: the full (generalised Newton) step, pieces from the new position
@@ -328,7 +337,7 @@ def make_folded_qp(name: str, method: str, kinds: Sequence[str], m: int, n_iter:
     tt, hh, ll, uu, av, bb = unpacked
     aa = ca.reshape(av, m, n)
     if method == "active_set":
-        xn, s1n, s2n, _ = _pas_step(xs, s1, s2, tt, hh, ll, uu, aa, bb, kinds, reg, 1e-12)
+        xn, s1n, s2n, _ = _pas_step(xs, s1, s2, tt, hh, ll, uu, aa, bb, kinds, reg, num.tol("as_step"))
         init = ca.vertcat(x0, ca.SX.zeros(2 * n, 1))
     elif method == "piecewise":
         xn, s2n, s1n = _pw_step(xs, s2, s1, tt, hh, ll, uu, aa, bb, kinds, rho, reg)

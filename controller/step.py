@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from . import interface as itf
+from . import numerics as num
 from .actuator import neutral_duty, torque_limits, torque_to_duty
 from .description import RobotDescription, load_robot
 from .distribution import (
@@ -28,7 +29,7 @@ from .pose import pose_estimate
 from .qp import make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve
 
 S = itf.Status
-WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL
+WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL (double; numerics.tol("wrench"))
 FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
 VEL_REG = 1e-6  # regularisation of the body-velocity least squares
 NULL_REG = 1e-12  # regularisation of the null-space projector
@@ -121,7 +122,7 @@ class _Stages:
         ts = P["sample_period"]
         # --- step 11: sample clock
         clock = M["clock"] + U["dt"]
-        new = ca.logic_or(clock >= ts - 1e-12, M["started"] < 0.5)
+        new = ca.logic_or(clock >= ts - num.tol("clock"), M["started"] < 0.5)
         after = clock - ts
         clock_next = ca.if_else(new, ca.if_else(ca.logic_and(after < ts, after > 0), after, 0), clock)
         # --- step 9: stance weight ramps
@@ -270,7 +271,7 @@ class _Stages:
                 + S.FRICTION_SLACK * (slack > FRICTION_TOL) + S.FZ_CLAMPED * ctx["fz_low"]
                 + S.COLLINEAR_FEET * collinear + S.ACTUATOR_SATURATED * sat
                 + S.PARAM_INVALID * ctx["p_bad"] + S.NEW_SAMPLE + S.INTEGRATOR_LIMITED * ctx["int_limited"]
-                + S.WRENCH_RESIDUAL * ca.logic_or(res_f > WRENCH_TOL, res_m > WRENCH_TOL)
+                + S.WRENCH_RESIDUAL * ca.logic_or(res_f > num.tol("wrench"), res_m > num.tol("wrench"))
                 + S.POSE_ESTIMATE_DEGRADED * ctx["degraded"])
         y_new = ca.vertcat(duty, tau, n, c, ctx["cop"], ctx["force"], ctx["moment"],
                            ca.reshape(ctx["pts"], 18, 1), ctx["pose"], ctx["cop_err"], slack,
@@ -299,7 +300,8 @@ class _Stages:
         return y, m_next
 
 
-def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = DEFAULT_BACKEND) -> ca.Function:
+def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = DEFAULT_BACKEND,
+                      real: str = "double") -> ca.Function:
     """The controller step ``posture_step(u, p, m) -> (y, m_next)`` (DESIGN.md section 2, steps 1-11).
 
     ``qp_backend``: "compact" (default: the QP iterations as ``fold`` loops over one SX body each, the
@@ -308,7 +310,16 @@ def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = D
     Function, fixed-iteration active-set QPs inlined: self-contained straight-line C, the same
     arithmetic), "folded" (compact without the CSE of the stages) or "qrqp" (the same QPs by CasADi
     qpsol 'qrqp').
+
+    ``real``: the precision the Function's C will run in, "double" (host) or "float" (target); it
+    selects the rounding-level thresholds of :mod:`controller.numerics` (the Function itself always
+    evaluates in double in CasADi).
     """
+    with num.precision(real):
+        return _make_posture_step(robot, qp_backend)
+
+
+def _make_posture_step(robot: RobotDescription | None, qp_backend: str) -> ca.Function:
     robot = load_robot() if robot is None else robot
     if qp_backend not in QP_BACKENDS:
         raise ValueError(f"qp_backend must be one of {QP_BACKENDS}, got {qp_backend!r}")
@@ -375,16 +386,16 @@ def _make_staged_step(robot, st, nu, npar, nm, backend):
         rb = fb(ra[0], xv, xvh, okv)
         xh = make_qrqp_solver("horizontal", HORIZONTAL_KINDS, 5, rho=RHO_FRICTION)(*rb[1:7])
     else:
-        fv = make_folded_qp("vertical", "active_set", VERTICAL_KINDS, 3, VERTICAL_ITER, reg=QP_REG)
+        fv = make_folded_qp("vertical", "active_set", VERTICAL_KINDS, 3, VERTICAL_ITER, reg=num.tol("qp_reg"))
         xv, at_lo, at_hi = fv(*ra[1:7], ra[13])
         th, hh, lh, uh, ah, bh = (ca.SX.sym(k, *v.shape) for k, v in zip("thluab", hard))
         al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
         pol = ca.Function("vertical_polish", [th, hh, lh, uh, ah, bh, al, au],
-                          list(polish_fixed_set(th, hh, lh, uh, ah, bh, al, au, reg=QP_REG)))
+                          list(polish_fixed_set(th, hh, lh, uh, ah, bh, al, au, reg=num.tol("qp_reg"))))
         xvh, okv = pol(*ra[7:13], at_lo[:6], at_hi[:6])
         rb = fb(ra[0], xv, xvh, okv)
         fh = make_folded_qp("horizontal", "piecewise", HORIZONTAL_KINDS, 5, HORIZONTAL_ITER, rho=RHO_FRICTION,
-                            reg=QP_REG)
+                            reg=num.tol("qp_reg"))
         xh = fh(*rb[1:7], ca.MX.zeros(14, 1))[0]
     y, mn = fc(rb[0], xh)
     return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])

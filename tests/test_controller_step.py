@@ -363,9 +363,11 @@ def test_null_space_pd_leaves_the_foot_force_unchanged():
             assert dtau @ dq < 0  # a restoring (dissipative toward nominal) torque
 
 
-def test_folded_backend_is_the_same_arithmetic():
-    """qp_backend='folded' (QP iterations as fold loops) reproduces the unrolled step to rounding,
-    including degraded modes (three, two and zero stance legs, invalid input)."""
+@pytest.mark.parametrize("backend", ["folded", "compact"])
+def test_folded_backend_is_the_same_arithmetic(backend):
+    """qp_backend='folded' (QP iterations as fold loops) and 'compact' (also CSE'd stages, the default)
+    reproduce the unrolled step to rounding, including degraded modes (three, two and zero stance legs,
+    invalid input)."""
     rng = np.random.default_rng(12)
     r = robot()
     cases = []
@@ -381,7 +383,7 @@ def test_folded_backend_is_the_same_arithmetic():
     cases.append(bad)
     for u in cases:
         ya, ma = _call(u)
-        yb, mb = _call(u, backend="folded")
+        yb, mb = _call(u, backend=backend)
         for key in ya:
             np.testing.assert_allclose(yb[key], ya[key], rtol=1e-12, atol=1e-12, err_msg=key)
         np.testing.assert_allclose(mb, ma, rtol=1e-12, atol=1e-12)

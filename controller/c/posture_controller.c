@@ -5,8 +5,8 @@
 
 /* Pointer arrays for the generated code; set on every call so that r3pc_memory stays plain data. */
 typedef struct r3pc_args {
-    const double *arg[R3PC_SZ_ARG];
-    double *res[R3PC_SZ_RES];
+    const r3pc_real *arg[R3PC_SZ_ARG];
+    r3pc_real *res[R3PC_SZ_RES];
 } r3pc_args;
 
 R3PC_API size_t r3pc_memory_size(void) { return sizeof(r3pc_memory); }
@@ -25,12 +25,12 @@ R3PC_API int r3pc_init(r3pc_memory *mem, const r3pc_params *params) {
     if (!r3pc_work_fits()) return R3PC_ERR_WORK;
     if (r3pc_params_first_invalid(params) >= 0) return R3PC_ERR_PARAM;
     mem->params = *params;
-    r3pc_params_pack(params, mem->p);
-    r3pc_memory_start(mem->m);
+    r3pc_params_pack_real(params, mem->p);
+    r3pc_memory_start_real(mem->m);
     for (i = 0; i < R3PC_N_MEMORY; ++i) mem->m_next[i] = mem->m[i];
-    for (i = 0; i < R3PC_N_INPUT; ++i) mem->u[i] = 0.0;
-    for (i = 0; i < R3PC_N_OUTPUT; ++i) mem->y[i] = 0.0;
-    for (i = 0; i < R3PC_SZ_W; ++i) mem->w[i] = 0.0;
+    for (i = 0; i < R3PC_N_INPUT; ++i) mem->u[i] = 0;
+    for (i = 0; i < R3PC_N_OUTPUT; ++i) mem->y[i] = 0;
+    for (i = 0; i < R3PC_SZ_W; ++i) mem->w[i] = 0;
     for (i = 0; i < R3PC_SZ_IW; ++i) mem->iw[i] = 0;
     mem->initialized = R3PC_MEMORY_MAGIC;
     return 0;
@@ -41,7 +41,7 @@ R3PC_API int r3pc_set_params(r3pc_memory *mem, const r3pc_params *params) {
     if (mem->initialized != R3PC_MEMORY_MAGIC) return R3PC_ERR_NOT_INIT;
     if (r3pc_params_first_invalid(params) >= 0) return R3PC_ERR_PARAM;
     mem->params = *params;
-    r3pc_params_pack(params, mem->p);
+    r3pc_params_pack_real(params, mem->p);
     return 0;
 }
 
@@ -58,7 +58,7 @@ static int r3pc_eval(r3pc_memory *mem) {
     a.res[0] = mem->y;
     a.res[1] = mem->m_next;
     if (r3pc_posture_step(a.arg, a.res, mem->iw, mem->w, 0) != 0) return R3PC_ERR_EVAL;
-    s = mem->y[R3PC_OUTPUT_STATUS_INDEX];
+    s = (double)mem->y[R3PC_OUTPUT_STATUS_INDEX];
     /* the status is a small non-negative integer-valued double; anything else is a failed evaluation */
     if (!(s >= 0.0 && s < 2147483647.0)) return R3PC_ERR_EVAL;
     for (i = 0; i < R3PC_N_MEMORY; ++i) mem->m[i] = mem->m_next[i];
@@ -69,9 +69,9 @@ R3PC_API int r3pc_step(r3pc_memory *mem, const r3pc_input *in, r3pc_output *out)
     int status;
     if (!mem || !in || !out) return R3PC_ERR_NULL;
     if (mem->initialized != R3PC_MEMORY_MAGIC) return R3PC_ERR_NOT_INIT;
-    r3pc_input_pack(in, mem->u);
+    r3pc_input_pack_real(in, mem->u);
     status = r3pc_eval(mem);
-    if (status >= 0) r3pc_output_unpack(mem->y, out);
+    if (status >= 0) r3pc_output_unpack_real(mem->y, out);
     return status;
 }
 
@@ -79,9 +79,9 @@ R3PC_API int r3pc_step_flat(r3pc_memory *mem, const double *u, double *y) {
     int i, status;
     if (!mem || !u || !y) return R3PC_ERR_NULL;
     if (mem->initialized != R3PC_MEMORY_MAGIC) return R3PC_ERR_NOT_INIT;
-    for (i = 0; i < R3PC_N_INPUT; ++i) mem->u[i] = u[i];
+    for (i = 0; i < R3PC_N_INPUT; ++i) mem->u[i] = (r3pc_real)u[i];
     status = r3pc_eval(mem);
     if (status >= 0)
-        for (i = 0; i < R3PC_N_OUTPUT; ++i) y[i] = mem->y[i];
+        for (i = 0; i < R3PC_N_OUTPUT; ++i) y[i] = (double)mem->y[i];
     return status;
 }

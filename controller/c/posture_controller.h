@@ -39,14 +39,15 @@ extern "C" {
 /** Value of r3pc_memory.initialized after a successful r3pc_init. */
 #define R3PC_MEMORY_MAGIC 0x52335043UL /* "R3PC" */
 
-/** One controller instance: memory vector, parameters and all CasADi work arrays (static sizes). */
+/** One controller instance: memory vector, parameters and all CasADi work arrays (static sizes), in the
+ *  generated code's real type r3pc_real (double on the host, float in the single-precision target build). */
 typedef struct r3pc_memory {
-    double m[R3PC_N_MEMORY > 0 ? R3PC_N_MEMORY : 1];      /**< controller memory (filters, integrators, clock) */
-    double m_next[R3PC_N_MEMORY > 0 ? R3PC_N_MEMORY : 1]; /**< scratch: next memory */
-    double p[R3PC_N_PARAMS];                              /**< flat parameter vector (from params) */
-    double u[R3PC_N_INPUT];                               /**< scratch: flat input vector */
-    double y[R3PC_N_OUTPUT];                              /**< scratch: flat output vector */
-    double w[R3PC_SZ_W];                                  /**< CasADi real work */
+    r3pc_real m[R3PC_N_MEMORY > 0 ? R3PC_N_MEMORY : 1];      /**< controller memory (filters, integrators, clock) */
+    r3pc_real m_next[R3PC_N_MEMORY > 0 ? R3PC_N_MEMORY : 1]; /**< scratch: next memory */
+    r3pc_real p[R3PC_N_PARAMS];                              /**< flat parameter vector (from params) */
+    r3pc_real u[R3PC_N_INPUT];                               /**< scratch: flat input vector */
+    r3pc_real y[R3PC_N_OUTPUT];                              /**< scratch: flat output vector */
+    r3pc_real w[R3PC_SZ_W];                                  /**< CasADi real work */
     r3pc_casadi_int iw[R3PC_SZ_IW];                       /**< CasADi integer work */
     r3pc_params params;                                   /**< the accepted parameters */
     unsigned long initialized;                            /**< R3PC_MEMORY_MAGIC once initialised */

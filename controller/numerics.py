@@ -1,0 +1,59 @@
+"""Precision-dependent tolerances of the controller's expressions.
+
+The same algorithm is generated twice: in double for the host library (bitwise equal to CasADi's own
+evaluation) and in single precision for the Cortex-M4F target (``casadi_real`` float, so the FPU is
+used). Certificates and thresholds that compare a rounding-level quantity (a QP's row residual, a
+multiplier's sign, a bound's distance, a ratio-test step) must scale with the machine epsilon, so they
+are read from the active profile while the CasADi expressions are built:
+
+    with precision("float"):
+        f = make_posture_step(...)       # thresholds of the float profile are baked into f
+
+Thresholds about physical quantities (COP shift, friction slack, ...) do not depend on the precision.
+Double values are the ones the controller always had (DESIGN.md section 2; QP solver in controller.qp).
+"""
+from __future__ import annotations
+
+from contextlib import contextmanager
+from typing import Iterator
+
+#: name -> (double value, float value); float values are about 1e2..1e3 x the float rounding level
+#: (eps = 1.2e-7 relative, the quantities compared are O(1) load shares, directions and N, N m forces)
+_TOL = {
+    "qp_reg": (1e-12, 1e-9),  # Tikhonov term of the QP Schur complements (rank-deficient rows stay finite)
+    "as_step": (1e-12, 1e-6),  # active set: smallest step component that enters the ratio test
+    "pw_step": (1e-15, 1e-7),  # active pieces: smallest step component that enters the ratio test
+    "hit_rel": (1e-12, 1e-5),  # ratio test: relative tie tolerance of the blocking variables
+    "hit_abs": (1e-15, 1e-7),  # ratio test: absolute tie tolerance
+    "release": (1e-13, 1e-6),  # active set: a bound multiplier below -this is released
+    "bound": (1e-12, 1e-6),  # a variable this far outside its bound still counts as inside
+    "kkt_mu": (1e-9, 1e-5),  # certificate: bound multipliers >= -this * scale
+    "kkt_res": (1e-9, 1e-5),  # certificate: equality-row residual below this
+    "wrench": (1e-6, 1e-3),  # N and N m: residual wrench above this sets WRENCH_RESIDUAL
+    "clock": (1e-12, 1e-6),  # s: sample-clock comparison slack
+    "tiny": (1e-300, 1e-30),  # smallest positive argument of a logarithm
+}
+PRECISIONS = ("double", "float")
+_active = ["double"]
+
+
+def tol(name: str) -> float:
+    """The tolerance ``name`` of the active precision profile."""
+    return _TOL[name][PRECISIONS.index(_active[-1])]
+
+
+def active() -> str:
+    """The active precision profile ("double" or "float")."""
+    return _active[-1]
+
+
+@contextmanager
+def precision(real: str) -> Iterator[None]:
+    """Build expressions with the tolerances of ``real`` ("double" or "float")."""
+    if real not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}, got {real!r}")
+    _active.append(real)
+    try:
+        yield
+    finally:
+        _active.pop()

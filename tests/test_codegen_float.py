@@ -1,0 +1,103 @@
+"""The single-precision variant (casadi_real float, the Cortex-M4F library's code) against CasADi.
+
+The float C (gen_f32/, compiled for the host as host_f32/libr3pc_f32.so, the same sources the M4 library
+is built from) is stepped through >= 1000 inputs of every kind (feasible, bound-active, NaN/inf, 0 and 3
+stance legs, collinear feet, infeasible COP, load ramps, sub-sample dt; default and random parameters)
+and compared with the double CasADi evaluation of the same Function (``make_posture_step(real="float")``,
+whose rounding-level thresholds are the float profile of controller.numerics).
+
+Tolerances (float has eps = 1.2e-7; the QPs' soft rows have weights up to 1e6): every status bit equal;
+duty within 1e-3 (its range is [0, 1]); joint torques within 2e-3 of each joint's torque range
+(2 x the actuator torque limit at the nominal pose); load shares n within 1e-3 (range [0, 1]); directions c within
+1e-2 (range about +-0.5); COP and pose within 1e-3 m / rad, feet p_l within 1e-4 m. One sequence ramps three legs off (all
+stance feet on one side, collinear): while the lifted legs' weights are small the regularised, nearly
+rank-deficient QP rows amplify float rounding (measured up to 6e-3 in duty, 1.3e-2 of the range in torque, 2.8e-2 in c),
+so that sequence gets 10x these tolerances; the status bits must still be equal on every step.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller import interface as itf
+from controller.actuator import torque_limits
+from controller.description import load_robot
+from _codegen_support import LAY_IN, LAY_OUT, N_OUT, InputGenerator, Lib, casadi_trajectory, codegen_build  # noqa: F401
+
+TOLS = {"duty": 1e-3, "n": 1e-3, "c": 1e-2, "cop": 1e-3, "pose_est": 1e-3, "feet": 1e-4}
+
+
+@pytest.fixture(scope="module")
+def float_lib(codegen_build):
+    so = codegen_build / "host_f32" / "libr3pc_f32.so"
+    assert so.exists(), "the default build did not produce the float variant"
+    return Lib(so)
+
+
+@pytest.fixture(scope="module")
+def float_step_fn():
+    from controller.step import make_posture_step
+
+    return make_posture_step(real="float")
+
+
+def _torque_range() -> np.ndarray:
+    import casadi as ca
+
+    r = load_robot()
+    p = itf.defaults(itf.PARAMS)
+    lay = itf.layout(itf.PARAMS)
+    args = [p[lay[k]][0] for k in ("act_F_lo", "act_F_hi", "act_k", "act_d0")]
+    return 2 * np.array(ca.evalf(torque_limits(r, ca.DM(r.nominal_q), *args))).ravel()
+
+
+def test_float_variant_is_single_precision(codegen_build):
+    text = (codegen_build / "gen_f32" / "r3pc_posture_step.c").read_text()
+    assert "#define casadi_real float" in text
+    assert "sinf(" in text and " sin(" not in text and "=sin(" not in text, "double libm call in the float code"
+    assert "typedef float r3pc_real;" in (codegen_build / "gen_f32" / "r3pc_interface.h").read_text()
+    assert "typedef double r3pc_real;" in (codegen_build / "gen" / "r3pc_interface.h").read_text()
+
+
+def test_float_c_agrees_with_double_casadi(float_lib, float_step_fn):
+    gen = InputGenerator(seed=20261214)
+    lib = float_lib
+    tau_tol = 2e-3 * _torque_range()
+    n_seq, n_steps = 25, 44
+    worst = {k: 0.0 for k in (*TOLS, "tau_cmd")}
+    seen = 0
+    n_total = 0
+    for s in range(n_seq):
+        p = gen.p0 if s % 5 == 0 else gen.random_params()
+        held = None
+        if s % 2 == 0:
+            u = gen.mixed(n_steps)
+        else:
+            held = gen.KINDS[(s // 2) % len(gen.KINDS)]  # one kind held long enough (44 x 10 ms) for the lift-off/touch-down ramps to complete
+            u = np.array([gen.random(gen.KINDS[(s // 2) % len(gen.KINDS)]) for _ in range(n_steps)])
+            dt = u[:, LAY_IN["dt"]]
+            u[:, LAY_IN["dt"]] = np.where(np.isfinite(dt) & (dt >= 0.005), 0.01, dt)
+        mem = lib.new_memory()
+        assert lib.init(mem, p) == 0
+        y_ref, _ = casadi_trajectory(float_step_fn, p, u, itf.defaults(itf.MEMORY))
+        for k in range(n_steps):
+            rc, y = lib.step_flat(mem, u[k])
+            st_ref = int(y_ref[k, LAY_OUT["status"]][0])
+            assert rc == st_ref, f"sequence {s} step {k}: status 0x{rc:x} != CasADi 0x{st_ref:x}"
+            seen |= rc
+            loose = 10.0 if held == "collinear" else 1.0
+            for key, tol in TOLS.items():
+                tol = tol * loose
+                err = np.abs(y[LAY_OUT[key]] - y_ref[k, LAY_OUT[key]]).max()
+                worst[key] = max(worst[key], err)
+                assert err <= tol, f"sequence {s} step {k}: {key} differs by {err:.2e} > {tol}"
+            dtau = np.abs(y[LAY_OUT["tau_cmd"]] - y_ref[k, LAY_OUT["tau_cmd"]])
+            worst["tau_cmd"] = max(worst["tau_cmd"], float((dtau / tau_tol).max()) * 2e-3)
+            assert np.all(dtau <= loose * tau_tol), f"sequence {s} step {k}: torque error {dtau.max():.2e} N m"
+            n_total += 1
+    assert n_total >= 1000
+    for bit in (itf.Status.INPUT_INVALID, itf.Status.FEW_STANCE_LEGS, itf.Status.COP_CLAMPED,
+                itf.Status.FZ_CLAMPED, itf.Status.NEW_SAMPLE):
+        assert seen & bit, f"no step reported {bit.name}: degraded modes were not exercised"
+    print(f"\nfloat vs double CasADi over {n_total} steps, worst errors (tau as a fraction of its range): "
+          + ", ".join(f"{k} {v:.2e}" for k, v in worst.items()))
