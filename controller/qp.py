@@ -362,3 +362,95 @@ def make_folded_qp(name: str, method: str, kinds: Sequence[str], m: int, n_iter:
                        ["target", "h", "lo", "hi", "A", "b", "x0"], ["x", "at_lo", "at_hi"])
 
 
+
+
+def specialise(data: Sequence[ca.SX]):
+    """Split QP data into its constant and its variable entries.
+
+    Returns ``(var, rebuild)``: ``var`` the column of the entries of ``data`` (SX matrices, densified)
+    that are not constants, and ``rebuild(v)`` the list of matrices of the same shapes with the
+    constants in place and ``v`` (of var's length) in the variable entries. A solver built on
+    ``rebuild(symbols)`` keeps the constants (unit weights, structural zeros of A, fixed bounds) that
+    the problem's structure gives, so SX simplification removes their operations, as in the unrolled
+    solvers, while the loop body is generated once."""
+    var = []
+    layout = []
+    for d in data:
+        d = ca.densify(ca.SX(d))
+        cells = []
+        for j in range(d.size2()):
+            for i in range(d.size1()):
+                e = d[i, j]
+                if e.is_constant():
+                    cells.append(float(ca.DM(e)))
+                else:
+                    cells.append(len(var))
+                    var.append(e)
+        layout.append((d.size1(), d.size2(), cells))
+
+    def rebuild(v):
+        out = []
+        for n1, n2, cells in layout:
+            mat = ca.SX.zeros(n1, n2)
+            for k, c in enumerate(cells):
+                i, j = k % n1, k // n1
+                mat[i, j] = v[c] if isinstance(c, int) else c
+            out.append(mat)
+        return out
+
+    return (ca.vertcat(*var) if var else ca.SX.zeros(0, 1)), rebuild
+
+
+def make_compact_qp(name: str, method: str, kinds: Sequence[str], data: Sequence[ca.SX], n_iter: int,
+                    rho: float = 0.0, reg: float | None = None):
+    """The unrolled method of :func:`make_folded_qp` specialised to the constant structure of ``data``
+    (target, h, lo, hi, A, b as SX expressions of the caller's symbols, see :func:`specialise`).
+
+    Returns ``(f, var)``: ``var`` the SX column of data entries the caller must compute and ``f`` the MX
+    Function ``(var, x0) -> (x, at_lo, at_hi)``; the initialisation, the iteration body and the finish
+    are SX Functions of (state, var), the body called ``n_iter`` times in sequence (the C calls one
+    body; no per-iteration copies of the data and no accumulator storage). ``method``: 'active_set'
+    (x0 used) or 'piecewise' (x0 ignored, at_lo/at_hi = below/above)."""
+    reg = num.tol("qp_reg") if reg is None else reg
+    n = len(kinds)
+    var, rebuild = specialise(data)
+    v = ca.SX.sym("v", var.shape[0])
+    t, h, lo, hi, a, b = rebuild(v)
+    x0 = ca.SX.sym("x0", n)
+    # working-set / piece flags exist only for the bounded variables (hard boxes for the active set, soft
+    # boxes for the pieces); the others' flags are the constant 0 the methods give them
+    boxed = [i for i, k in enumerate(kinds) if k == (HARD if method == "active_set" else SOFT)]
+    nb = len(boxed)
+    state = ca.SX.sym("state", n + 2 * nb)
+    xs = state[:n]
+
+    def spread(flags):
+        full = ca.SX.zeros(n, 1)
+        for k, i in enumerate(boxed):
+            full[i] = flags[k]
+        return full
+
+    def pick(full):
+        return ca.vertcat(*[full[i] for i in boxed])
+
+    s1, s2 = spread(state[n:n + nb]), spread(state[n + nb:])
+    if method == "active_set":
+        xn, s1n, s2n, _ = _pas_step(xs, s1, s2, t, h, lo, hi, a, b, kinds, reg, num.tol("as_step"))
+        init = ca.vertcat(x0, ca.SX.zeros(2 * nb, 1))
+        xf = _pas_finish(xs, s1, s2, h, lo, hi, a, b, kinds, reg)
+    elif method == "piecewise":
+        xn, s2n, s1n = _pw_step(xs, s2, s1, t, h, lo, hi, a, b, kinds, rho, reg)
+        xi, ab, be = _pw_init(t, h, lo, hi, a, b, kinds, rho, reg)
+        init = ca.vertcat(xi, pick(be), pick(ab))
+        xf = _pw_finish(xs, s2, s1, h, a, b, rho, reg)
+    else:
+        raise ValueError(f"method must be 'active_set' or 'piecewise', got {method!r}")
+    f_init = ca.Function(f"{name}_init", [v, x0], [init])
+    body = ca.Function(f"{name}_iter", [state, v], [ca.vertcat(xn, pick(s1n), pick(s2n))])
+    f_fin = ca.Function(f"{name}_finish", [state, v], [xf, s1, s2])
+    mv, mx0 = ca.MX.sym("v", var.shape[0]), ca.MX.sym("x0", n)
+    st = f_init(mv, mx0)
+    for _ in range(n_iter):
+        st = body(st, mv)
+    f = ca.Function(name, [mv, mx0], list(f_fin(st, mv)), ["v", "x0"], ["x", "at_lo", "at_hi"])
+    return f, var

@@ -26,7 +26,7 @@ from .distribution import (
 )
 from .kinematics import leg_chain, robot_com
 from .pose import pose_estimate
-from .qp import make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve
+from .qp import make_compact_qp, make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve, specialise
 
 S = itf.Status
 WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL (double; numerics.tol("wrench"))
@@ -355,7 +355,8 @@ def _make_staged_step(robot, st, nu, npar, nm, backend):
     """MX composition of the SX stages around the QP solvers: ``backend`` 'qrqp' (CasADi qpsol),
     'folded' (the unrolled methods as loops: identical arithmetic, the iteration body generated once) or
     'compact' (as folded, each stage's common subexpressions eliminated: the same values, fewer operations)."""
-    cse = ca.cse if backend == "compact" else (lambda e: e)
+    if backend == "compact":
+        return _make_compact_step(robot, st, nu, npar, nm)
     u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
     ctx = st.stage_a(u, p, m)
     qp1 = ctx.pop("qp1")
@@ -363,7 +364,7 @@ def _make_staged_step(robot, st, nu, npar, nm, backend):
     x0v = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
     ctx = {k: ca.SX(v) for k, v in ctx.items()}
     keys_a, vec_a, shapes_a = _pack(ctx)
-    fa = ca.Function("stage_a", [u, p, m], cse([vec_a, *qp1, *hard, x0v]))
+    fa = ca.Function("stage_a", [u, p, m], [vec_a, *qp1, *hard, x0v])
     za = ca.SX.sym("za", vec_a.shape[0])
     x1 = ca.SX.sym("x1", 8)
     x1h = ca.SX.sym("x1h", 6)
@@ -372,11 +373,11 @@ def _make_staged_step(robot, st, nu, npar, nm, backend):
     qp2 = ctx_b.pop("qp2")
     ctx_b = {k: ca.SX(v) for k, v in ctx_b.items()}
     keys_b, vec_b, shapes_b = _pack(ctx_b)
-    fb = ca.Function("stage_b", [za, x1, x1h, ok], cse([vec_b, *qp2]))
+    fb = ca.Function("stage_b", [za, x1, x1h, ok], [vec_b, *qp2])
     zb = ca.SX.sym("zb", vec_b.shape[0])
     x2 = ca.SX.sym("x2", 14)
     y, m_next = st.stage_c(_unpack(keys_b, shapes_b, zb), x2)
-    fc = ca.Function("stage_c", [zb, x2], cse([y, m_next]))
+    fc = ca.Function("stage_c", [zb, x2], [y, m_next])
     U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
     ra = fa(U, Pm, Mm)
     if backend == "qrqp":
@@ -397,5 +398,46 @@ def _make_staged_step(robot, st, nu, npar, nm, backend):
         fh = make_folded_qp("horizontal", "piecewise", HORIZONTAL_KINDS, 5, HORIZONTAL_ITER, rho=RHO_FRICTION,
                             reg=num.tol("qp_reg"))
         xh = fh(*rb[1:7], ca.MX.zeros(14, 1))[0]
+    y, mn = fc(rb[0], xh)
+    return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])
+
+
+def _make_compact_step(robot, st, nu, npar, nm):
+    """The 'compact' backend: the folded step with each QP specialised to its constant structure
+    (:func:`controller.qp.make_compact_qp`: unit weights, structural zeros of A and fixed bounds stay
+    constants, so the loop bodies have the unrolled solvers' simplified arithmetic) and each SX stage's
+    common subexpressions eliminated. Values equal the unrolled step's to rounding."""
+    u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
+    ctx = st.stage_a(u, p, m)
+    qp1 = ctx.pop("qp1")
+    hard = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
+    x0v = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
+    fv, var1 = make_compact_qp("vertical", "active_set", VERTICAL_KINDS, qp1, VERTICAL_ITER)
+    varh, rebuild_h = specialise(hard)
+    ctx = {k: ca.SX(v) for k, v in ctx.items()}
+    keys_a, vec_a, shapes_a = _pack(ctx)
+    fa = ca.Function("stage_a", [u, p, m], ca.cse([vec_a, var1, varh, x0v]))
+    za = ca.SX.sym("za", vec_a.shape[0])
+    x1, x1h, ok = ca.SX.sym("x1", 8), ca.SX.sym("x1h", 6), ca.SX.sym("ok")
+    ctx_b = st.stage_b(_unpack(keys_a, shapes_a, za), x1, x1h, ok)
+    qp2 = ctx_b.pop("qp2")
+    fh, var2 = make_compact_qp("horizontal", "piecewise", HORIZONTAL_KINDS, qp2, HORIZONTAL_ITER, rho=RHO_FRICTION)
+    ctx_b = {k: ca.SX(v) for k, v in ctx_b.items()}
+    keys_b, vec_b, shapes_b = _pack(ctx_b)
+    fb = ca.Function("stage_b", [za, x1, x1h, ok], ca.cse([vec_b, var2]))
+    zb = ca.SX.sym("zb", vec_b.shape[0])
+    x2 = ca.SX.sym("x2", 14)
+    y, m_next = st.stage_c(_unpack(keys_b, shapes_b, zb), x2)
+    fc = ca.Function("stage_c", [zb, x2], ca.cse([y, m_next]))
+    vh = ca.SX.sym("vh", varh.shape[0])
+    al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
+    pol = ca.Function("vertical_polish", [vh, al, au],
+                      list(polish_fixed_set(*rebuild_h(vh), al, au, reg=num.tol("qp_reg"))))
+    U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
+    ra = fa(U, Pm, Mm)
+    xv, at_lo, at_hi = fv(ra[1], ra[3])
+    xvh, okv = pol(ra[2], at_lo[:6], at_hi[:6])
+    rb = fb(ra[0], xv, xvh, okv)
+    xh = fh(rb[1], ca.MX.zeros(14, 1))[0]
     y, mn = fc(rb[0], xh)
     return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])

@@ -5,8 +5,10 @@ collinear feet, infeasible COP, load ramps; dt = sample period so every call rec
 - ns per r3pc_step (median, p99, max) from the C timing harness (CLOCK_MONOTONIC around each call);
 - valgrind callgrind instructions per step (inclusive r3pc_step_flat): mean over the first --cg-n, and median/max
   over per-step dumps of a set of inputs (the first ones plus the slowest by timing);
-- the same for the step built with qp_backend="qrqp", and the ratios;
-- Cortex-M4F .text/.data/.bss of the linked minimal program and of the library, step stack use.
+- the default library (qp_backend="compact"), and as baselines the straight-line qp_backend="unrolled" and
+  the step with qp_backend="qrqp"-generated QPs, each as a ratio to the default;
+- Cortex-M4F .text/.data/.bss of the linked minimal program and of the library (single precision, -Os,
+  gc-sections), step stack use, for the default and the unrolled baseline.
 Targets (issue 2): median <= 3 us, worst-case instructions <= 1.5x median, <= 32 KB flash, <= 4 KB RAM.
 
     python tests/benchmarks/bench_controller.py [--n 100000] [--dump 2000] [--cg-n 20000]
@@ -77,15 +79,18 @@ def main() -> int:
     ap.add_argument("--dump", type=int, default=2000, help="inputs with per-step callgrind counts")
     ap.add_argument("--cg-n", type=int, default=20_000, help="inputs for the mean-instructions callgrind runs")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--folded", action=argparse.BooleanOptionalAction, default=True,
-                    help="also report Cortex-M4F sizes of the qp_backend='folded' build (QP loops, smaller code)")
+    ap.add_argument("--m4-baseline", action=argparse.BooleanOptionalAction, default=True,
+                    help="also report Cortex-M4F sizes of the unrolled baseline")
     a = ap.parse_args()
     t0 = time.time()
-    builds = {"unrolled": built("unrolled"), "qrqp": built("qrqp")}
-    m4_backends = ["unrolled"] + (["folded"] if a.folded else [])
+    from controller.codegen import DEFAULT_BACKEND
+
+    default = DEFAULT_BACKEND
+    builds = {default: built(default), "unrolled": built("unrolled", m4=a.m4_baseline), "qrqp": built("qrqp")}
+    m4_backends = [default] + (["unrolled"] if a.m4_baseline else [])
 
     def m4_size(name: str):
-        d = built(name, m4=True)
+        d = built(name, m4=True) if name != default else built(name)
         f = d / "m4" / "size.json"
         return json.loads(f.read_text()) if f.exists() else None
 
@@ -108,13 +113,15 @@ def main() -> int:
         print(f"[{name}] callgrind instructions/step: mean {tot / n_cg:9.0f} over {n_cg} steps;  "
               f"per-step dumps: median {np.median(per):9.0f} (first {per.size} inputs)  max {per_all.max():9.0f} "
               f"(those + the {slow.size} slowest by wall time)  max/median {per_all.max() / np.median(per):.3f}")
-    r, q = res["unrolled"], res["qrqp"]
-    print(f"\nratio qrqp / unrolled: wall median {np.median(q['t']) / np.median(r['t']):.2f}x, "
-          f"p99 {np.percentile(q['t'], 99) / np.percentile(r['t'], 99):.2f}x, "
-          f"max {q['t'].max() / r['t'].max():.2f}x; instructions mean {q['mean_ir'] / r['mean_ir']:.2f}x, "
-          f"median {np.median(q['per']) / np.median(r['per']):.2f}x, max {q['max_ir'] / r['max_ir']:.2f}x")
+    r = res[default]
+    for base in ("unrolled", "qrqp"):
+        q = res[base]
+        print(f"\nratio {base} / {default}: wall median {np.median(q['t']) / np.median(r['t']):.2f}x, "
+              f"p99 {np.percentile(q['t'], 99) / np.percentile(r['t'], 99):.2f}x, "
+              f"max {q['t'].max() / r['t'].max():.2f}x; instructions mean {q['mean_ir'] / r['mean_ir']:.2f}x, "
+              f"median {np.median(q['per']) / np.median(r['per']):.2f}x, max {q['max_ir'] / r['max_ir']:.2f}x")
     med = np.median(r["t"])
-    print(f"\ntargets: median {med / 1e3:.2f} us (<= 3 us: {'met' if med <= 3000 else 'MISSED'}); "
+    print(f"\ntargets [{default}]: median {med / 1e3:.2f} us (<= 3 us: {'met' if med <= 3000 else 'MISSED'}); "
           f"worst/median instructions {r['max_ir'] / np.median(r['per']):.3f} (<= 1.5: "
           f"{'met' if r['max_ir'] <= 1.5 * np.median(r['per']) else 'MISSED'})")
     for name in m4_backends:
@@ -126,7 +133,7 @@ def main() -> int:
         gen_stack = sum(v for k, v in m4["stack_bytes"].items() if k.startswith("r3pc__f"))
         api_stack = sum(v for k, v in m4["stack_bytes"].items() if k in ("r3pc_step", "r3pc_eval"))
         flash, ram = p["text"] + p["data"], p["data"] + p["bss"] + gen_stack + api_stack
-        print(f"\nCortex-M4F [{name}] linked program (nano/nosys, gc-sections): .text {p['text']} B  .data {p['data']} B"
+        print(f"\nCortex-M4F [{name}, float] linked program (nano/nosys, gc-sections): .text {p['text']} B  .data {p['data']} B"
               f"  .bss {p['bss']} B;  library objects: .text {lib['text']} B  .data {lib['data']} B  .bss {lib['bss']} B")
         print(f"Cortex-M4F [{name}] stack: generated functions {gen_stack} B (sum of frames, an upper bound), API "
               f"{api_stack} B;  flash {flash / 1024:.1f} KB (<= 32 KB: {'met' if flash <= 32768 else 'MISSED'}), "
