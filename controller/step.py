@@ -339,7 +339,7 @@ def _make_posture_step(robot: RobotDescription | None, qp_backend: str) -> ca.Fu
 
 def _pack(d):
     keys = sorted(d)
-    return keys, ca.vertcat(*[ca.vec(d[k]) for k in keys]), [d[k].shape for k in keys]
+    return keys, ca.densify(ca.vertcat(*[ca.vec(d[k]) for k in keys])), [d[k].shape for k in keys]
 
 
 def _unpack(keys, shapes, vec):
