@@ -26,12 +26,18 @@ def neutral_duty(f_lo, f_hi, k, d0):
     return ca.fmin(ca.fmax(d, 0), 1)
 
 
-def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0):
-    """Duty per joint (24) for joint torques ``tau`` at angles ``q``; returns (duty, saturated, F_cyl)."""
+def moment_arms(robot: RobotDescription, q):
+    """Linkage moment arms r(q) = dL/dq of every joint (24, signed, m/rad)."""
+    return ca.vertcat(*[j.actuator.moment_arm(q[j.index], xp=ca) for j in robot.joints])
+
+
+def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0, arms=None):
+    """Duty per joint (24) for joint torques ``tau`` at angles ``q``; returns (duty, saturated, F_cyl).
+    ``arms``: the moment arms at q if already computed (:func:`moment_arms`)."""
     f0, f1 = curve_range(f_lo, f_hi, k, d0)
     duties, sat, forces = [], [], []
     for j in robot.joints:
-        arm = j.actuator.moment_arm(q[j.index], xp=ca)
+        arm = j.actuator.moment_arm(q[j.index], xp=ca) if arms is None else arms[j.index]
         arm = ca.if_else(ca.fabs(arm) < MOMENT_ARM_MIN, ca.if_else(arm < 0, -MOMENT_ARM_MIN, MOMENT_ARM_MIN), arm)
         force = tau[j.index] / (j.actuator.n_cylinders * arm)
         fc = ca.fmin(ca.fmax(force, f0), f1)
@@ -43,12 +49,13 @@ def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0):
     return ca.vertcat(*duties), ca.sum1(ca.vertcat(*sat)) > 0, ca.vertcat(*forces)
 
 
-def torque_limits(robot: RobotDescription, q, f_lo, f_hi, k, d0):
-    """Largest joint torque magnitude per joint: n_cyl * min(|F(0)|, |F(1)|) * |r(q)| (24)."""
+def torque_limits(robot: RobotDescription, q, f_lo, f_hi, k, d0, arms=None):
+    """Largest joint torque magnitude per joint: n_cyl * min(|F(0)|, |F(1)|) * |r(q)| (24).
+    ``arms``: the moment arms at q if already computed (:func:`moment_arms`)."""
     f0, f1 = curve_range(f_lo, f_hi, k, d0)
     fmax = ca.fmin(ca.fabs(f0), ca.fabs(f1))
-    return ca.vertcat(*[j.actuator.n_cylinders * fmax * ca.fabs(j.actuator.moment_arm(q[j.index], xp=ca))
-                        for j in robot.joints])
+    arms = moment_arms(robot, q) if arms is None else arms
+    return ca.vertcat(*[j.actuator.n_cylinders * fmax * ca.fabs(arms[j.index]) for j in robot.joints])
 
 
 def make_torque_to_duty(robot: RobotDescription) -> ca.Function:

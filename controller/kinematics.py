@@ -5,6 +5,12 @@ here each URDF joint is a 4x4 homogeneous transform built from the joint origin 
 axis-angle rotation written with CasADi SX, the chain is multiplied out symbolically (eq. 3,
 W_i = L_i + C_i,i+1 W_i+1), and the Jacobian is obtained by algorithmic differentiation
 (``casadi.jacobian``) instead of the geometric cross-product formula the numpy reference uses (eq. 4).
+
+The controller's step uses the geometric form of the same derivatives (eq. 4: J[:, k] = a_k x (W - o_k),
+and for the mass moment d(sum_j m_j c_j)/dq_k = a_k x (S_k - M_k o_k) with the suffix sums
+S_k = sum_{j>=k} m_j c_j, M_k = sum_{j>=k} m_j over the links the joint k moves), which shares the chain
+products instead of differentiating them: about a third of the operations. ``leg_function(..., ad=True)``
+keeps the algorithmic-differentiation form; tests check the two against each other.
 """
 from __future__ import annotations
 
@@ -45,36 +51,61 @@ class LegChain:
         return -ca.mtimes(self.mass_jacobian.T, g_body)
 
 
-def _chain_exprs(robot: RobotDescription, leg: Leg, q: ca.SX):
+def _chain_exprs(robot: RobotDescription, leg: Leg, q: ca.SX, parts: bool = False):
     t = ca.SX.eye(4)
-    axes = []
+    axes, origins, moments, masses = [], [], [], []
     mass_moment = ca.SX.zeros(3, 1)
     for k, j in enumerate(leg.joints):
         t_origin = _homogeneous(ca.DM(j.origin_rot), j.origin_xyz)
         t_joint = _homogeneous(_rot_axis_angle(j.axis, q[k]), np.zeros(3))
-        t = ca.mtimes(ca.mtimes(t, t_origin), t_joint)
+        t = ca.mtimes(t, t_origin)
+        origins.append(t[:3, 3])  # the joint axis passes through the joint frame's origin
+        t = ca.mtimes(t, t_joint)
         axes.append(ca.mtimes(t[:3, :3], ca.DM(j.axis.reshape(3, 1))))
         link = robot.links[j.child]
         com_h = ca.mtimes(t, ca.DM(np.r_[link.inertial.com, 1.0].reshape(4, 1)))
-        mass_moment = mass_moment + link.inertial.mass * com_h[:3]
+        moments.append(link.inertial.mass * com_h[:3])
+        masses.append(link.inertial.mass)
+        mass_moment = mass_moment + moments[-1]
     foot = ca.mtimes(t, ca.DM(np.r_[leg.foot_offset, 1.0].reshape(4, 1)))[:3]
+    if parts:
+        return foot, ca.horzcat(*axes), mass_moment, origins, moments, masses
     return foot, ca.horzcat(*axes), mass_moment
 
 
-_CACHE: dict[tuple[int, str], ca.Function] = {}
+def _geometric_jacobians(foot, axes, origins, moments, masses):
+    """Eq. (4) in cross-product form: J[:, k] = a_k x (W - o_k); mass-moment Jacobian
+    a_k x (S_k - M_k o_k) with S_k, M_k the suffix sums of m_j c_j and m_j (j >= k)."""
+    n = len(origins)
+    jac, jm = [None] * n, [None] * n
+    s_k, m_k = ca.SX.zeros(3, 1), 0.0
+    for k in reversed(range(n)):
+        s_k = s_k + moments[k]
+        m_k = m_k + masses[k]
+        a = axes[:, k]
+        jac[k] = ca.cross(a, foot - origins[k])
+        jm[k] = ca.cross(a, s_k - m_k * origins[k])
+    return ca.horzcat(*jac), ca.horzcat(*jm)
 
 
-def leg_function(robot: RobotDescription, leg: Leg) -> ca.Function:
+_CACHE: dict[tuple[int, str, bool], ca.Function] = {}
+
+
+def leg_function(robot: RobotDescription, leg: Leg, ad: bool = False) -> ca.Function:
     """SX Function ``leg_<name>(q_l) -> (W, J, axes, mass_moment, mass_jacobian)`` (eqs. 3-4).
 
-    J = dW/dq and the mass-moment Jacobian d(sum_k m_k c_k)/dq by algorithmic differentiation (the
-    latter gives the leg-gravity torques, :meth:`LegChain.gravity_torque`)."""
-    key = (id(robot), leg.name)
+    J = dW/dq and the mass-moment Jacobian d(sum_k m_k c_k)/dq (the latter gives the leg-gravity
+    torques, :meth:`LegChain.gravity_torque`): geometric (cross-product) form by default, by
+    algorithmic differentiation with ``ad=True``."""
+    key = (id(robot), leg.name, ad)
     if key not in _CACHE:
         q = ca.SX.sym(f"q_{leg.name}", leg.dof)
-        foot, axes, mm = _chain_exprs(robot, leg, q)
-        _CACHE[key] = ca.Function(f"leg_{leg.name}", [q],
-                                  [foot, ca.jacobian(foot, q), axes, mm, ca.jacobian(mm, q)],
+        foot, axes, mm, origins, moments, masses = _chain_exprs(robot, leg, q, parts=True)
+        if ad:
+            jac, jm = ca.jacobian(foot, q), ca.jacobian(mm, q)
+        else:
+            jac, jm = _geometric_jacobians(foot, axes, origins, moments, masses)
+        _CACHE[key] = ca.Function(f"leg_{leg.name}", [q], [foot, jac, axes, mm, jm],
                                   ["q"], ["W", "J", "axes", "mass_moment", "mass_jacobian"])
     return _CACHE[key]
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from . import interface as itf
 from . import numerics as num
-from .actuator import neutral_duty, torque_limits, torque_to_duty
+from .actuator import moment_arms, neutral_duty, torque_limits, torque_to_duty
 from .description import RobotDescription, load_robot
 from .distribution import (
     HORIZONTAL_ITER, HORIZONTAL_KINDS, QP_REG, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_ITER,
@@ -204,8 +204,8 @@ class _Stages:
         n, cop, cop_err, clamped = select_vertical(x1, x1h, hard_ok, ctx["pts"], ctx["n_star"], ctx["lo"],
                                                    ctx["hi"], ctx["cop_req"], any_stance)
         cmax = P["mu"] / np.sqrt(2.0)
-        tau_lim = torque_limits(robot, _split(ctx["us"], itf.INPUTS)["q"], P["act_F_lo"], P["act_F_hi"],
-                                P["act_k"], P["act_d0"])
+        arms = moment_arms(robot, _split(ctx["us"], itf.INPUTS)["q"])
+        tau_lim = torque_limits(robot, None, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"], arms=arms)
         jcs, scales = [], []
         k = 0
         for leg in robot.legs:
@@ -214,7 +214,7 @@ class _Stages:
             k += leg.dof
         cstar = c_star(jcs, ctx["R"].T, scales, cmax)
         ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=clamped, cmax=cmax,
-                        cstar=cstar, tau_lim=tau_lim))
+                        cstar=cstar, tau_lim=tau_lim, arms=arms))
         ctx["qp2"] = horizontal_qp_data(ctx["pts"], n, ctx["zbar"], cstar, cmax, ctx["force"], ctx["moment"],
                                         ctx["force"][2])
         return ctx
@@ -263,7 +263,8 @@ class _Stages:
             tau = tau + blend * ca.mtimes(jw.T, f_sw)
             taus.append(tau)
         tau = ca.vertcat(*taus)
-        duty, sat, _ = torque_to_duty(robot, q, tau, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
+        duty, sat, _ = torque_to_duty(robot, q, tau, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"],
+                                      arms=ctx["arms"])
         # --- status
         few = ctx["n_stance"] < 3
         collinear = ctx["degraded"] * (ctx["n_stance"] >= 3)

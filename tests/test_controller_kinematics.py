@@ -84,3 +84,19 @@ def test_kinematics_functions_are_sx_and_self_contained():
     assert not f.has_free()
     q = ca.SX.sym("q", 24)
     assert ca.depends_on(f(q)[0], q)
+
+
+@pytest.mark.parametrize("leg_name", ["LF", "LM", "LR", "RF", "RM", "RR"])
+def test_geometric_jacobians_equal_algorithmic_differentiation(leg_name):
+    """The step's cross-product Jacobians (foot and mass moment) against CasADi's AD of the same chain."""
+    from controller.kinematics import leg_function
+
+    r = robot()
+    leg = r.leg(leg_name)
+    geo, ad = leg_function(r, leg), leg_function(r, leg, ad=True)
+    rng = np.random.default_rng(4)
+    for q in _random_q(rng, 100):
+        ql = q[leg.q_slice]
+        for k, (a, b) in enumerate(zip(geo(ql), ad(ql))):
+            np.testing.assert_allclose(np.array(a), np.array(b), atol=1e-13, err_msg=f"output {k}")
+    assert geo.n_instructions() < ad.n_instructions()
