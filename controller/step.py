@@ -415,21 +415,25 @@ def _make_compact_step(robot, st, nu, npar, nm):
     x0v = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
     fv, var1 = make_compact_qp("vertical", "active_set", VERTICAL_KINDS, qp1, VERTICAL_ITER)
     varh, rebuild_h = specialise(hard)
-    ctx = {k: ca.SX(v) for k, v in ctx.items()}
+    # the stages pass on only what later stages use: stage_a's context (without the memory vector, which
+    # stage_c reads from the step's input), stage_b only what it adds
+    ctx = {k: ca.SX(v) for k, v in ctx.items() if k != "m"}
     keys_a, vec_a, shapes_a = _pack(ctx)
     fa = ca.Function("stage_a", [u, p, m], ca.cse([vec_a, var1, varh, x0v]))
     za = ca.SX.sym("za", vec_a.shape[0])
     x1, x1h, ok = ca.SX.sym("x1", 8), ca.SX.sym("x1h", 6), ca.SX.sym("ok")
-    ctx_b = st.stage_b(_unpack(keys_a, shapes_a, za), x1, x1h, ok)
+    ctx_a = _unpack(keys_a, shapes_a, za)
+    ctx_b = st.stage_b(dict(ctx_a), x1, x1h, ok)
     qp2 = ctx_b.pop("qp2")
     fh, var2 = make_compact_qp("horizontal", "piecewise", HORIZONTAL_KINDS, qp2, HORIZONTAL_ITER, rho=RHO_FRICTION)
-    ctx_b = {k: ca.SX(v) for k, v in ctx_b.items()}
-    keys_b, vec_b, shapes_b = _pack(ctx_b)
+    new_b = {k: ca.SX(v) for k, v in ctx_b.items() if k not in ctx_a}
+    keys_b, vec_b, shapes_b = _pack(new_b)
     fb = ca.Function("stage_b", [za, x1, x1h, ok], ca.cse([vec_b, var2]))
     zb = ca.SX.sym("zb", vec_b.shape[0])
     x2 = ca.SX.sym("x2", 14)
-    y, m_next = st.stage_c(_unpack(keys_b, shapes_b, zb), x2)
-    fc = ca.Function("stage_c", [zb, x2], ca.cse([y, m_next]))
+    mc = ca.SX.sym("m", nm)
+    y, m_next = st.stage_c({**_unpack(keys_a, shapes_a, za), **_unpack(keys_b, shapes_b, zb), "m": mc}, x2)
+    fc = ca.Function("stage_c", [za, zb, mc, x2], ca.cse([y, m_next]))
     vh = ca.SX.sym("vh", varh.shape[0])
     al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
     pol = ca.Function("vertical_polish", [vh, al, au],
@@ -440,5 +444,5 @@ def _make_compact_step(robot, st, nu, npar, nm):
     xvh, okv = pol(ra[2], at_lo[:6], at_hi[:6])
     rb = fb(ra[0], xv, xvh, okv)
     xh = fh(rb[1], ca.MX.zeros(14, 1))[0]
-    y, mn = fc(rb[0], xh)
+    y, mn = fc(ra[0], rb[0], Mm, xh)
     return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])
