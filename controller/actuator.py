@@ -35,6 +35,7 @@ def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0, arms=None
     """Duty per joint (24) for joint torques ``tau`` at angles ``q``; returns (duty, saturated, F_cyl).
     ``arms``: the moment arms at q if already computed (:func:`moment_arms`)."""
     f0, f1 = curve_range(f_lo, f_hi, k, d0)
+    k_inv = ca.fmin(1 / k, 1e30)  # one reciprocal for all joints (kept a product, not 24 divisions)
     duties, sat, forces = [], [], []
     for j in robot.joints:
         arm = j.actuator.moment_arm(q[j.index], xp=ca) if arms is None else arms[j.index]
@@ -42,7 +43,7 @@ def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0, arms=None
         force = tau[j.index] / (j.actuator.n_cylinders * arm)
         fc = ca.fmin(ca.fmax(force, f0), f1)
         ratio = (f_hi - f_lo) / ca.fmax(fc - f_lo, 1e-12) - 1
-        d = d0 - ca.log(ca.fmax(ratio, num.tol("tiny"))) / k
+        d = d0 - ca.log(ca.fmax(ratio, num.tol("tiny"))) * k_inv
         duties.append(ca.fmin(ca.fmax(d, 0), 1))
         sat.append(ca.logic_or(force > f1, force < f0))
         forces.append(force)

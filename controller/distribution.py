@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from . import numerics as num
-from .qp import FREE, HARD, SOFT, piecewise_active_set_qp, polish_fixed_set, primal_active_set_qp, spd_solve
+from .qp import BIG, FREE, HARD, SOFT, piecewise_active_set_qp, polish_fixed_set, primal_active_set_qp, spd_solve
 
 RHO_COP = 1e6  # 1/m^2: weight of the COP error against the load-share deviation in eq. (17)
 RHO_FRICTION = 1e2  # 1: weight of a friction-pyramid violation against the c deviation in eq. (18)
@@ -108,7 +108,9 @@ def c_star(jc_list, c_bn, tau_scale_list, cmax):
     horizontal direction that needs the least (capacity-weighted) joint torque per unit vertical load."""
     out = []
     for jc, ts in zip(jc_list, tau_scale_list):
-        g = -ca.mtimes(jc.T, c_bn) / ca.repmat(ts, 1, 3)  # dof x 3: weighted torque per unit force
+        # dof x 3: weighted torque per unit force (one reciprocal per joint, capped so that the products
+        # stay multiplications)
+        g = -ca.mtimes(jc.T, c_bn) * ca.repmat(ca.fmin(1 / ts, BIG), 1, 3)
         g2 = g[:, :2]
         g3 = g[:, 2]
         cs = -spd_solve(ca.mtimes(g2.T, g2) + CSTAR_REG * ca.DM.eye(2), ca.mtimes(g2.T, g3))

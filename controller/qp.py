@@ -48,16 +48,20 @@ class QPResult:
 
 def spd_solve(s: ca.SX, r: ca.SX) -> ca.SX:
     """Solve s z = r for a small symmetric positive definite ``s`` by an unrolled LDL^T factorisation
-    (no square roots, no pivoting; about a third of the operations of CasADi's generic SX solve)."""
+    (no square roots, no pivoting; about a third of the operations of CasADi's generic SX solve).
+    One reciprocal per pivot, then multiplications (capped at BIG so that CasADi does not rewrite the
+    products x * (1/d) into divisions, which cost 10-20x a multiplication on the targets' FPUs)."""
     n = s.shape[0]
     lmat = [[None] * n for _ in range(n)]
     d = [None] * n
+    dinv = [None] * n
     for j in range(n):
         dj = s[j, j]
         for k in range(j):
             dj = dj - lmat[j][k] ** 2 * d[k]
         d[j] = dj
-        inv = 1 / dj
+        inv = ca.fmin(1 / dj, BIG)
+        dinv[j] = inv
         for i in range(j + 1, n):
             v = s[i, j]
             for k in range(j):
@@ -71,7 +75,7 @@ def spd_solve(s: ca.SX, r: ca.SX) -> ca.SX:
         y[i] = v
     z = [None] * n
     for i in reversed(range(n)):
-        v = y[i] / d[i]
+        v = y[i] * dinv[i]
         for k in range(i + 1, n):
             v = v - lmat[k][i] * z[k]
         z[i] = v
@@ -234,10 +238,29 @@ def polish_fixed_set(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b:
     return x, ok
 
 
+def _reciprocal_curvature(h, out, rho):
+    """1 / (h + rho out) per variable, out in {0, 1}. With constant h and rho it is a selection between
+    two constants (no division in the iteration; a reciprocal here would make every product with it
+    a division after CasADi's x * (1/y) -> x / y rewrite)."""
+    n = h.shape[0]
+    rho_const = isinstance(rho, (int, float)) or ca.SX(rho).is_constant()
+    vals = []
+    for i in range(n):
+        hi_ = ca.SX(h[i])
+        oi = ca.SX(out[i])
+        if rho_const and hi_.is_constant():
+            c0 = 1.0 / float(ca.DM(hi_))
+            c1 = 1.0 / (float(ca.DM(hi_)) + float(ca.DM(ca.SX(rho))))
+            vals.append(ca.SX(c0) if oi.is_zero() else ca.if_else(oi, c1, c0))
+        else:
+            vals.append(1 / (hi_ + rho * oi))
+    return ca.vertcat(*vals)
+
+
 def _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg):
     m = a.shape[0]
     out = above + below
-    hinv = 1 / (h + rho * out)
+    hinv = _reciprocal_curvature(h, out, rho)
     tgt = (h * target + rho * (above * hi + below * lo)) * hinv
     s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
     lam = spd_solve(s, b - ca.mtimes(a, tgt))
@@ -253,44 +276,67 @@ def _pw_init(target, h, lo, hi, a, b, kinds, rho, reg):
 
 
 def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
-    """One iteration of :func:`piecewise_active_set_qp`; returns (x, above, below)."""
-    soft = ca.DM([1.0 if k == SOFT else 0.0 for k in kinds])
+    """One iteration of :func:`piecewise_active_set_qp`; returns (x, above, below).
+
+    The piece flags are exactly 0 or 1 and used as conditions directly; free variables never block.
+    Per soft variable: the next breakpoint in the direction of motion is lo (below, moving up) or hi
+    (inside) when moving up, hi (above) or lo (inside) when moving down; none if moving further out."""
+    n = target.shape[0]
+    soft = [k == SOFT for k in kinds]
     big = BIG
     tol = num.tol("pw_step")
 
     def cost(xx):
-        over = ca.fmax(xx - hi, 0) + ca.fmax(lo - xx, 0)
-        return 0.5 * ca.sum1(h * (xx - target) ** 2) + 0.5 * rho * ca.sum1(soft * over ** 2)
+        terms = []
+        for i in range(n):
+            e = h[i] * (xx[i] - target[i]) ** 2
+            if soft[i]:
+                e = e + rho * (ca.fmax(xx[i] - hi[i], 0) + ca.fmax(lo[i] - xx[i], 0)) ** 2
+            terms.append(e)
+        return 0.5 * ca.sum1(ca.vertcat(*terms))
 
     xh, _ = _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg)
     d = xh - x
-    inside = 1 - above - below
-    # the next breakpoint in the direction of motion (one division per variable): inside -> the bound
-    # ahead; above -> hi when moving down; below -> lo when moving up
-    up = d > 0
-    bound = ca.if_else(up, ca.if_else(below > 0.5, lo, hi), ca.if_else(above > 0.5, hi, lo))
-    valid = ca.logic_and(ca.fabs(d) > tol, ca.logic_or(inside > 0.5, ca.if_else(up, below, above) > 0.5))
-    ratio = ca.if_else(valid, (bound - x) / ca.if_else(valid, d, 1), big)
-    ratio = ca.if_else(soft > 0.5, ca.fmax(ratio, 0), big)
+    ratio, up = [], []
+    for i in range(n):
+        if not soft[i]:
+            ratio.append(ca.SX(big))
+            up.append(None)
+            continue
+        u = d[i] > 0
+        bound = ca.if_else(u, ca.if_else(below[i], lo[i], hi[i]), ca.if_else(above[i], hi[i], lo[i]))
+        valid = ca.logic_and(ca.fabs(d[i]) > tol, ca.if_else(u, 1 - above[i], 1 - below[i]))
+        # no division guard needed: an invalid ratio is discarded by the (non-propagating) selection
+        ratio.append(ca.if_else(valid, ca.fmax((bound - x[i]) / d[i], 0), big))
+        up.append(u)
+    ratio = ca.vertcat(*ratio)
     alpha = ca.fmin(ca.mmin(ratio), 1.0)
     blocked = alpha < 1.0
     # candidate 1: step to the first breakpoint, the blocking variable changes piece
     x_lim = x + alpha * d
-    hit = ca.logic_and(ratio <= alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs"), blocked)
-    ab_lim = ca.if_else(hit, inside * (d > 0), above) * soft
-    be_lim = ca.if_else(hit, inside * (d < 0), below) * soft
-    # candidate 2: the full (generalised Newton) step, pieces from the new position
-    ab_full = (xh > hi) * soft
-    be_full = (xh < lo) * soft
+    tie = alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs")
+    ab_lim, be_lim, ab_full, be_full = [], [], [], []
+    for i in range(n):
+        if not soft[i]:
+            for lst in (ab_lim, be_lim, ab_full, be_full):
+                lst.append(ca.SX(0))
+            continue
+        hit = ca.logic_and(ratio[i] <= tie, blocked)
+        inside = 1 - above[i] - below[i]
+        ab_lim.append(ca.if_else(hit, inside * up[i], above[i]))
+        be_lim.append(ca.if_else(hit, inside * (d[i] < 0), below[i]))
+        # candidate 2: the full (generalised Newton) step, pieces from the new position
+        ab_full.append(xh[i] > hi[i])
+        be_full.append(xh[i] < lo[i])
     take_full = cost(xh) <= cost(x_lim)
-    return (ca.if_else(take_full, xh, x_lim), ca.if_else(take_full, ab_full, ab_lim),
-            ca.if_else(take_full, be_full, be_lim))
+    return (ca.if_else(take_full, xh, x_lim), ca.if_else(take_full, ca.vertcat(*ab_full), ca.vertcat(*ab_lim)),
+            ca.if_else(take_full, ca.vertcat(*be_full), ca.vertcat(*be_lim)))
 
 
 def _pw_finish(x, above, below, h, a, b, rho, reg):
     """Final correction onto A x = b with the last pieces (removes the accumulated step rounding)."""
     m = a.shape[0]
-    hinv = 1 / (h + rho * (above + below))
+    hinv = _reciprocal_curvature(h, above + below, rho)
     s_fin = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
     x = x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x)))
     return x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x)))
