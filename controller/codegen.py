@@ -70,6 +70,20 @@ def _renamed(f: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
 
 
+def _inline_minmax(c_text: str) -> str:
+    """CasADi's casadi_fmax/casadi_fmin helpers call the C99 library functions, which compilers do not
+    inline (x86-64 and Cortex-M4 have no NaN-aware min/max instruction): about 8 % of a step's
+    instructions were these calls. Replace their bodies by the same C99 semantics written inline
+    (a NaN argument yields the other argument)."""
+    out = c_text
+    for fn, op in (("fmax", ">"), ("fmin", "<")):
+        for suffix in ("", "f"):
+            old = f"return {fn}{suffix}(x, y);"
+            if old in out:
+                out = out.replace(old, f"return (y != y || x {op} y) ? x : y; /* C99 {fn}: NaN -> the other */")
+    return out
+
+
 def check_signature(f: ca.Function) -> int:
     """Check posture_step(u, p, m) -> (y, m_next) against interface.py; returns the memory length."""
     from controller import interface as itf
@@ -117,7 +131,8 @@ def generate(f: ca.Function, gen_dir: Path, real: str = "double") -> dict:
     c_text = (gen_dir / f"{FUNCTION_NAME}.c").read_text()
     if real == "float":
         c_text = _MATH_RE.sub(lambda m: m.group(1) + "f(", c_text)
-        (gen_dir / f"{FUNCTION_NAME}.c").write_text(c_text)
+    c_text = _inline_minmax(c_text)
+    (gen_dir / f"{FUNCTION_NAME}.c").write_text(c_text)
     h_text = (gen_dir / f"{FUNCTION_NAME}.h").read_text()
     hit = _ALLOC_RE.search(c_text)
     if hit:
