@@ -6,17 +6,18 @@ stance legs, collinear feet, infeasible COP, load ramps, sub-sample dt; default 
 and compared with the double CasADi evaluation of the same Function (``make_posture_step(real="float")``,
 whose rounding-level thresholds are the float profile of controller.numerics).
 
-Tolerances (float has eps = 1.2e-7; the QPs' soft rows have weights up to 1e6): every status bit equal;
-duty within 1e-3 (its range is [0, 1]); joint torques within 2e-3 of each joint's torque range
-(2 x the actuator torque limit at the nominal pose), or 2e-3 relative where a (random-parameter)
-command exceeds that range; load shares n within 1e-3 (range [0, 1]); directions c within
-1e-2 (range about +-0.5); COP and pose within 1e-3 m / rad, feet p_l within 1e-4 m. One sequence ramps three legs off (all
-stance feet on one side, collinear): while the lifted legs' weights are small the regularised, nearly
-rank-deficient QP rows amplify float rounding (measured up to 1.1e-2 in duty, 5e-2 in the c of a
-leg at its minimum load share, 1e-4 relative in torque), so that sequence gets 20x these tolerances; there, too, every status bit must be equal except that
-FRICTION_SLACK (max |c| - mu/sqrt(2) > 1e-4, over all legs, including nearly unloaded ones whose c is
-weakly determined) may flip where the reference's slack is within that c tolerance of the threshold (at
-most 1 % of the steps); everywhere else the status bits must be equal.
+Tolerances (float has eps = 1.2e-7; the QPs' soft rows have weights up to 1e6): duty within 1e-3 (its
+range is [0, 1]); joint torques within 2e-3 of each joint's torque range (2 x the actuator torque limit at
+the nominal pose), or 2e-3 relative where a (random-parameter) command exceeds that range; load shares n
+within 1e-3 (range [0, 1]); directions c within 1e-2 (range about +-0.5); COP and pose within 1e-3 m / rad,
+feet p_l within 1e-4 m; every status bit equal.
+
+One sequence ramps three legs off (all stance feet on one side, collinear): while the lifted legs' weights
+are small, the regularised, nearly rank-deficient QP rows amplify float rounding (measured up to 1.1e-2 in
+duty, 5e-2 in the c of a leg at its minimum load share, 1e-4 relative in torque), so that sequence gets
+20x these tolerances, and FRICTION_SLACK (max |c| - mu/sqrt(2) > 1e-4 over all legs, including nearly
+unloaded ones whose c is weakly determined) may flip there where the reference's slack is within that c
+tolerance of the threshold (at most 1 % of all steps); every other status bit must be equal there too.
 """
 from __future__ import annotations
 
