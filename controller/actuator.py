@@ -7,6 +7,7 @@ d = d0 - ln((F_hi - F_lo) / (F - F_lo) - 1) / k, with F clamped to [F(0), F(1)] 
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from . import numerics as num
 from .actuator_fit import logistic_force
@@ -27,8 +28,20 @@ def neutral_duty(f_lo, f_hi, k, d0):
 
 
 def moment_arms(robot: RobotDescription, q):
-    """Linkage moment arms r(q) = dL/dq of every joint (24, signed, m/rad)."""
-    return ca.vertcat(*[j.actuator.moment_arm(q[j.index], xp=ca) for j in robot.joints])
+    """Linkage moment arms r(q) = dL/dq = sign a b sin(phi) / L, L = sqrt(a^2 + b^2 - 2 a b cos(phi)),
+    phi = phi0 + sign q, of every joint (24, signed, m/rad; the description's Actuator.moment_arm).
+    sin(phi) and cos(phi) come from sin(q), cos(q) (which the kinematics also uses) by the angle-addition
+    formulas, so a step evaluates one sine/cosine pair per joint instead of two."""
+    out = []
+    for j in robot.joints:
+        act = j.actuator
+        sq, cq = ca.sin(q[j.index]), ca.cos(q[j.index])
+        s0, c0 = float(np.sin(act.phi0)), float(np.cos(act.phi0))
+        sphi = s0 * cq + act.sign * c0 * sq
+        cphi = c0 * cq - act.sign * s0 * sq
+        length = ca.sqrt(act.a ** 2 + act.b ** 2 - 2.0 * act.a * act.b * cphi)
+        out.append(act.sign * act.a * act.b * sphi / length)
+    return ca.vertcat(*out)
 
 
 def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0, arms=None):

@@ -192,7 +192,8 @@ class _Stages:
                         int_limited=int_limited, force=force_c, moment=moment, fz_low=fz_low, zbar=zbar,
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
                         jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
-                        jm=ca.horzcat(*[ch.mass_jacobian for ch in chains])))
+                        jm=ca.horzcat(*[ch.mass_jacobian for ch in chains]),
+                        arms=moment_arms(robot, q)))  # with the kinematics: shares sin(q), cos(q)
         ctx["qp1"] = vertical_qp_data(pts, n_star, lo, hi, cop_req)
         return ctx
 
@@ -204,7 +205,7 @@ class _Stages:
         n, cop, cop_err, clamped = select_vertical(x1, x1h, hard_ok, ctx["pts"], ctx["n_star"], ctx["lo"],
                                                    ctx["hi"], ctx["cop_req"], any_stance)
         cmax = P["mu"] / np.sqrt(2.0)
-        arms = moment_arms(robot, _split(ctx["us"], itf.INPUTS)["q"])
+        arms = ctx["arms"]
         tau_lim = torque_limits(robot, None, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"], arms=arms)
         jcs, scales = [], []
         k = 0
@@ -214,7 +215,7 @@ class _Stages:
             k += leg.dof
         cstar = c_star(jcs, ctx["R"].T, scales, cmax)
         ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=clamped, cmax=cmax,
-                        cstar=cstar, tau_lim=tau_lim, arms=arms))
+                        cstar=cstar, tau_lim=tau_lim))
         ctx["qp2"] = horizontal_qp_data(ctx["pts"], n, ctx["zbar"], cstar, cmax, ctx["force"], ctx["moment"],
                                         ctx["force"][2])
         return ctx
