@@ -26,7 +26,8 @@ RHO_COP = 1e6  # 1/m^2: weight of the COP error against the load-share deviation
 RHO_FRICTION = 1e2  # 1: weight of a friction-pyramid violation against the c deviation in eq. (18)
 RHO_APPENDIX = 1e6  # 1/m^2: weight of the Appendix Mx, My rows (uneven feet)
 COP_FEASIBLE_TOL = 1e-4  # m: a soft-COP shift below this means the request may be feasible (hard re-solve)
-VERTICAL_ITER = 8  # primal active-set iterations of the vertical QP (fixed: data-independent work)
+VERTICAL_ITER = 11  # primal active-set iterations of the vertical QP (fixed: data-independent work; the
+#   convergence study tests/benchmarks/study_qp_iterations.py found posture-step inputs that need 10)
 HORIZONTAL_ITER = 14  # active-piece iterations of the horizontal QP
 CSTAR_REG = 1e-9  # regularisation of the 2x2 c* least squares
 CSTAR_MARGIN = 0.9  # c* is clamped to this fraction of the friction-pyramid half-width mu/sqrt(2)

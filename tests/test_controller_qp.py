@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from controller.distribution import (
-    HORIZONTAL_ITER, HORIZONTAL_KINDS, RHO_COP, RHO_FRICTION, VERTICAL_KINDS, horizontal_qp_data,
+    HORIZONTAL_ITER, HORIZONTAL_KINDS, RHO_COP, RHO_FRICTION, VERTICAL_ITER, VERTICAL_KINDS, horizontal_qp_data,
     load_bounds, solve_horizontal, solve_vertical, vertical_hard_qp_data, vertical_qp_data, vertical_start,
 )
 from controller.qp import make_qrqp_solver, primal_active_set_qp
@@ -239,3 +239,28 @@ def test_iteration_counts_are_fixed_and_finite_answers_on_degenerate_data():
         assert xs[:6].sum() == pytest.approx(1.0, abs=1e-9)
         assert np.all(xs[:6] >= lo - 1e-12) and np.all(xs[:6] <= hi + 1e-12)
     assert vertical_hard_qp_data and vertical_start and primal_active_set_qp
+
+
+def test_fixed_iteration_counts_cover_the_posture_step_qps():
+    """The convergence study (tests/benchmarks/study_qp_iterations.py) on 20000 QPs as the posture step
+    builds them from InputGenerator inputs of every kind: every instance's iteration state is bitwise
+    fixed within the solvers' fixed counts (with 8 vertical iterations, 3 instances were not, one by
+    0.08 in x)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent / "benchmarks"))
+    import study_qp_iterations as study
+
+    fv, fh, fh0 = study._iter_functions()
+    vd, hd = study.step_instances(20_000)
+    t, h, lo, hi, av, b, x0 = vd
+    z = np.zeros_like(t)
+    need_v = study.iterations_needed(fv, (x0, z, z), (t, h, lo, hi, av, b), VERTICAL_ITER + 2)
+    assert need_v.max() <= VERTICAL_ITER, f"{(need_v > VERTICAL_ITER).sum()} vertical QPs need more iterations"
+    assert need_v.max() >= VERTICAL_ITER - 3  # the set contains hard instances
+    t, h, lo, hi, av, b = hd
+    s0 = [np.array(v) for v in fh0.map(t.shape[1])(t, h, lo, hi, av, b)]
+    need_h = study.iterations_needed(fh, tuple(s0), (t, h, lo, hi, av, b), HORIZONTAL_ITER + 2)
+    assert need_h.max() <= HORIZONTAL_ITER, f"{(need_h > HORIZONTAL_ITER).sum()} horizontal QPs need more"
+    assert need_h.max() >= HORIZONTAL_ITER - 4

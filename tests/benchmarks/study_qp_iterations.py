@@ -58,10 +58,11 @@ def _iter_functions():
     return fv, fh, fh0
 
 
-def iterations_needed(f_iter, state0, data, max_iter):
+def iterations_needed(f_iter, state0, data, max_iter, fixed=None):
     """Per instance: the first k such that the state after k iterations equals every later state up to
     max_iter (bitwise, NaN == NaN), i.e. the iterations the method needs; max_iter means it still changed
-    in the last iteration studied."""
+    in the last iteration studied. With ``fixed``, also the largest |x| change (the state's first block)
+    between iteration ``fixed`` and ``max_iter``: what stopping at the fixed count leaves out."""
     n = state0[0].shape[1]
     states = [tuple(np.array(s) for s in state0)]
     f = f_iter.map(n)
@@ -74,7 +75,11 @@ def iterations_needed(f_iter, state0, data, max_iter):
         for s, ref in zip(states[k], last):
             still &= np.all((s == ref) | (np.isnan(s) & np.isnan(ref)), axis=0)
         conv = np.where(still, k, conv)
-    return conv
+    if fixed is None:
+        return conv
+    nx = state0[0].shape[0]
+    dx = np.abs(states[fixed][0][:nx] - last[0][:nx]).max(axis=0)
+    return conv, float(np.nanmax(dx))
 
 
 def test_instances(n):
@@ -125,7 +130,7 @@ def step_instances(n, seed=1):
     return out[:7], out[7:]
 
 
-def report(name, need, max_iter, fixed):
+def report(name, need, max_iter, fixed, dx):
     vals, counts = np.unique(need, return_counts=True)
     hist = ", ".join(f"{v}: {c}" for v, c in zip(vals, counts))
     worst = need.max()
@@ -133,6 +138,8 @@ def report(name, need, max_iter, fixed):
           f"{np.percentile(need, 99):.0f}, p99.99 {np.percentile(need, 99.99):.0f}, max {worst}"
           f"{' (still changing at ' + str(max_iter) + ')' if worst >= max_iter else ''}; fixed count {fixed}")
     print(f"    histogram {{iterations: instances}}: {hist}")
+    print(f"    beyond the fixed count: {(need > fixed).sum()} instances; largest change of x after iteration "
+          f"{fixed}: {dx:.1e}")
     return worst
 
 
@@ -150,13 +157,14 @@ def main() -> int:
         t, h, lo, hi, av, b, x0 = vd
         n = t.shape[1]
         z = np.zeros_like(t)
-        nv = iterations_needed(fv, (x0, z, z), (t, h, lo, hi, av, b), a.max_iter)
-        worst["vertical"] = max(worst["vertical"], report(f"vertical [{label}]", nv, a.max_iter, VERTICAL_ITER))
+        nv, dxv = iterations_needed(fv, (x0, z, z), (t, h, lo, hi, av, b), a.max_iter, VERTICAL_ITER)
+        worst["vertical"] = max(worst["vertical"], report(f"vertical [{label}]", nv, a.max_iter, VERTICAL_ITER,
+                                                          dxv))
         t, h, lo, hi, av, b = hd
         s0 = [np.array(v) for v in fh0.map(n)(t, h, lo, hi, av, b)]
-        nh = iterations_needed(fh, tuple(s0), (t, h, lo, hi, av, b), a.max_iter)
+        nh, dxh = iterations_needed(fh, tuple(s0), (t, h, lo, hi, av, b), a.max_iter, HORIZONTAL_ITER)
         worst["horizontal"] = max(worst["horizontal"], report(f"horizontal [{label}]", nh, a.max_iter,
-                                                              HORIZONTAL_ITER))
+                                                              HORIZONTAL_ITER, dxh))
 
     print("QP iteration convergence study (state bitwise fixed from the reported iteration on)")
     run("QP tests' instances", *test_instances(a.n_test))
