@@ -7,7 +7,9 @@ d = d0 - ln((F_hi - F_lo) / (F - F_lo) - 1) / k, with F clamped to [F(0), F(1)] 
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
+from . import numerics as num
 from .actuator_fit import logistic_force
 from .description import RobotDescription
 
@@ -25,29 +27,49 @@ def neutral_duty(f_lo, f_hi, k, d0):
     return ca.fmin(ca.fmax(d, 0), 1)
 
 
-def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0):
-    """Duty per joint (24) for joint torques ``tau`` at angles ``q``; returns (duty, saturated, F_cyl)."""
+def moment_arms(robot: RobotDescription, q):
+    """Linkage moment arms r(q) = dL/dq = sign a b sin(phi) / L, L = sqrt(a^2 + b^2 - 2 a b cos(phi)),
+    phi = phi0 + sign q, of every joint (24, signed, m/rad; the description's Actuator.moment_arm).
+    sin(phi) and cos(phi) come from sin(q), cos(q) (which the kinematics also uses) by the angle-addition
+    formulas, so a step evaluates one sine/cosine pair per joint instead of two."""
+    out = []
+    for j in robot.joints:
+        act = j.actuator
+        sq, cq = ca.sin(q[j.index]), ca.cos(q[j.index])
+        s0, c0 = float(np.sin(act.phi0)), float(np.cos(act.phi0))
+        sphi = s0 * cq + act.sign * c0 * sq
+        cphi = c0 * cq - act.sign * s0 * sq
+        length = ca.sqrt(act.a ** 2 + act.b ** 2 - 2.0 * act.a * act.b * cphi)
+        out.append(act.sign * act.a * act.b * sphi / length)
+    return ca.vertcat(*out)
+
+
+def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0, arms=None):
+    """Duty per joint (24) for joint torques ``tau`` at angles ``q``; returns (duty, saturated, F_cyl).
+    ``arms``: the moment arms at q if already computed (:func:`moment_arms`)."""
     f0, f1 = curve_range(f_lo, f_hi, k, d0)
+    k_inv = ca.fmin(1 / k, 1e30)  # one reciprocal for all joints (kept a product, not 24 divisions)
     duties, sat, forces = [], [], []
     for j in robot.joints:
-        arm = j.actuator.moment_arm(q[j.index], xp=ca)
+        arm = j.actuator.moment_arm(q[j.index], xp=ca) if arms is None else arms[j.index]
         arm = ca.if_else(ca.fabs(arm) < MOMENT_ARM_MIN, ca.if_else(arm < 0, -MOMENT_ARM_MIN, MOMENT_ARM_MIN), arm)
         force = tau[j.index] / (j.actuator.n_cylinders * arm)
         fc = ca.fmin(ca.fmax(force, f0), f1)
         ratio = (f_hi - f_lo) / ca.fmax(fc - f_lo, 1e-12) - 1
-        d = d0 - ca.log(ca.fmax(ratio, 1e-300)) / k
+        d = d0 - ca.log(ca.fmax(ratio, num.tol("tiny"))) * k_inv
         duties.append(ca.fmin(ca.fmax(d, 0), 1))
         sat.append(ca.logic_or(force > f1, force < f0))
         forces.append(force)
     return ca.vertcat(*duties), ca.sum1(ca.vertcat(*sat)) > 0, ca.vertcat(*forces)
 
 
-def torque_limits(robot: RobotDescription, q, f_lo, f_hi, k, d0):
-    """Largest joint torque magnitude per joint: n_cyl * min(|F(0)|, |F(1)|) * |r(q)| (24)."""
+def torque_limits(robot: RobotDescription, q, f_lo, f_hi, k, d0, arms=None):
+    """Largest joint torque magnitude per joint: n_cyl * min(|F(0)|, |F(1)|) * |r(q)| (24).
+    ``arms``: the moment arms at q if already computed (:func:`moment_arms`)."""
     f0, f1 = curve_range(f_lo, f_hi, k, d0)
     fmax = ca.fmin(ca.fabs(f0), ca.fabs(f1))
-    return ca.vertcat(*[j.actuator.n_cylinders * fmax * ca.fabs(j.actuator.moment_arm(q[j.index], xp=ca))
-                        for j in robot.joints])
+    arms = moment_arms(robot, q) if arms is None else arms
+    return ca.vertcat(*[j.actuator.n_cylinders * fmax * ca.fabs(arms[j.index]) for j in robot.joints])
 
 
 def make_torque_to_duty(robot: RobotDescription) -> ca.Function:

@@ -29,7 +29,10 @@ from typing import Sequence
 
 import casadi as ca
 
+from . import numerics as num
+
 HARD, SOFT, FREE = "hard", "soft", "free"
+BIG = 1e30  # "no bound / no blocking": larger than any ratio or multiplier, finite in float
 
 
 @dataclass(frozen=True)
@@ -45,16 +48,20 @@ class QPResult:
 
 def spd_solve(s: ca.SX, r: ca.SX) -> ca.SX:
     """Solve s z = r for a small symmetric positive definite ``s`` by an unrolled LDL^T factorisation
-    (no square roots, no pivoting; about a third of the operations of CasADi's generic SX solve)."""
+    (no square roots, no pivoting; about a third of the operations of CasADi's generic SX solve).
+    One reciprocal per pivot, then multiplications (capped at BIG so that CasADi does not rewrite the
+    products x * (1/d) into divisions, which cost 10-20x a multiplication on the targets' FPUs)."""
     n = s.shape[0]
     lmat = [[None] * n for _ in range(n)]
     d = [None] * n
+    dinv = [None] * n
     for j in range(n):
         dj = s[j, j]
         for k in range(j):
             dj = dj - lmat[j][k] ** 2 * d[k]
         d[j] = dj
-        inv = 1 / dj
+        inv = ca.fmin(1 / dj, BIG)
+        dinv[j] = inv
         for i in range(j + 1, n):
             v = s[i, j]
             for k in range(j):
@@ -68,7 +75,7 @@ def spd_solve(s: ca.SX, r: ca.SX) -> ca.SX:
         y[i] = v
     z = [None] * n
     for i in reversed(range(n)):
-        v = y[i] / d[i]
+        v = y[i] * dinv[i]
         for k in range(i + 1, n):
             v = v - lmat[k][i] * z[k]
         z[i] = v
@@ -137,7 +144,7 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
     n = target.shape[0]
     m = a.shape[0]
     hard = ca.DM([1.0 if k == HARD else 0.0 for k in kinds])
-    big = 1e300
+    big = BIG
     fixed = at_lo + at_hi
     xh, lam = _eqp(target, h, a, b, x, fixed, m, reg)
     d = xh - x
@@ -156,7 +163,7 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
     blocked = alpha < 1.0
     x = x + alpha * d
     # newly blocking variables join the working set
-    hit = ca.logic_and(ratios <= alpha * (1 + 1e-12) + 1e-15, blocked)
+    hit = ca.logic_and(ratios <= alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs"), blocked)
     new_hi = ca.logic_and(hit, d > 0)
     new_lo = ca.logic_and(hit, d < 0)
     # full step: bound multipliers of the working set; release the most negative
@@ -164,7 +171,7 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
     mu = at_hi * (atl - h * (x - target)) + at_lo * (h * (x - target) - atl)
     mu_m = ca.if_else(fixed > 0.5, mu, big)
     mu_min = ca.mmin(mu_m)
-    release = ca.logic_and(ca.logic_and(mu_m <= mu_min, mu_min < -1e-13), ca.logic_not(blocked))
+    release = ca.logic_and(ca.logic_and(mu_m <= mu_min, mu_min < -num.tol("release")), ca.logic_not(blocked))
     at_hi = ca.if_else(blocked, ca.fmax(at_hi, new_hi), at_hi * (1 - release)) * hard
     at_lo = ca.if_else(blocked, ca.fmax(at_lo, new_lo), at_lo * (1 - release)) * hard
     # snap working-set variables exactly onto their bounds
@@ -173,8 +180,8 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
 
 
 def primal_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX,
-                         kinds: Sequence[str], x0: ca.SX, n_iter: int = 10, reg: float = 1e-12,
-                         tol: float = 1e-12) -> QPResult:
+                         kinds: Sequence[str], x0: ca.SX, n_iter: int = 10, reg: float | None = None,
+                         tol: float | None = None) -> QPResult:
     """Primal active-set method (hard boxes and free variables), unrolled for ``n_iter`` iterations.
 
     Starts from a point ``x0`` that satisfies A x0 = b and the bounds; every iterate stays feasible and
@@ -184,6 +191,8 @@ def primal_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX
     working-set bound with the most negative multiplier. Converged answers are the exact KKT point.
     """
     n = target.shape[0]
+    reg = num.tol("qp_reg") if reg is None else reg
+    tol = num.tol("as_step") if tol is None else tol
     x, at_lo, at_hi = x0, ca.SX.zeros(n, 1), ca.SX.zeros(n, 1)
     lam = ca.SX.zeros(a.shape[0], 1)
     for _ in range(n_iter):
@@ -204,16 +213,19 @@ def _pas_finish(x, at_lo, at_hi, h, lo, hi, a, b, kinds, reg):
     xc = x
     for _ in range(2):
         xc = xc + hinv * ca.mtimes(a.T, spd_solve(s, b - ca.mtimes(a, xc)))
-    inside = ca.logic_and(ca.mmin(hard * (xc - lo)) > -1e-12, ca.mmin(hard * (hi - xc)) > -1e-12)
+    eb = num.tol("bound")
+    inside = ca.logic_and(ca.mmin(hard * (xc - lo)) > -eb, ca.mmin(hard * (hi - xc)) > -eb)
     return ca.if_else(inside, xc, x)
 
 
 def polish_fixed_set(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX, at_lo: ca.SX,
-                     at_hi: ca.SX, reg: float = 1e-12, tol: float = 1e-12):
+                     at_hi: ca.SX, reg: float | None = None, tol: float | None = None):
     """Solve the equality QP with a given working set (hard boxes) and certify it: returns (x, ok) with
     ok = 1 when x is within the bounds, satisfies A x = b, and the bound multipliers are >= 0, i.e.
     x is the exact KKT point of the hard QP."""
     m = a.shape[0]
+    reg = num.tol("qp_reg") if reg is None else reg
+    tol = num.tol("bound") if tol is None else tol
     fixed = at_lo + at_hi
     x0 = at_lo * lo + at_hi * hi
     x, lam = _eqp(target, h, a, b, x0, fixed, m, reg)
@@ -221,14 +233,34 @@ def polish_fixed_set(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b:
     mu = at_hi * (atl - h * (x - target)) + at_lo * (h * (x - target) - atl)
     scale = 1 + ca.mmax(ca.fabs(atl))
     ok = ca.logic_and(ca.logic_and(ca.mmin(x - lo) > -tol, ca.mmin(hi - x) > -tol),
-                      ca.logic_and(ca.mmin(mu) > -1e-9 * scale, ca.mmax(ca.fabs(ca.mtimes(a, x) - b)) < 1e-9))
+                      ca.logic_and(ca.mmin(mu) > -num.tol("kkt_mu") * scale,
+                                   ca.mmax(ca.fabs(ca.mtimes(a, x) - b)) < num.tol("kkt_res")))
     return x, ok
+
+
+def _reciprocal_curvature(h, out, rho):
+    """1 / (h + rho out) per variable, out in {0, 1}. With constant h and rho it is a selection between
+    two constants (no division in the iteration; a reciprocal here would make every product with it
+    a division after CasADi's x * (1/y) -> x / y rewrite)."""
+    n = h.shape[0]
+    rho_const = isinstance(rho, (int, float)) or ca.SX(rho).is_constant()
+    vals = []
+    for i in range(n):
+        hi_ = ca.SX(h[i])
+        oi = ca.SX(out[i])
+        if rho_const and hi_.is_constant():
+            c0 = 1.0 / float(ca.DM(hi_))
+            c1 = 1.0 / (float(ca.DM(hi_)) + float(ca.DM(ca.SX(rho))))
+            vals.append(ca.SX(c0) if oi.is_zero() else ca.if_else(oi, c1, c0))
+        else:
+            vals.append(1 / (hi_ + rho * oi))
+    return ca.vertcat(*vals)
 
 
 def _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg):
     m = a.shape[0]
     out = above + below
-    hinv = 1 / (h + rho * out)
+    hinv = _reciprocal_curvature(h, out, rho)
     tgt = (h * target + rho * (above * hi + below * lo)) * hinv
     s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
     lam = spd_solve(s, b - ca.mtimes(a, tgt))
@@ -244,44 +276,67 @@ def _pw_init(target, h, lo, hi, a, b, kinds, rho, reg):
 
 
 def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
-    """One iteration of :func:`piecewise_active_set_qp`; returns (x, above, below)."""
-    soft = ca.DM([1.0 if k == SOFT else 0.0 for k in kinds])
-    big = 1e300
-    tol = 1e-15
+    """One iteration of :func:`piecewise_active_set_qp`; returns (x, above, below).
+
+    The piece flags are exactly 0 or 1 and used as conditions directly; free variables never block.
+    Per soft variable: the next breakpoint in the direction of motion is lo (below, moving up) or hi
+    (inside) when moving up, hi (above) or lo (inside) when moving down; none if moving further out."""
+    n = target.shape[0]
+    soft = [k == SOFT for k in kinds]
+    big = BIG
+    tol = num.tol("pw_step")
 
     def cost(xx):
-        over = ca.fmax(xx - hi, 0) + ca.fmax(lo - xx, 0)
-        return 0.5 * ca.sum1(h * (xx - target) ** 2) + 0.5 * rho * ca.sum1(soft * over ** 2)
+        terms = []
+        for i in range(n):
+            e = h[i] * (xx[i] - target[i]) ** 2
+            if soft[i]:
+                e = e + rho * (ca.fmax(xx[i] - hi[i], 0) + ca.fmax(lo[i] - xx[i], 0)) ** 2
+            terms.append(e)
+        return 0.5 * ca.sum1(ca.vertcat(*terms))
 
     xh, _ = _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg)
     d = xh - x
-    inside = 1 - above - below
-    # the next breakpoint in the direction of motion (one division per variable): inside -> the bound
-    # ahead; above -> hi when moving down; below -> lo when moving up
-    up = d > 0
-    bound = ca.if_else(up, ca.if_else(below > 0.5, lo, hi), ca.if_else(above > 0.5, hi, lo))
-    valid = ca.logic_and(ca.fabs(d) > tol, ca.logic_or(inside > 0.5, ca.if_else(up, below, above) > 0.5))
-    ratio = ca.if_else(valid, (bound - x) / ca.if_else(valid, d, 1), big)
-    ratio = ca.if_else(soft > 0.5, ca.fmax(ratio, 0), big)
+    ratio, up = [], []
+    for i in range(n):
+        if not soft[i]:
+            ratio.append(ca.SX(big))
+            up.append(None)
+            continue
+        u = d[i] > 0
+        bound = ca.if_else(u, ca.if_else(below[i], lo[i], hi[i]), ca.if_else(above[i], hi[i], lo[i]))
+        valid = ca.logic_and(ca.fabs(d[i]) > tol, ca.if_else(u, 1 - above[i], 1 - below[i]))
+        # no division guard needed: an invalid ratio is discarded by the (non-propagating) selection
+        ratio.append(ca.if_else(valid, ca.fmax((bound - x[i]) / d[i], 0), big))
+        up.append(u)
+    ratio = ca.vertcat(*ratio)
     alpha = ca.fmin(ca.mmin(ratio), 1.0)
     blocked = alpha < 1.0
     # candidate 1: step to the first breakpoint, the blocking variable changes piece
     x_lim = x + alpha * d
-    hit = ca.logic_and(ratio <= alpha * (1 + 1e-12) + 1e-15, blocked)
-    ab_lim = ca.if_else(hit, inside * (d > 0), above) * soft
-    be_lim = ca.if_else(hit, inside * (d < 0), below) * soft
-    # candidate 2: the full (generalised Newton) step, pieces from the new position
-    ab_full = (xh > hi) * soft
-    be_full = (xh < lo) * soft
+    tie = alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs")
+    ab_lim, be_lim, ab_full, be_full = [], [], [], []
+    for i in range(n):
+        if not soft[i]:
+            for lst in (ab_lim, be_lim, ab_full, be_full):
+                lst.append(ca.SX(0))
+            continue
+        hit = ca.logic_and(ratio[i] <= tie, blocked)
+        inside = 1 - above[i] - below[i]
+        ab_lim.append(ca.if_else(hit, inside * up[i], above[i]))
+        be_lim.append(ca.if_else(hit, inside * (d[i] < 0), below[i]))
+        # candidate 2: the full (generalised Newton) step, pieces from the new position
+        ab_full.append(xh[i] > hi[i])
+        be_full.append(xh[i] < lo[i])
     take_full = cost(xh) <= cost(x_lim)
-    return (ca.if_else(take_full, xh, x_lim), ca.if_else(take_full, ab_full, ab_lim),
-            ca.if_else(take_full, be_full, be_lim))
+    return (ca.if_else(take_full, xh, x_lim), ca.if_else(take_full, ca.vertcat(*ab_full), ca.vertcat(*ab_lim)),
+            ca.if_else(take_full, ca.vertcat(*be_full), ca.vertcat(*be_lim)))
 
 
 def _pw_finish(x, above, below, h, a, b, rho, reg):
     """Final correction onto A x = b with the last pieces (removes the accumulated step rounding)."""
     m = a.shape[0]
-    hinv = 1 / (h + rho * (above + below))
+    hinv = _reciprocal_curvature(h, above + below, rho)
     s_fin = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
     x = x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x)))
     return x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x)))
@@ -328,7 +383,7 @@ def make_folded_qp(name: str, method: str, kinds: Sequence[str], m: int, n_iter:
     tt, hh, ll, uu, av, bb = unpacked
     aa = ca.reshape(av, m, n)
     if method == "active_set":
-        xn, s1n, s2n, _ = _pas_step(xs, s1, s2, tt, hh, ll, uu, aa, bb, kinds, reg, 1e-12)
+        xn, s1n, s2n, _ = _pas_step(xs, s1, s2, tt, hh, ll, uu, aa, bb, kinds, reg, num.tol("as_step"))
         init = ca.vertcat(x0, ca.SX.zeros(2 * n, 1))
     elif method == "piecewise":
         xn, s2n, s1n = _pw_step(xs, s2, s1, tt, hh, ll, uu, aa, bb, kinds, rho, reg)
@@ -353,3 +408,95 @@ def make_folded_qp(name: str, method: str, kinds: Sequence[str], m: int, n_iter:
                        ["target", "h", "lo", "hi", "A", "b", "x0"], ["x", "at_lo", "at_hi"])
 
 
+
+
+def specialise(data: Sequence[ca.SX]):
+    """Split QP data into its constant and its variable entries.
+
+    Returns ``(var, rebuild)``: ``var`` the column of the entries of ``data`` (SX matrices, densified)
+    that are not constants, and ``rebuild(v)`` the list of matrices of the same shapes with the
+    constants in place and ``v`` (of var's length) in the variable entries. A solver built on
+    ``rebuild(symbols)`` keeps the constants (unit weights, structural zeros of A, fixed bounds) that
+    the problem's structure gives, so SX simplification removes their operations, as in the unrolled
+    solvers, while the loop body is generated once."""
+    var = []
+    layout = []
+    for d in data:
+        d = ca.densify(ca.SX(d))
+        cells = []
+        for j in range(d.size2()):
+            for i in range(d.size1()):
+                e = d[i, j]
+                if e.is_constant():
+                    cells.append(float(ca.DM(e)))
+                else:
+                    cells.append(len(var))
+                    var.append(e)
+        layout.append((d.size1(), d.size2(), cells))
+
+    def rebuild(v):
+        out = []
+        for n1, n2, cells in layout:
+            mat = ca.SX.zeros(n1, n2)
+            for k, c in enumerate(cells):
+                i, j = k % n1, k // n1
+                mat[i, j] = v[c] if isinstance(c, int) else c
+            out.append(mat)
+        return out
+
+    return (ca.vertcat(*var) if var else ca.SX.zeros(0, 1)), rebuild
+
+
+def make_compact_qp(name: str, method: str, kinds: Sequence[str], data: Sequence[ca.SX], n_iter: int,
+                    rho: float = 0.0, reg: float | None = None):
+    """The unrolled method of :func:`make_folded_qp` specialised to the constant structure of ``data``
+    (target, h, lo, hi, A, b as SX expressions of the caller's symbols, see :func:`specialise`).
+
+    Returns ``(f, var)``: ``var`` the SX column of data entries the caller must compute and ``f`` the MX
+    Function ``(var, x0) -> (x, at_lo, at_hi)``; the initialisation, the iteration body and the finish
+    are SX Functions of (state, var), the body called ``n_iter`` times in sequence (the C calls one
+    body; no per-iteration copies of the data and no accumulator storage). ``method``: 'active_set'
+    (x0 used) or 'piecewise' (x0 ignored, at_lo/at_hi = below/above)."""
+    reg = num.tol("qp_reg") if reg is None else reg
+    n = len(kinds)
+    var, rebuild = specialise(data)
+    v = ca.SX.sym("v", var.shape[0])
+    t, h, lo, hi, a, b = rebuild(v)
+    x0 = ca.SX.sym("x0", n)
+    # working-set / piece flags exist only for the bounded variables (hard boxes for the active set, soft
+    # boxes for the pieces); the others' flags are the constant 0 the methods give them
+    boxed = [i for i, k in enumerate(kinds) if k == (HARD if method == "active_set" else SOFT)]
+    nb = len(boxed)
+    state = ca.SX.sym("state", n + 2 * nb)
+    xs = state[:n]
+
+    def spread(flags):
+        full = ca.SX.zeros(n, 1)
+        for k, i in enumerate(boxed):
+            full[i] = flags[k]
+        return full
+
+    def pick(full):
+        return ca.vertcat(*[full[i] for i in boxed])
+
+    s1, s2 = spread(state[n:n + nb]), spread(state[n + nb:])
+    if method == "active_set":
+        xn, s1n, s2n, _ = _pas_step(xs, s1, s2, t, h, lo, hi, a, b, kinds, reg, num.tol("as_step"))
+        init = ca.vertcat(x0, ca.SX.zeros(2 * nb, 1))
+        xf = _pas_finish(xs, s1, s2, h, lo, hi, a, b, kinds, reg)
+    elif method == "piecewise":
+        xn, s2n, s1n = _pw_step(xs, s2, s1, t, h, lo, hi, a, b, kinds, rho, reg)
+        xi, ab, be = _pw_init(t, h, lo, hi, a, b, kinds, rho, reg)
+        init = ca.vertcat(xi, pick(be), pick(ab))
+        xf = _pw_finish(xs, s2, s1, h, a, b, rho, reg)
+    else:
+        raise ValueError(f"method must be 'active_set' or 'piecewise', got {method!r}")
+    f_init = ca.Function(f"{name}_init", [v, x0], [init])
+    body = ca.Function(f"{name}_iter", [state, v], [ca.vertcat(xn, pick(s1n), pick(s2n))])
+    f_fin = ca.Function(f"{name}_finish", [state, v], [xf, s1, s2])
+    mv, mx0 = ca.MX.sym("v", var.shape[0]), ca.MX.sym("x0", n)
+    st = f_init(mv, mx0)
+    for _ in range(n_iter):
+        st = body(st, mv)
+    f = ca.Function(name, [mv, mx0], list(f_fin(st, mv)), ["v", "x0"], ["x", "at_lo", "at_hi"])
+    return f, var

@@ -16,7 +16,8 @@ import casadi as ca
 import numpy as np
 
 from . import interface as itf
-from .actuator import neutral_duty, torque_limits, torque_to_duty
+from . import numerics as num
+from .actuator import moment_arms, neutral_duty, torque_limits, torque_to_duty
 from .description import RobotDescription, load_robot
 from .distribution import (
     HORIZONTAL_ITER, HORIZONTAL_KINDS, QP_REG, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_ITER,
@@ -25,15 +26,20 @@ from .distribution import (
 )
 from .kinematics import leg_chain, robot_com
 from .pose import ground_normal_in_body, pose_estimate
-from .qp import make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve
+from .qp import make_compact_qp, make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve, specialise
 
 S = itf.Status
-WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL
+WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL (double; numerics.tol("wrench"))
 FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
 VEL_REG = 1e-6  # regularisation of the body-velocity least squares
 NULL_REG = 1e-12  # regularisation of the null-space projector
 SWING_BLEND_W = 0.2  # 1: the swing spring acts with weight clip(1 - w / SWING_BLEND_W, 0, 1)
 FZ_ABS_MIN = 1e-3  # N: Fz is never below this, whatever Fz_min (the distribution divides by Fz)
+#: "compact" (default): MX composition of common-subexpression-eliminated SX stages around the QP
+#: iterations as ``fold`` loops (small C, fast from cache); "unrolled": one straight-line SX Function;
+#: "folded": as compact without the CSE of the stages; "qrqp": CasADi qrqp for the QPs (comparison)
+QP_BACKENDS = ("compact", "unrolled", "folded", "qrqp")
+DEFAULT_BACKEND = "compact"
 
 
 def _split(vec, signals):
@@ -128,7 +134,7 @@ class _Stages:
         ts = P["sample_period"]
         # --- step 11: sample clock
         clock = M["clock"] + U["dt"]
-        new = ca.logic_or(clock >= ts - 1e-12, M["started"] < 0.5)
+        new = ca.logic_or(clock >= ts - num.tol("clock"), M["started"] < 0.5)
         after = clock - ts
         clock_next = ca.if_else(new, ca.if_else(ca.logic_and(after < ts, after > 0), after, 0), clock)
         # --- step 1: kinematics
@@ -211,7 +217,8 @@ class _Stages:
                         int_limited=int_limited, force=force_c, moment=moment, fz_low=fz_low, zbar=zbar,
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
                         jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
-                        jm=ca.horzcat(*[ch.mass_jacobian for ch in chains])))
+                        jm=ca.horzcat(*[ch.mass_jacobian for ch in chains]),
+                        arms=moment_arms(robot, q)))  # with the kinematics: shares sin(q), cos(q)
         ctx["qp1"] = vertical_qp_data(pts, n_star, lo, hi, cop_req)
         return ctx
 
@@ -223,8 +230,8 @@ class _Stages:
         n, cop, cop_err, clamped = select_vertical(x1, x1h, hard_ok, ctx["pts"], ctx["n_star"], ctx["lo"],
                                                    ctx["hi"], ctx["cop_req"], any_stance)
         cmax = P["mu"] / np.sqrt(2.0)
-        tau_lim = torque_limits(robot, _split(ctx["us"], itf.INPUTS)["q"], P["act_F_lo"], P["act_F_hi"],
-                                P["act_k"], P["act_d0"])
+        arms = ctx["arms"]
+        tau_lim = torque_limits(robot, None, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"], arms=arms)
         jcs, scales = [], []
         k = 0
         for leg in robot.legs:
@@ -282,7 +289,8 @@ class _Stages:
             tau = tau + blend * ca.mtimes(jw.T, f_sw)
             taus.append(tau)
         tau = ca.vertcat(*taus)
-        duty, sat, _ = torque_to_duty(robot, q, tau, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
+        duty, sat, _ = torque_to_duty(robot, q, tau, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"],
+                                      arms=ctx["arms"])
         # --- status
         few = ctx["n_stance"] < 3
         collinear = ctx["degraded"] * (ctx["n_stance"] >= 3)
@@ -290,7 +298,7 @@ class _Stages:
                 + S.FRICTION_SLACK * (slack > FRICTION_TOL) + S.FZ_CLAMPED * ctx["fz_low"]
                 + S.COLLINEAR_FEET * collinear + S.ACTUATOR_SATURATED * sat
                 + S.PARAM_INVALID * ctx["p_bad"] + S.NEW_SAMPLE + S.INTEGRATOR_LIMITED * ctx["int_limited"]
-                + S.WRENCH_RESIDUAL * ca.logic_or(res_f > WRENCH_TOL, res_m > WRENCH_TOL)
+                + S.WRENCH_RESIDUAL * ca.logic_or(res_f > num.tol("wrench"), res_m > num.tol("wrench"))
                 + S.POSE_ESTIMATE_DEGRADED * ctx["degraded"])
         y_new = ca.vertcat(duty, tau, n, c, ctx["cop"], ctx["force"], ctx["moment"],
                            ca.reshape(ctx["pts"], 18, 1), ctx["pose"], ctx["cop_err"], slack,
@@ -319,16 +327,29 @@ class _Stages:
         return y, m_next
 
 
-def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = "unrolled") -> ca.Function:
+def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = DEFAULT_BACKEND,
+                      real: str = "double") -> ca.Function:
     """The controller step ``posture_step(u, p, m) -> (y, m_next)`` (DESIGN.md section 2, steps 1-11).
 
-    ``qp_backend``: "unrolled" (one SX Function, fixed-iteration active-set QPs inlined: self-contained
-    straight-line C), "folded" (the same arithmetic with the QP iterations as ``fold`` loops over one
-    SX body each: MX of SX Functions, much smaller C) or "qrqp" (the same QPs by CasADi qpsol 'qrqp').
+    ``qp_backend``: "compact" (default: the QP iterations as ``fold`` loops over one SX body each, the
+    stages before, between and after them SX Functions with common subexpressions eliminated; an MX
+    composition whose C calls each body in a loop: small code that runs from cache), "unrolled" (one SX
+    Function, fixed-iteration active-set QPs inlined: self-contained straight-line C, the same
+    arithmetic), "folded" (compact without the CSE of the stages) or "qrqp" (the same QPs by CasADi
+    qpsol 'qrqp').
+
+    ``real``: the precision the Function's C will run in, "double" (host) or "float" (target); it
+    selects the rounding-level thresholds of :mod:`controller.numerics` (the Function itself always
+    evaluates in double in CasADi).
     """
+    with num.precision(real):
+        return _make_posture_step(robot, qp_backend)
+
+
+def _make_posture_step(robot: RobotDescription | None, qp_backend: str) -> ca.Function:
     robot = load_robot() if robot is None else robot
-    if qp_backend not in ("unrolled", "folded", "qrqp"):
-        raise ValueError(f"qp_backend must be 'unrolled', 'folded' or 'qrqp', got {qp_backend!r}")
+    if qp_backend not in QP_BACKENDS:
+        raise ValueError(f"qp_backend must be one of {QP_BACKENDS}, got {qp_backend!r}")
     nu, npar, nm = (itf.total_size(s) for s in (itf.INPUTS, itf.PARAMS, itf.MEMORY))
     st = _Stages(robot)
     names_in, names_out = ["u", "p", "m"], ["y", "m_next"]
@@ -345,7 +366,7 @@ def make_posture_step(robot: RobotDescription | None = None, qp_backend: str = "
 
 def _pack(d):
     keys = sorted(d)
-    return keys, ca.vertcat(*[ca.vec(d[k]) for k in keys]), [d[k].shape for k in keys]
+    return keys, ca.densify(ca.vertcat(*[ca.vec(d[k]) for k in keys])), [d[k].shape for k in keys]
 
 
 def _unpack(keys, shapes, vec):
@@ -358,8 +379,11 @@ def _unpack(keys, shapes, vec):
 
 
 def _make_staged_step(robot, st, nu, npar, nm, backend):
-    """MX composition of the SX stages around the QP solvers: ``backend`` 'qrqp' (CasADi qpsol) or
-    'folded' (the unrolled methods as loops: identical arithmetic, the iteration body generated once)."""
+    """MX composition of the SX stages around the QP solvers: ``backend`` 'qrqp' (CasADi qpsol),
+    'folded' (the unrolled methods as loops: identical arithmetic, the iteration body generated once) or
+    'compact' (as folded, each stage's common subexpressions eliminated: the same values, fewer operations)."""
+    if backend == "compact":
+        return _make_compact_step(robot, st, nu, npar, nm)
     u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
     ctx = st.stage_a(u, p, m)
     qp1 = ctx.pop("qp1")
@@ -390,16 +414,61 @@ def _make_staged_step(robot, st, nu, npar, nm, backend):
         rb = fb(ra[0], xv, xvh, okv)
         xh = make_qrqp_solver("horizontal", HORIZONTAL_KINDS, 5, rho=RHO_FRICTION)(*rb[1:7])
     else:
-        fv = make_folded_qp("vertical", "active_set", VERTICAL_KINDS, 3, VERTICAL_ITER, reg=QP_REG)
+        fv = make_folded_qp("vertical", "active_set", VERTICAL_KINDS, 3, VERTICAL_ITER, reg=num.tol("qp_reg"))
         xv, at_lo, at_hi = fv(*ra[1:7], ra[13])
         th, hh, lh, uh, ah, bh = (ca.SX.sym(k, *v.shape) for k, v in zip("thluab", hard))
         al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
         pol = ca.Function("vertical_polish", [th, hh, lh, uh, ah, bh, al, au],
-                          list(polish_fixed_set(th, hh, lh, uh, ah, bh, al, au, reg=QP_REG)))
+                          list(polish_fixed_set(th, hh, lh, uh, ah, bh, al, au, reg=num.tol("qp_reg"))))
         xvh, okv = pol(*ra[7:13], at_lo[:6], at_hi[:6])
         rb = fb(ra[0], xv, xvh, okv)
         fh = make_folded_qp("horizontal", "piecewise", HORIZONTAL_KINDS, 5, HORIZONTAL_ITER, rho=RHO_FRICTION,
-                            reg=QP_REG)
+                            reg=num.tol("qp_reg"))
         xh = fh(*rb[1:7], ca.MX.zeros(14, 1))[0]
     y, mn = fc(rb[0], xh)
+    return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])
+
+
+def _make_compact_step(robot, st, nu, npar, nm):
+    """The 'compact' backend: the folded step with each QP specialised to its constant structure
+    (:func:`controller.qp.make_compact_qp`: unit weights, structural zeros of A and fixed bounds stay
+    constants, so the loop bodies have the unrolled solvers' simplified arithmetic) and each SX stage's
+    common subexpressions eliminated. Values equal the unrolled step's to rounding."""
+    u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
+    ctx = st.stage_a(u, p, m)
+    qp1 = ctx.pop("qp1")
+    hard = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
+    x0v = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
+    fv, var1 = make_compact_qp("vertical", "active_set", VERTICAL_KINDS, qp1, VERTICAL_ITER)
+    varh, rebuild_h = specialise(hard)
+    # the stages pass on only what later stages use: stage_a's context (without the memory vector, which
+    # stage_c reads from the step's input), stage_b only what it adds
+    ctx = {k: ca.SX(v) for k, v in ctx.items() if k != "m"}
+    keys_a, vec_a, shapes_a = _pack(ctx)
+    fa = ca.Function("stage_a", [u, p, m], ca.cse([vec_a, var1, varh, x0v]))
+    za = ca.SX.sym("za", vec_a.shape[0])
+    x1, x1h, ok = ca.SX.sym("x1", 8), ca.SX.sym("x1h", 6), ca.SX.sym("ok")
+    ctx_a = _unpack(keys_a, shapes_a, za)
+    ctx_b = st.stage_b(dict(ctx_a), x1, x1h, ok)
+    qp2 = ctx_b.pop("qp2")
+    fh, var2 = make_compact_qp("horizontal", "piecewise", HORIZONTAL_KINDS, qp2, HORIZONTAL_ITER, rho=RHO_FRICTION)
+    new_b = {k: ca.SX(v) for k, v in ctx_b.items() if k not in ctx_a}
+    keys_b, vec_b, shapes_b = _pack(new_b)
+    fb = ca.Function("stage_b", [za, x1, x1h, ok], ca.cse([vec_b, var2]))
+    zb = ca.SX.sym("zb", vec_b.shape[0])
+    x2 = ca.SX.sym("x2", 14)
+    mc = ca.SX.sym("m", nm)
+    y, m_next = st.stage_c({**_unpack(keys_a, shapes_a, za), **_unpack(keys_b, shapes_b, zb), "m": mc}, x2)
+    fc = ca.Function("stage_c", [za, zb, mc, x2], ca.cse([y, m_next]))
+    vh = ca.SX.sym("vh", varh.shape[0])
+    al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
+    pol = ca.Function("vertical_polish", [vh, al, au],
+                      list(polish_fixed_set(*rebuild_h(vh), al, au, reg=num.tol("qp_reg"))))
+    U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
+    ra = fa(U, Pm, Mm)
+    xv, at_lo, at_hi = fv(ra[1], ra[3])
+    xvh, okv = pol(ra[2], at_lo[:6], at_hi[:6])
+    rb = fb(ra[0], xv, xvh, okv)
+    xh = fh(rb[1], ca.MX.zeros(14, 1))[0]
+    y, mn = fc(ra[0], rb[0], Mm, xh)
     return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])
