@@ -5,7 +5,8 @@ its normal n_B = (-a, -b, 1)/|.| gives pitch = -asin(n_Bx), roll = atan2(n_By, n
 Height = stance-weighted mean of -p_lz (p_l = R W_l, eq. 11). x, y and yaw: all feet, regardless of
 state, against their nominal footprint (a 2-D Procrustes fit, exact for a rigid planar displacement).
 Rolling-foot compensation: the contact point is the foot centre minus r * ground normal (previous
-attitude). With fewer than three stance feet or a singular fit, the previous attitude is held
+attitude), and x, y, yaw are fitted to the rolling anchors (contact point minus the distance the foot has
+rolled since the nominal stance, r phi x e_z). With fewer than three stance feet or a singular fit, the previous attitude is held
 (POSE_ESTIMATE_DEGRADED).
 """
 from __future__ import annotations
@@ -50,10 +51,15 @@ def nominal_footprint(robot: RobotDescription) -> np.ndarray:
     return w - np.outer(r, [0.0, 0.0, 1.0])
 
 
-def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev):
+def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev, foot_rot_b=None):
     """Pose estimate expressions.
 
-    feet_b: 3x6 foot-sphere centres W_l in B; weight: 6 stance weights; att_prev: (roll, pitch) held.
+    feet_b: 3x6 foot-sphere centres W_l in B; weight: 6 stance weights; att_prev: (roll, pitch) held;
+    foot_rot_b: optional 3x6 small-angle rotation of each foot in B relative to the nominal stance
+    (sum of joint axis x joint-angle change). With it, x, y and yaw are fitted to rolling anchors: a round
+    foot that rolls without slipping through the world rotation phi carries its centre by r phi x e_z, so
+    the point A = contact - r phi x e_z stays fixed on the ground (phi = body roll, pitch + the foot's
+    rotation in B, relative to the nominal stance; the yaw part drops out of phi x e_z).
     Returns dict with pose (6), R (3x3, B->N including yaw), contacts_b (3x6), p (3x6 = R contacts_b),
     degraded (0/1), n_stance.
     """
@@ -84,6 +90,9 @@ def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev):
     f_bar = f_nom.mean(axis=0)
     dn = ca.DM((f_nom - f_bar).T)  # 2 x 6
     ph = p_rp[:2, :]
+    if foot_rot_b is not None:
+        phi = ca.mtimes(r_rp, foot_rot_b) + ca.repmat(ca.vertcat(roll, pitch, 0), 1, 6)
+        ph = ph - ca.vertcat(phi[1, :], -phi[0, :]) * ca.repmat(radius, 2, 1)  # A = p - r phi x e_z
     p_bar = ca.sum2(ph) / 6
     dp = ph - ca.repmat(p_bar, 1, 6)
     cross = ca.sum2(dn[0, :] * dp[1, :] - dn[1, :] * dp[0, :])

@@ -149,7 +149,10 @@ class _Stages:
         near = _feet_near_ground(feet_b, w_prev, M["att_prev"], P["touchdown_height"])
         w = w_prev + ca.if_else(dw > 0, dw * near, dw)
         # --- step 2: pose estimate
-        pe = pose_estimate(robot, feet_b, w, M["att_prev"])
+        # foot rotations in B relative to the nominal stance (small angles: joint axes x angle changes)
+        foot_rot = ca.horzcat(*[ca.mtimes(ch.axes, q[leg.q_slice] - ca.DM(robot.nominal_q[leg.q_slice]))
+                                for leg, ch in zip(robot.legs, chains)])
+        pe = pose_estimate(robot, feet_b, w, M["att_prev"], foot_rot)
         pose = pe["pose"]
         R = pe["R"]
         c_bn = R.T
@@ -184,16 +187,19 @@ class _Stages:
                                ca.mmax(ca.fabs(rd_next[3:])) < P["int_gate_rate"][1])
         zi = M["z_int"] + resting * P["Ki_z"] * e_pos[2] * ts
         zi_next = ca.fmin(ca.fmax(zi, -P["Fi_z_max"]), P["Fi_z_max"])
+        xyi = M["xy_int"] + resting * P["Ki_xy"] * e_pos[:2] * ts
+        xyi_next = ca.fmin(ca.fmax(xyi, -P["Fi_xy_max"]), P["Fi_xy_max"])
         ai = M["att_int"] + resting * P["Ki_att"] * e_att * ts
         ai_next = ca.fmin(ca.fmax(ai, -P["Mi_max"]), P["Mi_max"])
-        int_limited = ca.logic_or(ca.fabs(zi) > P["Fi_z_max"], ca.mmax(ca.fabs(ai) - P["Mi_max"]) > 0)
+        int_limited = ca.logic_or(ca.logic_or(ca.fabs(zi) > P["Fi_z_max"], ca.mmax(ca.fabs(ai) - P["Mi_max"]) > 0),
+                                  ca.mmax(ca.fabs(xyi) - P["Fi_xy_max"]) > 0)
         weight_force = P["m_est"] * self.g
         # reference rate and acceleration of the prefiltered command (feed-forward, cmd_ff = 1): the
         # dampers act on the velocity error and m_est r'' drives the body along the prefiltered path
         ff = P["cmd_ff"]
         rdd = P["cmd_omega"] ** 2 * (U["pose_cmd"] - r_next) - 2 * P["cmd_omega"] * rd_next
         force = (P["Kp"] * e_pos - P["Kd"] * (v_lin - ff * rd_next[:3]) + ff * P["m_est"] * rdd[:3]
-                 + ca.vertcat(0, 0, weight_force + zi_next))
+                 + ca.vertcat(xyi_next, weight_force + zi_next))
         # whole-robot COM moment feed-forward: sum p x f must balance the weight at the COM
         com_b = robot_com(robot, chains)
         m_ff = ca.cross(ca.mtimes(R, com_b), ca.vertcat(0, 0, weight_force))
@@ -213,7 +219,7 @@ class _Stages:
         lo, hi = load_bounds(w, P["n_min"])
         ctx.update(dict(us=us, ps=ps, m=m, p_bad=p_bad, u_bad=u_bad, new=new, clock_next=clock_next, w=w,
                         pose=pose, R=R, pts=pts, degraded=pe["degraded"], n_stance=pe["n_stance"],
-                        v_lin=v_lin, omega=omega, r_next=r_next, rd_next=rd_next, zi_next=zi_next, ai_next=ai_next,
+                        v_lin=v_lin, omega=omega, r_next=r_next, rd_next=rd_next, zi_next=zi_next, xyi_next=xyi_next, ai_next=ai_next,
                         int_limited=int_limited, force=force_c, moment=moment, fz_low=fz_low, zbar=zbar,
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
                         jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
@@ -320,9 +326,9 @@ class _Stages:
                               + S.PARAM_INVALID * ctx["p_bad"] * (1 - ca.fmod(ca.floor(held_status / S.PARAM_INVALID), 2)))
         y[st] = y_status
         m_new = ca.vertcat(ctx["clock_next"], 1, y, ctx["r_next"], ctx["rd_next"], ctx["zi_next"],
-                           ctx["ai_next"], w, ctx["pose"][3:5])
+                           ctx["xyi_next"], ctx["ai_next"], w, ctx["pose"][3:5])
         m_hold = ca.vertcat(ctx["clock_next"], M["started"], M["y_held"], M["cmd_filt"], M["cmd_rate"],
-                            M["z_int"], M["att_int"], M["w_ramp"], M["att_prev"])
+                            M["z_int"], M["xy_int"], M["att_int"], M["w_ramp"], M["att_prev"])
         m_next = ca.if_else(use_new, m_new, m_hold)
         return y, m_next
 

@@ -86,3 +86,36 @@ def test_collinear_stance_feet_hold_previous_attitude():
     assert float(degraded) == 1.0
     np.testing.assert_allclose(np.array(pose).ravel()[3:5], [0.01, 0.02], atol=0)
     assert np.all(np.isfinite(np.array(pose)))
+
+
+def test_rolled_feet_give_the_body_displacement_from_rolling_anchors():
+    """Feet that rolled without slipping (world rotation theta about a horizontal axis moves a centre by
+    r theta x e_z, the anchor on the ground stays) while the body moved by t: with the feet's rotations the
+    x/y estimate is t exactly; without them it is off by the rolled distance r theta (closed form)."""
+    import casadi as ca
+
+    from controller.pose import pose_estimate
+
+    r = robot()
+    fp = nominal_footprint(r)
+    radius = r.legs[0].foot_radius
+    z_ground = -r.nominal_body_height
+    wb, rot_b = ca.SX.sym("W", 3, 6), ca.SX.sym("phi", 3, 6)
+    e_with = pose_estimate(r, wb, ca.DM.ones(6, 1), ca.DM.zeros(2, 1), rot_b)
+    e_without = pose_estimate(r, wb, ca.DM.ones(6, 1), ca.DM.zeros(2, 1))
+    f = ca.Function("f", [wb, rot_b], [e_with["pose"], e_without["pose"]])
+    rng = np.random.default_rng(11)
+    for k in range(100):
+        t = np.array([*rng.uniform(-0.03, 0.03, 2), rng.uniform(-0.02, 0.02)])
+        # per-foot rotations about world x and y (level body); every other case all feet alike
+        theta = rng.uniform(-0.15, 0.15, (6, 2)) if k % 2 else np.tile(rng.uniform(-0.15, 0.15, 2), (6, 1))
+        phi = np.column_stack([theta, np.zeros(6)])
+        rolled = radius * np.cross(phi, [0.0, 0.0, 1.0])  # centre displacement of pure rolling
+        centres = np.column_stack([fp[:, :2], np.full(6, z_ground)]) + [0.0, 0.0, radius] + rolled
+        w_b = (centres - t).T
+        pose_with, pose_without = (np.array(v).ravel() for v in f(w_b, phi.T))
+        np.testing.assert_allclose(pose_with[:2], t[:2], atol=1e-12)
+        assert abs(pose_with[5]) < 1e-12  # no yaw from rolling
+        if k % 2 == 0:  # uniform rolling: without the rotations the estimate is off by the rolled distance
+            np.testing.assert_allclose(pose_without[:2], t[:2] - rolled[0, :2], atol=1e-12)
+        assert abs(pose_with[2] - (t[2] - z_ground)) < 1e-12  # rolling is tangential: height unchanged

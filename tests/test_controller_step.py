@@ -565,6 +565,32 @@ def test_attitude_integral_accumulates_and_is_limited():
     assert np.allclose(np.sign(ctl.memory[LAY_M["att_int"]]), np.sign(att))
 
 
+def test_xy_integral_accumulates_and_is_limited():
+    """Ki_xy: F_x, F_y gain Ki e ts per sample (held error) up to Fi_xy_max, then INTEGRATOR_LIMITED."""
+    ki = np.array([2000.0, 3000.0])
+    ctl = PostureController(function=posture_step(), params={"Ki_xy": ki, "cmd_omega": 100.0})
+    u = nominal_inputs()
+    u[LAY_U["dt"]] = 0.005
+    u0 = u.copy()
+    ctl.step_vector(u0)
+    e = np.array([0.01, -0.02])
+    u[LAY_U["pose_cmd"]] = [*e, 0, 0, 0, 0]
+    for _ in range(60):
+        ctl.step_vector(u)
+    xi0 = ctl.memory[LAY_M["xy_int"]].copy()
+    y0 = split(ctl.step_vector(u), itf.OUTPUTS)
+    xi1 = ctl.memory[LAY_M["xy_int"]].copy()
+    assert np.allclose(xi1 - xi0, ki * e * 0.005, rtol=1e-4, atol=1e-6)
+    flags = S(0)
+    for _ in range(4000):
+        flags = S(int(ctl.step_vector(u)[-1]))
+    fmax = itf.defaults(itf.PARAMS)[LAY_P["Fi_xy_max"]]
+    assert np.allclose(ctl.memory[LAY_M["xy_int"]], np.sign(e) * fmax) and flags & S.INTEGRATOR_LIMITED
+    # the integral enters F one to one: F_xy grows by the integral's growth (the pose does not move here)
+    y1 = split(ctl.step_vector(u), itf.OUTPUTS)
+    assert np.allclose(y1["F"][:2] - y0["F"][:2], ctl.memory[LAY_M["xy_int"]] - xi1, atol=1e-6)
+
+
 def test_integrators_frozen_while_the_command_moves():
     """int_gate_rate: no integration while the prefiltered rate exceeds the gate, integration once it is below."""
     ctl = PostureController(function=posture_step(), params={"int_gate_rate": [2e-3, 0.02],
