@@ -39,11 +39,7 @@ def fmus2():
 # that seems at fault: the run still executes and is checked in full, the failure stays visible in the
 # report, and an XPASS (someone fixed it) fails the suite until the marker is removed. Never loosen a
 # criterion to make a scenario pass.
-KNOWN_FAILURES = {
-    "posture": "z and roll settle only after the 2 s hold (> 1.5 s): the cylinders stick, then jump (stick-slip); roll "
-               "steady-state error 32 % even with the attitude integral; contact slip 2.5 mm > 2 mm, nearly all of it the "
-               "plant's regularised-friction creep (0.7 mm/s under the inward foot forces at v_reg = 1e-3 m/s)",
-}
+KNOWN_FAILURES: dict[str, str] = {}
 
 
 def _scenario_params():
