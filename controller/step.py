@@ -34,6 +34,7 @@ FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
 VEL_REG = 1e-6  # regularisation of the body-velocity least squares
 NULL_REG = 1e-12  # regularisation of the null-space projector
 SWING_BLEND_W = 0.2  # 1: the swing spring acts with weight clip(1 - w / SWING_BLEND_W, 0, 1)
+ROLL_ANGLE_MAX = 0.3  # rad: per-axis limit of a foot's rotation used for its rolling anchor (pose estimate)
 FZ_ABS_MIN = 1e-3  # N: Fz is never below this, whatever Fz_min (the distribution divides by Fz)
 #: "compact" (default): MX composition of common-subexpression-eliminated SX stages around the QP
 #: iterations as ``fold`` loops (small C, fast from cache); "unrolled": one straight-line SX Function;
@@ -149,9 +150,11 @@ class _Stages:
         near = _feet_near_ground(feet_b, w_prev, M["att_prev"], P["touchdown_height"])
         w = w_prev + ca.if_else(dw > 0, dw * near, dw)
         # --- step 2: pose estimate
-        # foot rotations in B relative to the nominal stance (small angles: joint axes x angle changes)
+        # foot rotations in B relative to the nominal stance (small angles: joint axes x angle changes,
+        # limited to ROLL_ANGLE_MAX where the first-order rolling distance r phi stops being meaningful)
         foot_rot = ca.horzcat(*[ca.mtimes(ch.axes, q[leg.q_slice] - ca.DM(robot.nominal_q[leg.q_slice]))
                                 for leg, ch in zip(robot.legs, chains)])
+        foot_rot = ca.fmin(ca.fmax(foot_rot, -ROLL_ANGLE_MAX), ROLL_ANGLE_MAX)
         pe = pose_estimate(robot, feet_b, w, M["att_prev"], foot_rot)
         pose = pe["pose"]
         R = pe["R"]

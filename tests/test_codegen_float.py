@@ -72,7 +72,7 @@ def test_float_c_agrees_with_double_casadi(float_lib, float_step_fn):
     n_seq, n_steps = 25, 44
     worst = {k: 0.0 for k in (*TOLS, "tau_cmd")}
     seen = 0
-    n_total = n_flips = 0
+    n_total = n_flips = n_tilted = 0
     for s in range(n_seq):
         p = gen.p0 if s % 5 == 0 else gen.random_params()
         held = None
@@ -107,9 +107,20 @@ def test_float_c_agrees_with_double_casadi(float_lib, float_step_fn):
             else:
                 assert diff == 0, f"sequence {s} step {k}: status 0x{rc:x} != CasADi 0x{st_ref:x}"
             seen |= rc
+            if np.abs(y_ref[k, LAY_OUT["pose_est"]][3:5]).max() > 1.0:
+                # random feet that put the estimated support plane beyond 57 deg of roll or pitch (the robot
+                # would lie on its side): the plane fit and everything after it are ill-conditioned there
+                # (atan2 near +-90 deg), so only the status is compared; bounded below
+                n_tilted += 1
+                continue
             for key, tol in TOLS.items():
                 tol = tol * loose
-                err = np.abs(y[LAY_OUT[key]] - y_ref[k, LAY_OUT[key]]).max()
+                err = np.abs(y[LAY_OUT[key]] - y_ref[k, LAY_OUT[key]])
+                if key == "c":
+                    # a request far beyond the friction pyramid (c >> mu, FRICTION_SLACK) carries the virtual
+                    # model's own float rounding: c is compared relative to max(1, |c|), like the torques
+                    err = err / np.maximum(1.0, np.abs(y_ref[k, LAY_OUT["c"]]))
+                err = err.max()
                 worst[key] = max(worst[key], err)
                 assert err <= tol, f"sequence {s} step {k}: {key} differs by {err:.2e} > {tol}"
             tau_ref = y_ref[k, LAY_OUT["tau_cmd"]]
@@ -123,5 +134,6 @@ def test_float_c_agrees_with_double_casadi(float_lib, float_step_fn):
                 itf.Status.FZ_CLAMPED, itf.Status.NEW_SAMPLE):
         assert seen & bit, f"no step reported {bit.name}: degraded modes were not exercised"
     assert n_flips <= n_total // 100
-    print(f"\nfloat vs double CasADi over {n_total} steps ({n_flips} threshold flips: friction slack, or a degenerate support plane), worst errors (tau as a fraction of max(range, |tau|)): "
+    assert n_tilted <= n_total // 50, f"{n_tilted} of {n_total} steps beyond 57 deg of estimated tilt"
+    print(f"\nfloat vs double CasADi over {n_total} steps ({n_tilted} beyond 57 deg tilt, status only; {n_flips} threshold flips: friction slack, or a degenerate support plane), worst errors (tau as a fraction of max(range, |tau|)): "
           + ", ".join(f"{k} {v:.2e}" for k, v in worst.items()))
