@@ -29,7 +29,6 @@ from .pose import ground_normal_in_body, pose_estimate
 from .qp import make_compact_qp, make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve, specialise
 
 S = itf.Status
-WRENCH_TOL = 1e-6  # N and N m: residual above this sets WRENCH_RESIDUAL (double; numerics.tol("wrench"))
 FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
 VEL_REG = 1e-6  # regularisation of the body-velocity least squares
 NULL_REG = 1e-12  # regularisation of the null-space projector
@@ -112,6 +111,12 @@ def _feet_near_ground(feet_b, w_prev, att_prev, h_td):
     return ca.logic_or(z_lev - ground < h_td, wsum < 1e-9)
 
 
+def _integral(prev, increment, limit, on):
+    """Anti-windup integral: (clip(prev + on * increment, -limit, limit), 1 if the clip acted)."""
+    raw = prev + on * increment
+    return ca.fmin(ca.fmax(raw, -limit), limit), ca.mmax(ca.fabs(raw) - limit) > 0
+
+
 def _wrap(a):
     return ca.atan2(ca.sin(a), ca.cos(a))
 
@@ -188,14 +193,10 @@ class _Stages:
         # the tracking lag of the pneumatic legs would wind them up into an overshoot
         resting = ca.logic_and(ca.mmax(ca.fabs(rd_next[:3])) < P["int_gate_rate"][0],
                                ca.mmax(ca.fabs(rd_next[3:])) < P["int_gate_rate"][1])
-        zi = M["z_int"] + resting * P["Ki_z"] * e_pos[2] * ts
-        zi_next = ca.fmin(ca.fmax(zi, -P["Fi_z_max"]), P["Fi_z_max"])
-        xyi = M["xy_int"] + resting * P["Ki_xy"] * e_pos[:2] * ts
-        xyi_next = ca.fmin(ca.fmax(xyi, -P["Fi_xy_max"]), P["Fi_xy_max"])
-        ai = M["att_int"] + resting * P["Ki_att"] * e_att * ts
-        ai_next = ca.fmin(ca.fmax(ai, -P["Mi_max"]), P["Mi_max"])
-        int_limited = ca.logic_or(ca.logic_or(ca.fabs(zi) > P["Fi_z_max"], ca.mmax(ca.fabs(ai) - P["Mi_max"]) > 0),
-                                  ca.mmax(ca.fabs(xyi) - P["Fi_xy_max"]) > 0)
+        zi_next, z_lim = _integral(M["z_int"], P["Ki_z"] * e_pos[2] * ts, P["Fi_z_max"], resting)
+        xyi_next, xy_lim = _integral(M["xy_int"], P["Ki_xy"] * e_pos[:2] * ts, P["Fi_xy_max"], resting)
+        ai_next, a_lim = _integral(M["att_int"], P["Ki_att"] * e_att * ts, P["Mi_max"], resting)
+        int_limited = ca.logic_or(ca.logic_or(z_lim, xy_lim), a_lim)
         weight_force = P["m_est"] * self.g
         # reference rate and acceleration of the prefiltered command (feed-forward, cmd_ff = 1): the
         # dampers act on the velocity error and m_est r'' drives the body along the prefiltered path
@@ -222,7 +223,8 @@ class _Stages:
         lo, hi = load_bounds(w, P["n_min"])
         ctx.update(dict(us=us, ps=ps, m=m, p_bad=p_bad, u_bad=u_bad, new=new, clock_next=clock_next, w=w,
                         pose=pose, R=R, pts=pts, degraded=pe["degraded"], n_stance=pe["n_stance"],
-                        v_lin=v_lin, omega=omega, r_next=r_next, rd_next=rd_next, zi_next=zi_next, xyi_next=xyi_next, ai_next=ai_next,
+                        v_lin=v_lin, omega=omega, r_next=r_next, rd_next=rd_next, zi_next=zi_next,
+                        xyi_next=xyi_next, ai_next=ai_next,
                         int_limited=int_limited, force=force_c, moment=moment, fz_low=fz_low, zbar=zbar,
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
                         jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),

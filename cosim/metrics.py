@@ -291,10 +291,7 @@ def eval_leg_lift(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule
         gz = p["contact_point"][win].reshape(-1, 6, 3)[:, k, 2]
         out.append(Metric(f"{leg}.clearance_min", float(np.min(fp - radius[k] - gz)), c["clearance_min"], ">", "m"))
     # touch-down completed: every lifted foot carries load again at the end of the run (the return to 6 legs)
-    ramp = float(sc.data["leg_lift"]["ramp"])
-    td_ramp = float(sc.data["leg_lift"].get("touchdown_ramp", ramp))
-    if c.get("touchdown_load_min") is not None and sch.events["touchdown"] and \
-            t[-1] >= sch.events["touchdown"][0] + td_ramp + 2.0 * ramp:
+    if c.get("touchdown_load_min") is not None and t[-1] >= sch.events["touchdown_settled"]:
         fz_end = p["contact_force"][-1].reshape(6, 3)[:, 2]
         for leg, _, _ in sch.events["lifted"]:
             out.append(Metric(f"{leg}.touchdown_load", float(fz_end[names.index(leg)]), c["touchdown_load_min"],

@@ -202,13 +202,13 @@ class Scenario:
         if 2 * ramp > phase:
             raise ScenarioError(f"scenario.leg_lift.ramp {ramp} s: two ramps must fit in one phase ({phase} s)")
 
-        def ramp_up(t0: float) -> np.ndarray:
-            return np.clip((t - t0) / ramp, 0.0, 1.0) if ramp > 0 else (t >= t0).astype(float)
+        def ramp_up(t0: float, length: float = ramp) -> np.ndarray:
+            return np.clip((t - t0) / length, 0.0, 1.0) if length > 0 else (t >= t0).astype(float)
 
         def smooth_up(t0: float, length: float = ramp) -> np.ndarray:
-            """Smoothstep 3 x^2 - 2 x^3 over ``length``: the swing target starts and stops at zero velocity, so a
+            """Smoothstep 3 x^2 - 2 x^3 of ramp_up: the swing target starts and stops at zero velocity, so a
             foot reaches the ground slowly instead of at the ramp's lift/ramp speed (a hard touch-down)."""
-            x = np.clip((t - t0) / length, 0.0, 1.0) if length > 0 else (t >= t0).astype(float)
+            x = ramp_up(t0, length)
             return x * x * (3.0 - 2.0 * x)
 
         t_down = self.settle + len(order) * phase
@@ -227,6 +227,8 @@ class Scenario:
                 lifted.append((leg, t0 + 2 * ramp, min(t_down, dur)))  # fully lifted interval
         sch.events["lifted"] = lifted
         sch.events["touchdown"] = [t_down]
+        # touch-down complete: target lowered, load ramped back, one more ramp time to settle
+        sch.events["touchdown_settled"] = t_down + td_ramp + 2.0 * ramp
 
 
 def load_scenario(name: str, overrides: dict[str, Any] | None = None) -> Scenario:
