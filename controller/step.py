@@ -20,7 +20,7 @@ from . import numerics as num
 from .actuator import moment_arms, neutral_duty, torque_limits, torque_to_duty
 from .description import RobotDescription, load_robot
 from .distribution import (
-    HORIZONTAL_ITER, HORIZONTAL_KINDS, QP_REG, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_ITER,
+    COP_FEASIBLE_TOL, HORIZONTAL_ITER, HORIZONTAL_KINDS, QP_REG, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_ITER,
     VERTICAL_KINDS, c_star, cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, select_vertical,
     solve_horizontal, solve_vertical, vertical_hard_qp_data, vertical_qp_data, vertical_start, wrench_of,
 )
@@ -420,8 +420,7 @@ def _make_staged_step(robot, st, nu, npar, nm, backend):
     ra = fa(U, Pm, Mm)
     if backend == "qrqp":
         xv = make_qrqp_solver("vertical", VERTICAL_KINDS, 3)(*ra[1:7])
-        xvh = make_qrqp_solver("vertical_hard", VERTICAL_HARD_KINDS, 3)(*ra[7:13])
-        okv = ca.MX(1)
+        xvh, okv = _qrqp_hard_vertical(hard, xv, ra[7:13])
         rb = fb(ra[0], xv, xvh, okv)
         xh = make_qrqp_solver("horizontal", HORIZONTAL_KINDS, 5, rho=RHO_FRICTION)(*rb[1:7])
     else:
@@ -438,6 +437,26 @@ def _make_staged_step(robot, st, nu, npar, nm, backend):
         xh = fh(*rb[1:7], ca.MX.zeros(14, 1))[0]
     y, mn = fc(rb[0], xh)
     return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])
+
+
+def _qrqp_hard_vertical(hard, x_soft, data):
+    """qrqp backend: the hard vertical QP (COP as requested, eq. 17) only where it can exist.
+
+    qrqp reports an infeasible problem as a failed solve, and CasADi's generated C returns a failed
+    solve as an error of the whole step (R3PC_ERR_EVAL), so the hard problem is solved only when the
+    soft solution reached the requested COP (as in ``select_vertical``: within COP_FEASIBLE_TOL);
+    otherwise it is skipped (a ``Function.conditional``: no qrqp call) and reported not certified, and
+    the step uses the soft solution, exactly as the compact backend does after its KKT certificate fails.
+    Returns (n_hard[6], ok)."""
+    args = [ca.MX.sym(k, *v.shape) for k, v in zip("thluab", hard)]
+    xs = ca.MX.sym("x_soft", 8)
+    solve = make_qrqp_solver("vertical_hard", VERTICAL_HARD_KINDS, 3)
+    f_solve = ca.Function("vertical_hard_solve", [*args, xs], [solve(*args), ca.MX(1)])
+    f_skip = ca.Function("vertical_hard_skip", [*args, xs], [xs[:6], ca.MX(0)])
+    cond = ca.Function.conditional("vertical_hard", [f_skip], f_solve)
+    reached = ca.norm_2(x_soft[6:8] - data[5][1:3]) < COP_FEASIBLE_TOL
+    xvh, ok = cond(reached, *data, x_soft)
+    return xvh, ok
 
 
 def _make_compact_step(robot, st, nu, npar, nm):

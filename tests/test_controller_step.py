@@ -308,6 +308,20 @@ def test_qrqp_backend_gives_the_same_step():
         np.testing.assert_allclose(ma, mb, atol=1e-8)
 
 
+def test_qrqp_backend_on_infeasible_cop_requests():
+    """A COP request outside the support polygon: the qrqp backend skips the (infeasible) hard QP and
+    returns the soft solution, the same as the default step (COP moved to the nearest carriable point)."""
+    rng = np.random.default_rng(11)
+    for k in range(4):
+        u = nominal_inputs()
+        u[LAY_U["pose_cmd"]] = [rng.choice([-1, 1]) * 0.6, rng.choice([-1, 1]) * 0.5, 0, 0, 0, 0]
+        ya, ma = _call(u)
+        assert _flags(ya) & S.COP_CLAMPED and ya["cop_error"][0] > 0.05
+        yb, mb = _call(u, backend="qrqp")
+        for key in ("n", "cop", "cop_error", "status"):
+            np.testing.assert_allclose(ya[key], yb[key], atol=1e-7, err_msg=key)
+
+
 def _no_ff_params():
     p = itf.defaults(itf.PARAMS)
     for name in ("gravity_comp", "null_Kp", "null_Kd"):
