@@ -137,7 +137,10 @@ def header_text(n_memory: int, work: WorkSizes, casadi_int: str, real: str = "do
 extern "C" {{
 #endif
 
-#if defined(__GNUC__) && !defined(_WIN32)
+/* R3PC_API: the library's entry points keep the visibility of the build (hidden with -fvisibility=hidden),
+ * so a binary that embeds the library (an FMU, a firmware image) exports nothing of it; a shared library
+ * of the controller itself is compiled with -DR3PC_BUILD_SHARED to export them. */
+#if defined(R3PC_BUILD_SHARED) && defined(__GNUC__) && !defined(_WIN32)
 #define R3PC_API __attribute__((visibility("default")))
 #else
 #define R3PC_API

@@ -160,8 +160,9 @@ def _have_callgrind_h() -> bool:
     return Path("/usr/include/valgrind/callgrind.h").exists()
 
 
-#: host objects: position independent with hidden visibility, used for both libr3pc.a and libr3pc.so
-HOST_FLAGS = tc.STRICT + ["-fPIC", "-fvisibility=hidden"]
+#: host objects: position independent with hidden visibility, used for both libr3pc.a and libr3pc.so; only
+#: the r3pc_* entry points are exported from libr3pc.so (R3PC_BUILD_SHARED, see r3pc_interface.h)
+HOST_FLAGS = tc.STRICT + ["-fPIC", "-fvisibility=hidden", "-DR3PC_BUILD_SHARED"]
 
 
 def build_libraries(build_dir: Path, m4: bool = True) -> dict:

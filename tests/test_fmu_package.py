@@ -60,12 +60,16 @@ def test_zip_layout_exports_and_token(name, version, tmp_path):
         assert not md.buildConfigurations[0].sourceFileSets[0].preprocessorDefinitions
     # exported symbols: every function of the standard's header
     nm = subprocess.run(["nm", "-D", "--defined-only", str(tmp_path / "binaries" / lin / f"{name}.so")],
-                        capture_output=True, text=True, check=True).stdout.split()
+                        capture_output=True, text=True, check=True).stdout.splitlines()
+    nm = [line.split()[-1] for line in nm if line.strip()]  # "address type name": the names
     exported = {s for s in nm if s.startswith(f"fmi{version}")}
     expected = _headers_functions(version)
     assert len(expected) == N_FUNCTIONS[version]
     assert exported == expected
-    assert not any(s.startswith("r3fmu_") for s in nm)  # glue internals are hidden
+    # nothing else: neither the FMI glue (r3fmu_*) nor the embedded controller library (r3pc_*) is visible
+    # to an importer (two FMUs in one process cannot interpose each other's internals)
+    others = {s for s in nm if not s.startswith(f"fmi{version}")}
+    assert not others, f"exported besides the FMI functions: {sorted(others)[:10]}"
     if have_compiler(MINGW_CC):
         dump = subprocess.run(["x86_64-w64-mingw32-objdump", "-p", str(tmp_path / "binaries" / win / f"{name}.dll")],
                               capture_output=True, text=True, check=True).stdout

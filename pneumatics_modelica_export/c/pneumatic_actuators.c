@@ -2,11 +2,14 @@
  * pneumatic_actuators.c - hand-written C API around the CasADi-generated pneumatics model.
  * See pneumatic_actuators.h for the contract. C99, no malloc, no global mutable state.
  */
-#if defined(__GNUC__)
+/* The r3pn_* entry points keep the visibility of the build (hidden with -fvisibility=hidden), so a binary
+ * that embeds this library (an FMU) exports nothing of it; libr3pn.so is compiled with -DR3PN_BUILD_SHARED
+ * to export them. */
+#if defined(R3PN_BUILD_SHARED) && defined(__GNUC__)
 #pragma GCC visibility push(default)
 #endif
 #include "pneumatic_actuators.h"
-#if defined(__GNUC__)
+#if defined(R3PN_BUILD_SHARED) && defined(__GNUC__)
 #pragma GCC visibility pop
 #endif
 
