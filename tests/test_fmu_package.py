@@ -74,6 +74,9 @@ def test_zip_layout_exports_and_token(name, version, tmp_path):
         dump = subprocess.run(["x86_64-w64-mingw32-objdump", "-p", str(tmp_path / "binaries" / win / f"{name}.dll")],
                               capture_output=True, text=True, check=True).stdout
         assert all(f"] {f}\n" in dump or f" {f}\n" in dump for f in expected)
+        table = dump.split("[Ordinal/Name Pointer] Table", 1)[1].split("\n\n", 1)[0]
+        dll_names = {line.split("]", 1)[1].strip() for line in table.splitlines() if "]" in line}
+        assert dll_names == expected, f"DLL exports besides the FMI functions: {sorted(dll_names - expected)[:10]}"
         dlls = {line.split(":", 1)[1].strip() for line in dump.splitlines() if "DLL Name:" in line}
         assert dlls <= {"KERNEL32.dll", "msvcrt.dll"}, dlls  # no MinGW runtime DLL needed on the target
     # the token the binary checks is the modelDescription's
