@@ -27,21 +27,22 @@ def neutral_duty(f_lo, f_hi, k, d0):
     return ca.fmin(ca.fmax(d, 0), 1)
 
 
+def moment_arm(act, q):
+    """Linkage moment arm r(q) = dL/dq = sign a b sin(phi) / L, L = sqrt(a^2 + b^2 - 2 a b cos(phi)),
+    phi = phi0 + sign q, of one joint's actuator ``act`` (signed, m/rad; the description's
+    Actuator.moment_arm). sin(phi) and cos(phi) come from sin(q), cos(q) (which the kinematics also uses)
+    by the angle-addition formulas, so a step evaluates one sine/cosine pair per joint instead of two."""
+    sq, cq = ca.sin(q), ca.cos(q)
+    s0, c0 = float(np.sin(act.phi0)), float(np.cos(act.phi0))
+    sphi = s0 * cq + act.sign * c0 * sq
+    cphi = c0 * cq - act.sign * s0 * sq
+    length = ca.sqrt(act.a ** 2 + act.b ** 2 - 2.0 * act.a * act.b * cphi)
+    return act.sign * act.a * act.b * sphi / length
+
+
 def moment_arms(robot: RobotDescription, q):
-    """Linkage moment arms r(q) = dL/dq = sign a b sin(phi) / L, L = sqrt(a^2 + b^2 - 2 a b cos(phi)),
-    phi = phi0 + sign q, of every joint (24, signed, m/rad; the description's Actuator.moment_arm).
-    sin(phi) and cos(phi) come from sin(q), cos(q) (which the kinematics also uses) by the angle-addition
-    formulas, so a step evaluates one sine/cosine pair per joint instead of two."""
-    out = []
-    for j in robot.joints:
-        act = j.actuator
-        sq, cq = ca.sin(q[j.index]), ca.cos(q[j.index])
-        s0, c0 = float(np.sin(act.phi0)), float(np.cos(act.phi0))
-        sphi = s0 * cq + act.sign * c0 * sq
-        cphi = c0 * cq - act.sign * s0 * sq
-        length = ca.sqrt(act.a ** 2 + act.b ** 2 - 2.0 * act.a * act.b * cphi)
-        out.append(act.sign * act.a * act.b * sphi / length)
-    return ca.vertcat(*out)
+    """Moment arms (:func:`moment_arm`) of every joint (24)."""
+    return ca.vertcat(*[moment_arm(j.actuator, q[j.index]) for j in robot.joints])
 
 
 def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0, arms=None):

@@ -17,14 +17,15 @@ import numpy as np
 
 from . import interface as itf
 from . import numerics as num
-from .actuator import moment_arms, neutral_duty, torque_limits, torque_to_duty
+from .actuator import neutral_duty, torque_limits, torque_to_duty
 from .description import RobotDescription, load_robot
 from .distribution import (
     HORIZONTAL_ITER, HORIZONTAL_KINDS, QP_REG, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_ITER,
     VERTICAL_KINDS, c_star, cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, select_vertical,
     solve_horizontal, solve_vertical, vertical_hard_qp_data, vertical_qp_data, vertical_start, wrench_of,
 )
-from .kinematics import leg_chain, robot_com
+from .kinematics import LegChain, robot_com
+from .legs import ROLL_ANGLE_MAX, prototype, sense_kernel
 from .pose import ground_normal_in_body, pose_estimate
 from .qp import make_compact_qp, make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve, specialise
 
@@ -33,7 +34,6 @@ FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
 VEL_REG = 1e-6  # regularisation of the body-velocity least squares
 NULL_REG = 1e-12  # regularisation of the null-space projector
 SWING_BLEND_W = 0.2  # 1: the swing spring acts with weight clip(1 - w / SWING_BLEND_W, 0, 1)
-ROLL_ANGLE_MAX = 0.3  # rad: per-axis limit of a foot's rotation used for its rolling anchor (pose estimate)
 FZ_ABS_MIN = 1e-3  # N: Fz is never below this, whatever Fz_min (the distribution divides by Fz)
 #: "compact" (default): MX composition of common-subexpression-eliminated SX stages around the QP
 #: iterations as ``fold`` loops (small C, fast from cache); "unrolled": one straight-line SX Function;
@@ -124,9 +124,21 @@ def _wrap(a):
 class _Stages:
     """Expression-level stages of the step (shared by both QP backends)."""
 
-    def __init__(self, robot: RobotDescription):
+    def __init__(self, robot: RobotDescription, calls: bool = False):
+        """``calls``: the per-leg-type kernels (:mod:`controller.legs`) stay calls in the SX stages
+        (one body each in the C) instead of being inlined."""
         self.robot = robot
         self.g = robot.gravity
+        self.calls = calls
+
+    def sense(self, q):
+        """Per leg: (LegChain, moment arms, foot rotation) from the leg-type kernels."""
+        out = []
+        for leg in self.robot.legs:
+            _, sign = prototype(self.robot, leg)
+            w, j, ax, mm, jm, arms, rot = sense_kernel(self.robot, leg, self.calls)(q[leg.q_slice], sign)
+            out.append((LegChain(foot=w, jacobian=j, axes=ax, mass_moment=mm, mass_jacobian=jm), arms, rot))
+        return out
 
     def stage_a(self, u, p, m):
         """Up to the vertical QP: sanitising, clock, kinematics, pose, virtual model, COP (steps 1-4)."""
@@ -146,7 +158,8 @@ class _Stages:
         # --- step 1: kinematics
         q = U["q"]
         qd = U["qd"]
-        chains = [leg_chain(robot, leg, q[leg.q_slice]) for leg in robot.legs]
+        sensed = self.sense(q)
+        chains = [c for c, _, _ in sensed]
         feet_b = ca.horzcat(*[ch.foot for ch in chains])
         # --- step 9: stance weight ramps, touch-down by kinematics
         rate = ts / ca.fmax(P["transition_time"], ts)
@@ -157,9 +170,7 @@ class _Stages:
         # --- step 2: pose estimate
         # foot rotations in B relative to the nominal stance (small angles: joint axes x angle changes,
         # limited to ROLL_ANGLE_MAX where the first-order rolling distance r phi stops being meaningful)
-        foot_rot = ca.horzcat(*[ca.mtimes(ch.axes, q[leg.q_slice] - ca.DM(robot.nominal_q[leg.q_slice]))
-                                for leg, ch in zip(robot.legs, chains)])
-        foot_rot = ca.fmin(ca.fmax(foot_rot, -ROLL_ANGLE_MAX), ROLL_ANGLE_MAX)
+        foot_rot = ca.horzcat(*[rot for _, _, rot in sensed])
         pe = pose_estimate(robot, feet_b, w, M["att_prev"], foot_rot)
         pose = pe["pose"]
         R = pe["R"]
@@ -229,7 +240,7 @@ class _Stages:
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
                         jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
                         jm=ca.horzcat(*[ch.mass_jacobian for ch in chains]),
-                        arms=moment_arms(robot, q)))  # with the kinematics: shares sin(q), cos(q)
+                        arms=ca.vertcat(*[a for _, a, _ in sensed])))  # the kernels share sin(q), cos(q)
         ctx["qp1"] = vertical_qp_data(pts, n_star, lo, hi, cop_req)
         return ctx
 
@@ -362,7 +373,7 @@ def _make_posture_step(robot: RobotDescription | None, qp_backend: str) -> ca.Fu
     if qp_backend not in QP_BACKENDS:
         raise ValueError(f"qp_backend must be one of {QP_BACKENDS}, got {qp_backend!r}")
     nu, npar, nm = (itf.total_size(s) for s in (itf.INPUTS, itf.PARAMS, itf.MEMORY))
-    st = _Stages(robot)
+    st = _Stages(robot, calls=qp_backend == "compact")
     names_in, names_out = ["u", "p", "m"], ["y", "m_next"]
     if qp_backend == "unrolled":
         u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
