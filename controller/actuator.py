@@ -45,6 +45,17 @@ def moment_arms(robot: RobotDescription, q):
     return ca.vertcat(*[moment_arm(j.actuator, q[j.index]) for j in robot.joints])
 
 
+def joint_duty(n_cylinders: int, tau, arm, f_lo, f_hi, d0, f0, f1, k_inv):
+    """Duty of one joint for torque ``tau`` at moment arm ``arm`` (:func:`moment_arm`); ``f0``, ``f1``:
+    :func:`curve_range`, ``k_inv``: 1 / k. Returns (duty, saturated, F_cyl)."""
+    arm = ca.if_else(ca.fabs(arm) < MOMENT_ARM_MIN, ca.if_else(arm < 0, -MOMENT_ARM_MIN, MOMENT_ARM_MIN), arm)
+    force = tau / (n_cylinders * arm)
+    fc = ca.fmin(ca.fmax(force, f0), f1)
+    ratio = (f_hi - f_lo) / ca.fmax(fc - f_lo, 1e-12) - 1
+    d = d0 - ca.log(ca.fmax(ratio, num.tol("tiny"))) * k_inv
+    return ca.fmin(ca.fmax(d, 0), 1), ca.logic_or(force > f1, force < f0), force
+
+
 def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0, arms=None):
     """Duty per joint (24) for joint torques ``tau`` at angles ``q``; returns (duty, saturated, F_cyl).
     ``arms``: the moment arms at q if already computed (:func:`moment_arms`)."""
@@ -53,13 +64,9 @@ def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0, arms=None
     duties, sat, forces = [], [], []
     for j in robot.joints:
         arm = j.actuator.moment_arm(q[j.index], xp=ca) if arms is None else arms[j.index]
-        arm = ca.if_else(ca.fabs(arm) < MOMENT_ARM_MIN, ca.if_else(arm < 0, -MOMENT_ARM_MIN, MOMENT_ARM_MIN), arm)
-        force = tau[j.index] / (j.actuator.n_cylinders * arm)
-        fc = ca.fmin(ca.fmax(force, f0), f1)
-        ratio = (f_hi - f_lo) / ca.fmax(fc - f_lo, 1e-12) - 1
-        d = d0 - ca.log(ca.fmax(ratio, num.tol("tiny"))) * k_inv
-        duties.append(ca.fmin(ca.fmax(d, 0), 1))
-        sat.append(ca.logic_or(force > f1, force < f0))
+        d, s, force = joint_duty(j.actuator.n_cylinders, tau[j.index], arm, f_lo, f_hi, d0, f0, f1, k_inv)
+        duties.append(d)
+        sat.append(s)
         forces.append(force)
     return ca.vertcat(*duties), ca.sum1(ca.vertcat(*sat)) > 0, ca.vertcat(*forces)
 

@@ -11,21 +11,27 @@ multiplying by +-1 is exact, so a right leg's values equal its direct evaluation
 rounding-symmetric operations.
 
 ``sense_kernel(robot, leg, call)`` is the kinematics part of the step (eqs. 3-4, moment arms, foot
-rotation) as a CasADi Function; with ``call=True`` it is marked ``never_inline``, so an SX stage calling
-it keeps a call node and the generated C holds its body once per leg type.
+rotation), ``act_kernel(robot, leg, call)`` the torque part (steps 8 and 10: stance torques, leg-gravity
+compensation, null-space PD, swing spring, torque -> duty), each a CasADi Function; with ``call=True``
+it is marked ``never_inline``, so an SX stage calling it keeps a call node and the generated C holds its
+body once per leg type.
 """
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
 
-from .actuator import moment_arm
+from . import numerics as num
+from .actuator import joint_duty, moment_arm
 from .description import Leg, RobotDescription
 from .kinematics import _chain_exprs, _geometric_jacobians
+from .qp import spd_solve
 
 #: the mirror image in the body's x-z plane
 MIRROR = np.diag([1.0, -1.0, 1.0])
 ROLL_ANGLE_MAX = 0.3  # rad: per-axis limit of a foot's rotation used for its rolling anchor (pose estimate)
+NULL_REG = 1e-12  # regularisation of the null-space projector
+SWING_BLEND_W = 0.2  # 1: the swing spring acts with weight clip(1 - w / SWING_BLEND_W, 0, 1)
 
 
 def _mirrors(a: Leg, b: Leg) -> bool:
@@ -65,7 +71,11 @@ def prototype(robot: RobotDescription, leg: Leg) -> tuple[Leg, float]:
     return leg, 1.0
 
 
-_CACHE: dict[tuple[int, str, bool], ca.Function] = {}
+_CACHE: dict[tuple, ca.Function] = {}
+
+
+def _type_name(leg: Leg) -> str:
+    return {5: "front", 4: "middle", 3: "rear"}.get(leg.dof, f"dof{leg.dof}")
 
 
 def sense_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Function:
@@ -75,7 +85,7 @@ def sense_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Fu
     to the nominal stance (axes x angle changes, each component limited to +-ROLL_ANGLE_MAX).
     ``call``: never inlined into a calling SX Function (one body in the generated C)."""
     proto, _ = prototype(robot, leg)
-    key = (id(robot), proto.name, call)
+    key = ("sense", id(robot), proto.name, call)
     if key not in _CACHE:
         q = ca.SX.sym(f"q_{proto.name}", proto.dof)
         s = ca.SX.sym("s")
@@ -90,7 +100,56 @@ def sense_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Fu
         rot = ca.fmin(ca.fmax(rot, -ROLL_ANGLE_MAX), ROLL_ANGLE_MAX)
         outs = ca.cse([foot, jac, axes, mm, jm, arms, rot])
         opts = {"never_inline": True} if call else {}
-        name = f"sense_{'front' if proto.dof == 5 else 'middle' if proto.dof == 4 else 'rear'}_{proto.name}"
+        name = f"sense_{_type_name(proto)}_{proto.name}"
         _CACHE[key] = ca.Function(name, [q, s], outs, ["q", "s"],
                                   ["W", "J", "axes", "mass_moment", "mass_jacobian", "arms", "foot_rot"], opts)
+    return _CACHE[key]
+
+
+def act_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Function:
+    """``act_<proto>(jc, jw, jm, q, qd, arms, foot, target, w, f_b, g_b, gravity_comp, null_Kp, null_Kd,
+    swing_Kp, swing_Kd, curve) -> (tau, duty, n_saturated)`` of one leg (steps 8 and 10), for every leg
+    of the prototype's type (:func:`prototype`; the arithmetic has no mirrored constants):
+
+    tau = -J_c^T f_B - gravity_comp J_m^T g_B (+ on redundant legs the null-space PD
+    w P (-null_Kp (q - q_nom) - null_Kd qd), P = I - J_c^T (J_c J_c^T + NULL_REG I)^-1 J_c)
+    + blend(w) J^T (swing_Kp (target - W) - swing_Kd J qd), and the duties of the leg's actuators
+    (:func:`controller.actuator.torque_to_duty`) with ``curve`` = (F_lo, F_hi, d0, F(0), F(1), 1/k) and
+    the number of saturated actuators. ``jc``, ``jw``, ``jm``: contact-point, foot-centre and
+    mass-moment Jacobians (3 x dof), ``f_b``: the leg's force on the body in B."""
+    proto, _ = prototype(robot, leg)
+    key = ("act", id(robot), proto.name, call, num.tol("tiny"))
+    if key in _CACHE:
+        return _CACHE[key]
+    n = proto.dof
+    jc, jw, jm = (ca.SX.sym(k, 3, n) for k in ("jc", "jw", "jm"))
+    q, qd, arms = (ca.SX.sym(k, n) for k in ("q", "qd", "arms"))
+    foot, target, f_b, g_b = (ca.SX.sym(k, 3) for k in ("foot", "target", "f_b", "g_b"))
+    w, gc, null_kp, null_kd, sw_kp, sw_kd = (ca.SX.sym(k) for k in ("w", "gravity_comp", "null_Kp", "null_Kd",
+                                                                       "swing_Kp", "swing_Kd"))
+    curve = ca.SX.sym("curve", 6)
+    f_lo, f_hi, d0, f0, f1, k_inv = (curve[i] for i in range(6))
+    tau = -ca.mtimes(jc.T, f_b)
+    tau = tau - gc * ca.mtimes(jm.T, g_b)
+    if n > 3:
+        jjt = ca.mtimes(jc, jc.T) + NULL_REG * ca.SX.eye(3)
+        proj = ca.SX.eye(n) - ca.mtimes(jc.T, ca.horzcat(*[spd_solve(jjt, jc[:, i]) for i in range(n)]))
+        q_nom = ca.DM(robot.nominal_q[proto.q_slice])
+        tau = tau + ca.mtimes(proj, -null_kp * (q - q_nom) - null_kd * qd) * w
+    # swing: Cartesian virtual spring on the foot centre, faded in only over the last part of the
+    # lift-off ramp (w < SWING_BLEND_W) so it does not pull a still loaded foot off the ground
+    f_sw = sw_kp * (target - foot) - sw_kd * ca.mtimes(jw, qd)
+    blend = ca.fmin(ca.fmax(1 - w / SWING_BLEND_W, 0), 1)
+    tau = tau + blend * ca.mtimes(jw.T, f_sw)
+    duties, sat = [], 0
+    for k, j in enumerate(proto.joints):
+        d, s, _ = joint_duty(j.actuator.n_cylinders, tau[k], arms[k], f_lo, f_hi, d0, f0, f1, k_inv)
+        duties.append(d)
+        sat = sat + s
+    ins = [jc, jw, jm, q, qd, arms, foot, target, w, f_b, g_b, gc, null_kp, null_kd, sw_kp, sw_kd, curve]
+    names = ["jc", "jw", "jm", "q", "qd", "arms", "foot", "target", "w", "f_b", "g_b", "gravity_comp", "null_Kp",
+             "null_Kd", "swing_Kp", "swing_Kd", "curve"]
+    opts = {"never_inline": True} if call else {}
+    _CACHE[key] = ca.Function(f"act_{_type_name(proto)}_{proto.name}", ins, ca.cse([tau, ca.vertcat(*duties), sat]),
+                              names, ["tau", "duty", "n_saturated"], opts)
     return _CACHE[key]

@@ -17,7 +17,8 @@ import numpy as np
 
 from . import interface as itf
 from . import numerics as num
-from .actuator import neutral_duty, torque_limits, torque_to_duty
+from . import sanitize
+from .actuator import curve_range, neutral_duty, torque_limits
 from .description import RobotDescription, load_robot
 from .distribution import (
     HORIZONTAL_ITER, HORIZONTAL_KINDS, QP_REG, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_ITER,
@@ -25,15 +26,14 @@ from .distribution import (
     solve_horizontal, solve_vertical, vertical_hard_qp_data, vertical_qp_data, vertical_start, wrench_of,
 )
 from .kinematics import LegChain, robot_com
-from .legs import ROLL_ANGLE_MAX, prototype, sense_kernel
+from .legs import act_kernel, prototype, sense_kernel
 from .pose import ground_normal_in_body, pose_estimate
 from .qp import make_compact_qp, make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve, specialise
+from .sanitize import finite as _finite, sanitize_inputs_vec, sanitize_params_vec
 
 S = itf.Status
 FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
 VEL_REG = 1e-6  # regularisation of the body-velocity least squares
-NULL_REG = 1e-12  # regularisation of the null-space projector
-SWING_BLEND_W = 0.2  # 1: the swing spring acts with weight clip(1 - w / SWING_BLEND_W, 0, 1)
 FZ_ABS_MIN = 1e-3  # N: Fz is never below this, whatever Fz_min (the distribution divides by Fz)
 #: "compact" (default): MX composition of common-subexpression-eliminated SX stages around the QP
 #: iterations as ``fold`` loops (small C, fast from cache); "unrolled": one straight-line SX Function;
@@ -45,48 +45,6 @@ DEFAULT_BACKEND = "compact"
 def _split(vec, signals):
     lay = itf.layout(signals)
     return {k: vec[s] for k, s in lay.items()}
-
-
-def _finite(x):
-    return ca.fabs(x) < ca.inf
-
-
-def _sanitize_params(p):
-    """Non-finite parameters -> default, out-of-range -> clamped; returns (p_safe, invalid)."""
-    out = []
-    bad = 0
-    k = 0
-    for s in itf.PARAMS:
-        start = s.start_vector()
-        for i in range(s.size):
-            v = p[k]
-            lo = -np.inf if s.min is None else s.min
-            hi = np.inf if s.max is None else s.max
-            fin = _finite(v)
-            vc = ca.fmin(ca.fmax(v, lo), hi)
-            bad = bad + ca.logic_or(ca.logic_not(fin), vc != v)
-            out.append(ca.if_else(fin, vc, start[i]))
-            k += 1
-    return ca.vertcat(*out), bad > 0
-
-
-def _sanitize_inputs(robot, u):
-    """Non-finite inputs -> safe values; returns (u_safe, invalid). Ranged inputs are clamped."""
-    safe = np.concatenate([robot.nominal_q, np.zeros(24), np.ones(6), np.zeros(6),
-                           robot.foot_positions(robot.nominal_q).ravel(), [0.0]])
-    out, bad = [], 0
-    k = 0
-    for s in itf.INPUTS:
-        for i in range(s.size):
-            v = u[k]
-            fin = _finite(v)
-            bad = bad + ca.logic_not(fin)
-            vs = ca.if_else(fin, v, safe[k])
-            if s.min is not None:
-                vs = ca.fmin(ca.fmax(vs, s.min), s.max)
-            out.append(vs)
-            k += 1
-    return ca.vertcat(*out), bad > 0
 
 
 def _cmd_prefilter(r, rd, cmd, omega, ts):
@@ -140,12 +98,17 @@ class _Stages:
             out.append((LegChain(foot=w, jacobian=j, axes=ax, mass_moment=mm, mass_jacobian=jm), arms, rot))
         return out
 
-    def stage_a(self, u, p, m):
-        """Up to the vertical QP: sanitising, clock, kinematics, pose, virtual model, COP (steps 1-4)."""
+    def stage_a(self, u, p, m, sanitized=False):
+        """Up to the vertical QP: sanitising, clock, kinematics, pose, virtual model, COP (steps 1-4).
+        ``sanitized``: u and p are already sanitised (the context then has no u_bad, p_bad)."""
         robot = self.robot
         ctx = {}
-        ps, p_bad = _sanitize_params(p)
-        us, u_bad = _sanitize_inputs(robot, u)
+        if sanitized:
+            us, ps = u, p
+        else:
+            ps, p_bad = sanitize.sanitize_params(p)
+            us, u_bad = sanitize.sanitize_inputs(robot, u)
+            ctx.update(p_bad=p_bad, u_bad=u_bad)
         U = _split(us, itf.INPUTS)
         P = _split(ps, itf.PARAMS)
         M = _split(m, itf.MEMORY)
@@ -169,7 +132,7 @@ class _Stages:
         w = w_prev + ca.if_else(dw > 0, dw * near, dw)
         # --- step 2: pose estimate
         # foot rotations in B relative to the nominal stance (small angles: joint axes x angle changes,
-        # limited to ROLL_ANGLE_MAX where the first-order rolling distance r phi stops being meaningful)
+        # limited to legs.ROLL_ANGLE_MAX where the first-order rolling distance r phi stops being meaningful)
         foot_rot = ca.horzcat(*[rot for _, _, rot in sensed])
         pe = pose_estimate(robot, feet_b, w, M["att_prev"], foot_rot)
         pose = pe["pose"]
@@ -232,7 +195,7 @@ class _Stages:
         ns_sum = ca.sum1(n_star_raw)
         n_star = ca.if_else(ns_sum > 1e-9, n_star_raw / ns_sum, w / ca.fmax(wsum, 1e-9))
         lo, hi = load_bounds(w, P["n_min"])
-        ctx.update(dict(us=us, ps=ps, m=m, p_bad=p_bad, u_bad=u_bad, new=new, clock_next=clock_next, w=w,
+        ctx.update(dict(us=us, ps=ps, m=m, new=new, clock_next=clock_next, w=w,
                         pose=pose, R=R, pts=pts, degraded=pe["degraded"], n_stance=pe["n_stance"],
                         v_lin=v_lin, omega=omega, r_next=r_next, rd_next=rd_next, zi_next=zi_next,
                         xyi_next=xyi_next, ai_next=ai_next,
@@ -288,31 +251,23 @@ class _Stages:
         q, qd = U["q"], U["qd"]
         g_b = ca.mtimes(c_bn, ca.DM([0, 0, -self.g]))
         w = ctx["w"]
-        taus = []
+        f0, f1 = curve_range(P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
+        k_inv = ca.fmin(1 / P["act_k"], 1e30)  # one reciprocal for all joints (kept a product, not 24 divisions)
+        curve = ca.vertcat(P["act_F_lo"], P["act_F_hi"], P["act_d0"], f0, f1, k_inv)
+        taus, duties, n_sat = [], [], 0
         k = 0
         for l, leg in enumerate(robot.legs):
-            jc = ctx["jc"][:, k:k + leg.dof]
+            cols = slice(k, k + leg.dof)
             k += leg.dof
-            ql, qdl = q[leg.q_slice], qd[leg.q_slice]
-            tau = -ca.mtimes(jc.T, ca.mtimes(c_bn, f[:, l]))
-            jw = ctx["jw"][:, k - leg.dof:k]
-            tau = tau - P["gravity_comp"] * ca.mtimes(ctx["jm"][:, k - leg.dof:k].T, g_b)
-            if leg.dof > 3:
-                jjt = ca.mtimes(jc, jc.T) + NULL_REG * ca.SX.eye(3)
-                proj = ca.SX.eye(leg.dof) - ca.mtimes(jc.T, ca.horzcat(*[spd_solve(jjt, jc[:, i]) for i in range(leg.dof)]))
-                q_nom = ca.DM(robot.nominal_q[leg.q_slice])
-                tau = tau + ca.mtimes(proj, -P["null_Kp"] * (ql - q_nom) - P["null_Kd"] * qdl) * w[l]
-            # swing: Cartesian virtual spring on the foot centre, faded in only over the last part of the
-            # lift-off ramp (w < SWING_BLEND_W) so it does not pull a still loaded foot off the ground
-            w_target = U["swing_target"][3 * l:3 * l + 3]
-            wdot = ca.mtimes(jw, qdl)
-            f_sw = P["swing_Kp"] * (w_target - ctx["feet_b"][:, l]) - P["swing_Kd"] * wdot
-            blend = ca.fmin(ca.fmax(1 - w[l] / SWING_BLEND_W, 0), 1)
-            tau = tau + blend * ca.mtimes(jw.T, f_sw)
+            tau, duty, sat = act_kernel(robot, leg, self.calls)(
+                ctx["jc"][:, cols], ctx["jw"][:, cols], ctx["jm"][:, cols], q[leg.q_slice], qd[leg.q_slice],
+                ctx["arms"][leg.q_slice], ctx["feet_b"][:, l], U["swing_target"][3 * l:3 * l + 3], w[l],
+                ca.mtimes(c_bn, f[:, l]), g_b, P["gravity_comp"], P["null_Kp"], P["null_Kd"], P["swing_Kp"],
+                P["swing_Kd"], curve)
             taus.append(tau)
-        tau = ca.vertcat(*taus)
-        duty, sat, _ = torque_to_duty(robot, q, tau, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"],
-                                      arms=ctx["arms"])
+            duties.append(duty)
+            n_sat = n_sat + sat
+        tau, duty, sat = ca.vertcat(*taus), ca.vertcat(*duties), n_sat > 0
         # --- status
         few = ctx["n_stance"] < 3
         collinear = ctx["degraded"] * (ctx["n_stance"] >= 3)
@@ -456,41 +411,47 @@ def _make_compact_step(robot, st, nu, npar, nm):
     (:func:`controller.qp.make_compact_qp`: unit weights, structural zeros of A and fixed bounds stay
     constants, so the loop bodies have the unrolled solvers' simplified arithmetic) and each SX stage's
     common subexpressions eliminated. Values equal the unrolled step's to rounding."""
+    # sanitising as vector operations of the MX composition (loops over constant tables in the C); the
+    # sanitised u and p go to the stages as inputs instead of through the stages' contexts
     u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
-    ctx = st.stage_a(u, p, m)
+    ctx = st.stage_a(u, p, m, sanitized=True)
     qp1 = ctx.pop("qp1")
     hard = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
     x0v = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
     fv, var1 = make_compact_qp("vertical", "active_set", VERTICAL_KINDS, qp1, VERTICAL_ITER)
     varh, rebuild_h = specialise(hard)
-    # the stages pass on only what later stages use: stage_a's context (without the memory vector, which
-    # stage_c reads from the step's input), stage_b only what it adds
-    ctx = {k: ca.SX(v) for k, v in ctx.items() if k != "m"}
+    # the stages pass on only what later stages use: stage_a's context (without the inputs, which the
+    # later stages read from the composition), stage_b only what it adds
+    inputs = {"m", "us", "ps"}
+    ctx = {k: ca.SX(v) for k, v in ctx.items() if k not in inputs}
     keys_a, vec_a, shapes_a = _pack(ctx)
     fa = ca.Function("stage_a", [u, p, m], ca.cse([vec_a, var1, varh, x0v]))
     za = ca.SX.sym("za", vec_a.shape[0])
     x1, x1h, ok = ca.SX.sym("x1", 8), ca.SX.sym("x1h", 6), ca.SX.sym("ok")
-    ctx_a = _unpack(keys_a, shapes_a, za)
+    ctx_a = {**_unpack(keys_a, shapes_a, za), "ps": p}
     ctx_b = st.stage_b(dict(ctx_a), x1, x1h, ok)
     qp2 = ctx_b.pop("qp2")
     fh, var2 = make_compact_qp("horizontal", "piecewise", HORIZONTAL_KINDS, qp2, HORIZONTAL_ITER, rho=RHO_FRICTION)
     new_b = {k: ca.SX(v) for k, v in ctx_b.items() if k not in ctx_a}
     keys_b, vec_b, shapes_b = _pack(new_b)
-    fb = ca.Function("stage_b", [za, x1, x1h, ok], ca.cse([vec_b, var2]))
+    fb = ca.Function("stage_b", [za, p, x1, x1h, ok], ca.cse([vec_b, var2]))
     zb = ca.SX.sym("zb", vec_b.shape[0])
     x2 = ca.SX.sym("x2", 14)
-    mc = ca.SX.sym("m", nm)
-    y, m_next = st.stage_c({**_unpack(keys_a, shapes_a, za), **_unpack(keys_b, shapes_b, zb), "m": mc}, x2)
-    fc = ca.Function("stage_c", [za, zb, mc, x2], ca.cse([y, m_next]))
+    bad = ca.SX.sym("bad", 2)  # u_bad, p_bad
+    y, m_next = st.stage_c({**_unpack(keys_a, shapes_a, za), **_unpack(keys_b, shapes_b, zb), "m": m, "us": u,
+                            "ps": p, "u_bad": bad[0], "p_bad": bad[1]}, x2)
+    fc = ca.Function("stage_c", [za, zb, u, p, m, bad, x2], ca.cse([y, m_next]))
     vh = ca.SX.sym("vh", varh.shape[0])
     al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
     pol = ca.Function("vertical_polish", [vh, al, au],
                       list(polish_fixed_set(*rebuild_h(vh), al, au, reg=num.tol("qp_reg"))))
     U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
-    ra = fa(U, Pm, Mm)
+    us, u_bad = sanitize_inputs_vec(robot, U)
+    ps, p_bad = sanitize_params_vec(Pm)
+    ra = fa(us, ps, Mm)
     xv, at_lo, at_hi = fv(ra[1], ra[3])
     xvh, okv = pol(ra[2], at_lo[:6], at_hi[:6])
-    rb = fb(ra[0], xv, xvh, okv)
+    rb = fb(ra[0], ps, xv, xvh, okv)
     xh = fh(rb[1], ca.MX.zeros(14, 1))[0]
-    y, mn = fc(ra[0], rb[0], Mm, xh)
+    y, mn = fc(ra[0], rb[0], us, ps, Mm, ca.vertcat(u_bad, p_bad), xh)
     return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])

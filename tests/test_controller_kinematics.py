@@ -127,3 +127,43 @@ def test_leg_type_kernel_equals_the_legs_own_kinematics(leg_name):
         np.testing.assert_allclose(got[5].ravel(), np.array(arms_f(q)).ravel()[leg.q_slice], rtol=1e-15, atol=0)
         rot = np.clip(got[2] @ (ql - r.nominal_q[leg.q_slice]), -ROLL_ANGLE_MAX, ROLL_ANGLE_MAX)
         np.testing.assert_allclose(got[6].ravel(), rot, atol=1e-15)
+
+
+@pytest.mark.parametrize("leg_name", ["LF", "LM", "LR", "RF", "RM", "RR"])
+def test_leg_actuation_kernel_against_numpy(leg_name):
+    """controller.legs.act_kernel: torques -J_c^T f - g_c J_m^T g + w P (PD) + blend J^T f_sw (P the
+    null-space projector, numpy pinv, only on redundant legs) and duties from actuator.torque_to_duty."""
+    from controller.actuator import make_torque_to_duty
+    from controller.legs import NULL_REG, SWING_BLEND_W, act_kernel
+
+    r = robot()
+    leg = r.leg(leg_name)
+    n = leg.dof
+    kern = act_kernel(r, leg, call=True)
+    duty_f = make_torque_to_duty(r)
+    rng = np.random.default_rng(6)
+    f_lo, f_hi, k, d0 = -300.0, 500.0, 8.0, 0.5
+    d_0, d_1 = (f_lo + (f_hi - f_lo) / (1 + np.exp(-k * (d - d0))) for d in (0.0, 1.0))
+    for _ in range(50):
+        jc, jw, jm = (rng.normal(size=(3, n)) for _ in range(3))
+        q, qd = r.nominal_q[leg.q_slice] + rng.uniform(-0.2, 0.2, n), rng.normal(size=n)
+        q24 = r.nominal_q.copy()
+        q24[leg.q_slice] = q
+        arms = np.array([j.actuator.moment_arm(q[i]) for i, j in enumerate(leg.joints)])
+        foot, target, f_b, g_b = (rng.normal(size=3) for _ in range(4))
+        w, gc, kp, kd, skp, skd = rng.uniform(0, 1), 1.0, 3.0, 0.2, 200.0, 5.0
+        tau, duty, n_sat = kern(jc, jw, jm, q, qd, arms, foot, target, w, f_b, g_b, gc, kp, kd, skp, skd,
+                                [f_lo, f_hi, d0, d_0, d_1, 1 / k])
+        ref = -jc.T @ f_b - gc * jm.T @ g_b
+        if n > 3:
+            proj = np.eye(n) - jc.T @ np.linalg.solve(jc @ jc.T + NULL_REG * np.eye(3), jc)
+            ref += w * proj @ (-kp * (q - r.nominal_q[leg.q_slice]) - kd * qd)
+        blend = np.clip(1 - w / SWING_BLEND_W, 0, 1)
+        ref += blend * jw.T @ (skp * (target - foot) - skd * jw @ qd)
+        np.testing.assert_allclose(np.array(tau).ravel(), ref, rtol=1e-9, atol=1e-9)
+        tau24 = np.zeros(24)
+        tau24[leg.q_slice] = np.array(tau).ravel()
+        d_ref, _ = duty_f(q24, tau24, [f_lo, f_hi, k, d0])
+        np.testing.assert_allclose(np.array(duty).ravel(), np.array(d_ref).ravel()[leg.q_slice], rtol=0, atol=1e-14)
+        forces = np.array(tau).ravel() / (np.array([j.actuator.n_cylinders for j in leg.joints]) * arms)
+        assert float(n_sat) == np.sum((forces > d_1) | (forces < d_0))

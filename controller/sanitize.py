@@ -1,0 +1,96 @@
+"""Step 1 of the step: non-finite inputs and parameters replaced by safe values, ranged ones clamped.
+
+Two forms of the same element-wise arithmetic: per scalar (``sanitize_params``, ``sanitize_inputs``, for
+SX stages) and per vector (``sanitize_params_vec``, ``sanitize_inputs_vec``, for an MX composition, where
+each operation is one loop over a constant table in the generated C instead of straight-line code per
+element). The vector forms clamp unranged entries to [-inf, inf], which leaves every finite value
+unchanged, so both forms give the same values.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from . import interface as itf
+from .description import RobotDescription
+
+
+def finite(x):
+    """1 where x is finite (not inf, not NaN)."""
+    return ca.fabs(x) < ca.inf
+
+
+def _param_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    lo, hi, start = [], [], []
+    for s in itf.PARAMS:
+        lo += [-np.inf if s.min is None else s.min] * s.size
+        hi += [np.inf if s.max is None else s.max] * s.size
+        start += list(s.start_vector())
+    return np.array(lo, dtype=float), np.array(hi, dtype=float), np.array(start, dtype=float)
+
+
+def _input_tables(robot: RobotDescription) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    safe = np.concatenate([robot.nominal_q, np.zeros(24), np.ones(6), np.zeros(6),
+                           robot.foot_positions(robot.nominal_q).ravel(), [0.0]])
+    lo, hi = [], []
+    for s in itf.INPUTS:
+        lo += [-np.inf if s.min is None else s.min] * s.size
+        hi += [np.inf if s.max is None else s.max] * s.size
+    return np.array(lo, dtype=float), np.array(hi, dtype=float), safe
+
+
+def sanitize_params(p):
+    """Non-finite parameters -> default, out-of-range -> clamped; returns (p_safe, invalid)."""
+    lo, hi, start = _param_tables()
+    out, bad = [], 0
+    for k in range(lo.size):
+        v = p[k]
+        fin = finite(v)
+        vc = ca.fmin(ca.fmax(v, lo[k]), hi[k])
+        bad = bad + ca.logic_or(ca.logic_not(fin), vc != v)
+        out.append(ca.if_else(fin, vc, start[k]))
+    return ca.vertcat(*out), bad > 0
+
+
+def sanitize_inputs(robot: RobotDescription, u):
+    """Non-finite inputs -> safe values; returns (u_safe, invalid). Ranged inputs are clamped."""
+    lo, hi, safe = _input_tables(robot)
+    out, bad = [], 0
+    for k in range(lo.size):
+        v = u[k]
+        fin = finite(v)
+        bad = bad + ca.logic_not(fin)
+        vs = ca.if_else(fin, v, safe[k])
+        if np.isfinite(lo[k]) or np.isfinite(hi[k]):
+            vs = ca.fmin(ca.fmax(vs, lo[k]), hi[k])
+        out.append(vs)
+    return ca.vertcat(*out), bad > 0
+
+
+def sanitize_params_vec(p):
+    """:func:`sanitize_params` as vector operations (MX): a NaN or an infinite value is never equal to
+    its clamped value when both bounds are finite, so only unbounded entries need the finiteness test
+    in the invalid flag."""
+    lo, hi, start = _param_tables()
+    fin = finite(p)
+    vc = ca.fmin(ca.fmax(p, ca.DM(lo)), ca.DM(hi))
+    bad = ca.mmax(vc != p)
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        bad = ca.logic_or(bad, ca.logic_not(ca.mmin(fin)))
+    return ca.if_else(fin, vc, ca.DM(start)), bad > 0
+
+
+def sanitize_inputs_vec(robot: RobotDescription, u):
+    """:func:`sanitize_inputs` as vector operations (MX); only the ranged entries are clamped."""
+    lo, hi, safe = _input_tables(robot)
+    fin = finite(u)
+    vs = ca.if_else(fin, u, ca.DM(safe))
+    ranged = np.isfinite(lo) | np.isfinite(hi)
+    parts, k = [], 0
+    while k < lo.size:  # runs of ranged / unranged entries
+        e = k
+        while e < lo.size and ranged[e] == ranged[k]:
+            e += 1
+        parts.append(ca.fmin(ca.fmax(vs[k:e], ca.DM(lo[k:e])), ca.DM(hi[k:e])) if ranged[k] else vs[k:e])
+        k = e
+    return ca.vertcat(*parts), ca.logic_not(ca.mmin(fin))
