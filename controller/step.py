@@ -230,8 +230,9 @@ class _Stages:
                                         ctx["force"][2])
         return ctx
 
-    def stage_c(self, ctx, x2):
-        """Forces, torques, duties, status, sample-and-hold (steps 7-11)."""
+    def stage_c(self, ctx, x2, parts=False):
+        """Forces, torques, duties, status, sample-and-hold (steps 7-11). ``parts``: instead of
+        (y, m_next) return what :func:`_hold` selects them from (the selection done by the caller)."""
         robot = self.robot
         U = _split(ctx["us"], itf.INPUTS)
         P = _split(ctx["ps"], itf.PARAMS)
@@ -291,13 +292,17 @@ class _Stages:
         y_ok = ca.mmin(_finite(y_new)) > 0
         compute = ca.logic_and(ctx["new"], ca.logic_not(ctx["u_bad"]))
         use_new = ca.logic_and(compute, y_ok)
+        status_held = (held_status + S.INPUT_INVALID * ctx["u_bad"]
+                       + S.INPUT_INVALID * ca.logic_and(compute, ca.logic_not(y_ok))
+                       + S.PARAM_INVALID * ctx["p_bad"] * (1 - ca.fmod(ca.floor(held_status / S.PARAM_INVALID), 2)))
+        m_tail = ca.vertcat(ctx["r_next"], ctx["rd_next"], ctx["zi_next"], ctx["xyi_next"], ctx["ai_next"], w,
+                            ctx["pose"][3:5])
+        if parts:
+            return dict(m_new=ca.vertcat(ctx["clock_next"], 1, y_new, m_tail), status_held=status_held,
+                        neutral_duty=neutral[lay["duty"].start], started=M["started"] > 0.5, use_new=use_new)
         y = ca.if_else(use_new, y_new, held)
-        y_status = ca.if_else(use_new, bits, held_status + S.INPUT_INVALID * ctx["u_bad"]
-                              + S.INPUT_INVALID * ca.logic_and(compute, ca.logic_not(y_ok))
-                              + S.PARAM_INVALID * ctx["p_bad"] * (1 - ca.fmod(ca.floor(held_status / S.PARAM_INVALID), 2)))
-        y[st] = y_status
-        m_new = ca.vertcat(ctx["clock_next"], 1, y, ctx["r_next"], ctx["rd_next"], ctx["zi_next"],
-                           ctx["xyi_next"], ctx["ai_next"], w, ctx["pose"][3:5])
+        y[st] = ca.if_else(use_new, bits, status_held)
+        m_new = ca.vertcat(ctx["clock_next"], 1, y, m_tail)
         m_hold = ca.vertcat(ctx["clock_next"], M["started"], M["y_held"], M["cmd_filt"], M["cmd_rate"],
                             M["z_int"], M["xy_int"], M["att_int"], M["w_ramp"], M["att_prev"])
         m_next = ca.if_else(use_new, m_new, m_hold)
@@ -339,6 +344,34 @@ def _make_posture_step(robot: RobotDescription | None, qp_backend: str) -> ca.Fu
         y, m_next = ca.cse([y, m_next])  # common subexpressions of the inlined stages (about -10 %)
         return ca.Function("posture_step", [u, p, m], [y, m_next], names_in, names_out)
     return _make_staged_step(robot, st, nu, npar, nm, qp_backend)
+
+
+def _selector(n: int) -> ca.Function:
+    """``select_n(c, a[n], b[n]) -> c ? a : b`` as a CasADi Switch: only the chosen vector is copied."""
+    a, b = ca.MX.sym("a", n), ca.MX.sym("b", n)
+    return ca.Function.if_else(f"select_{n}", ca.Function(f"take_a_{n}", [a, b], [a]),
+                               ca.Function(f"take_b_{n}", [a, b], [b]))
+
+
+def _hold(parts: dict, m):
+    """Step 11's sample-and-hold in the MX composition from :meth:`_Stages.stage_c`'s ``parts``: the new
+    output and memory if ``use_new``, else the held output (or the neutral one before the first sample)
+    with its status and the held memory with the advanced clock; whole vectors are selected instead of
+    every element (the values of the element-wise ``if_else`` of the SX form)."""
+    lay = itf.layout(itf.OUTPUTS)
+    ny = itf.total_size(itf.OUTPUTS)
+    mem = itf.layout(itf.MEMORY)
+    st = lay["status"].start
+    assert mem["clock"] == slice(0, 1) and mem["y_held"].stop - mem["y_held"].start == ny, "layout changed"
+    m_new = parts["m_new"]
+    neutral = ca.MX.zeros(ny, 1)
+    neutral[lay["duty"]] = ca.repmat(parts["neutral_duty"], lay["duty"].stop - lay["duty"].start, 1)
+    held = _selector(ny)(parts["started"], m[mem["y_held"]], neutral)
+    y = _selector(ny)(parts["use_new"], m_new[mem["y_held"]], held)
+    y[st] = ca.if_else(parts["use_new"], m_new[mem["y_held"].start + st], parts["status_held"])
+    m_next = _selector(m.shape[0])(parts["use_new"], m_new, m)
+    m_next[0] = m_new[0]  # the advanced clock in either case
+    return y, m_next
 
 
 def _pack(d):
@@ -438,20 +471,28 @@ def _make_compact_step(robot, st, nu, npar, nm):
     zb = ca.SX.sym("zb", vec_b.shape[0])
     x2 = ca.SX.sym("x2", 14)
     bad = ca.SX.sym("bad", 2)  # u_bad, p_bad
-    y, m_next = st.stage_c({**_unpack(keys_a, shapes_a, za), **_unpack(keys_b, shapes_b, zb), "m": m, "us": u,
-                            "ps": p, "u_bad": bad[0], "p_bad": bad[1]}, x2)
-    fc = ca.Function("stage_c", [za, zb, u, p, m, bad, x2], ca.cse([y, m_next]))
+    parts = st.stage_c({**_unpack(keys_a, shapes_a, za), **_unpack(keys_b, shapes_b, zb), "m": m, "us": u,
+                        "ps": p, "u_bad": bad[0], "p_bad": bad[1]}, x2, parts=True)
+    keys_c = sorted(parts)
+    fc = ca.Function("stage_c", [za, zb, u, p, m, bad, x2], ca.cse([ca.SX(parts[k]) for k in keys_c]))
     vh = ca.SX.sym("vh", varh.shape[0])
     al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
     pol = ca.Function("vertical_polish", [vh, al, au],
                       list(polish_fixed_set(*rebuild_h(vh), al, au, reg=num.tol("qp_reg"))))
+    # the MX parts as Functions of their own: their temporaries then share the work area of the called
+    # Functions instead of each taking its own part of the work vector
     U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
     us, u_bad = sanitize_inputs_vec(robot, U)
     ps, p_bad = sanitize_params_vec(Pm)
+    never = {"never_inline": True}
+    fs = ca.Function("sanitize", [U, Pm], [us, ps, ca.vertcat(u_bad, p_bad)], never)
+    hold_in = [ca.MX.sym(k, *fc.size_out(i)) for i, k in enumerate(keys_c)]
+    fhold = ca.Function("hold", [*hold_in, Mm], list(_hold(dict(zip(keys_c, hold_in)), Mm)), never)
+    us, ps, bad_mx = fs(U, Pm)
     ra = fa(us, ps, Mm)
     xv, at_lo, at_hi = fv(ra[1], ra[3])
     xvh, okv = pol(ra[2], at_lo[:6], at_hi[:6])
     rb = fb(ra[0], ps, xv, xvh, okv)
     xh = fh(rb[1], ca.MX.zeros(14, 1))[0]
-    y, mn = fc(ra[0], rb[0], us, ps, Mm, ca.vertcat(u_bad, p_bad), xh)
+    y, mn = fhold(*fc(ra[0], rb[0], us, ps, Mm, bad_mx, xh), Mm)
     return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])
