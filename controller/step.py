@@ -453,27 +453,31 @@ def _make_compact_step(robot, st, nu, npar, nm):
     x0v = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
     fv, var1 = make_compact_qp("vertical", "active_set", VERTICAL_KINDS, qp1, VERTICAL_ITER)
     varh, rebuild_h = specialise(hard)
-    # the stages pass on only what later stages use: stage_a's context (without the inputs, which the
-    # later stages read from the composition), stage_b only what it adds
+    # the stages pass on only what later stages use (found by dependency): stage_a's context (without the
+    # inputs, which the later stages read from the composition), stage_b only what it adds
     inputs = {"m", "us", "ps"}
     ctx = {k: ca.SX(v) for k, v in ctx.items() if k not in inputs}
-    keys_a, vec_a, shapes_a = _pack(ctx)
-    fa = ca.Function("stage_a", [u, p, m], ca.cse([vec_a, var1, varh, x0v]))
-    za = ca.SX.sym("za", vec_a.shape[0])
+    sym_a = {k: ca.SX.sym(k, *v.shape) for k, v in ctx.items()}
     x1, x1h, ok = ca.SX.sym("x1", 8), ca.SX.sym("x1h", 6), ca.SX.sym("ok")
-    ctx_a = {**_unpack(keys_a, shapes_a, za), "ps": p}
-    ctx_b = st.stage_b(dict(ctx_a), x1, x1h, ok)
+    ctx_b = st.stage_b({**sym_a, "ps": p}, x1, x1h, ok)
     qp2 = ctx_b.pop("qp2")
     fh, var2 = make_compact_qp("horizontal", "piecewise", HORIZONTAL_KINDS, qp2, HORIZONTAL_ITER, rho=RHO_FRICTION)
-    new_b = {k: ca.SX(v) for k, v in ctx_b.items() if k not in ctx_a}
-    keys_b, vec_b, shapes_b = _pack(new_b)
-    fb = ca.Function("stage_b", [za, p, x1, x1h, ok], ca.cse([vec_b, var2]))
-    zb = ca.SX.sym("zb", vec_b.shape[0])
+    new_b = {k: ca.SX(v) for k, v in ctx_b.items() if k not in sym_a and k != "ps"}
+    sym_b = {k: ca.SX.sym(k, *v.shape) for k, v in new_b.items()}
     x2 = ca.SX.sym("x2", 14)
     bad = ca.SX.sym("bad", 2)  # u_bad, p_bad
-    parts = st.stage_c({**_unpack(keys_a, shapes_a, za), **_unpack(keys_b, shapes_b, zb), "m": m, "us": u,
-                        "ps": p, "u_bad": bad[0], "p_bad": bad[1]}, x2, parts=True)
+    parts = st.stage_c({**sym_a, **sym_b, "m": m, "us": u, "ps": p, "u_bad": bad[0], "p_bad": bad[1]}, x2,
+                       parts=True)
     keys_c = sorted(parts)
+    out_c = ca.veccat(*[parts[k] for k in keys_c])
+    keys_b = [k for k in sorted(sym_b) if ca.depends_on(out_c, ca.vec(sym_b[k]))]
+    vec_b = ca.veccat(*[new_b[k] for k in keys_b])
+    later = ca.veccat(out_c, vec_b, var2)
+    keys_a = [k for k in sorted(sym_a) if ca.depends_on(later, ca.vec(sym_a[k]))]
+    za = ca.veccat(*[sym_a[k] for k in keys_a])
+    zb = ca.veccat(*[sym_b[k] for k in keys_b])
+    fa = ca.Function("stage_a", [u, p, m], ca.cse([ca.veccat(*[ctx[k] for k in keys_a]), var1, varh, x0v]))
+    fb = ca.Function("stage_b", [za, p, x1, x1h, ok], ca.cse([vec_b, var2]))
     fc = ca.Function("stage_c", [za, zb, u, p, m, bad, x2], ca.cse([ca.SX(parts[k]) for k in keys_c]))
     vh = ca.SX.sym("vh", varh.shape[0])
     al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
