@@ -71,11 +71,16 @@ def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0, arms=None
     return ca.vertcat(*duties), ca.sum1(ca.vertcat(*sat)) > 0, ca.vertcat(*forces)
 
 
+def force_limit(f_lo, f_hi, k, d0):
+    """Largest mean cylinder force magnitude available in both directions: min(|F(0)|, |F(1)|)."""
+    f0, f1 = curve_range(f_lo, f_hi, k, d0)
+    return ca.fmin(ca.fabs(f0), ca.fabs(f1))
+
+
 def torque_limits(robot: RobotDescription, q, f_lo, f_hi, k, d0, arms=None):
     """Largest joint torque magnitude per joint: n_cyl * min(|F(0)|, |F(1)|) * |r(q)| (24).
     ``arms``: the moment arms at q if already computed (:func:`moment_arms`)."""
-    f0, f1 = curve_range(f_lo, f_hi, k, d0)
-    fmax = ca.fmin(ca.fabs(f0), ca.fabs(f1))
+    fmax = force_limit(f_lo, f_hi, k, d0)
     arms = moment_arms(robot, q) if arms is None else arms
     return ca.vertcat(*[j.actuator.n_cylinders * fmax * ca.fabs(arms[j.index]) for j in robot.joints])
 

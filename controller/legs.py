@@ -11,7 +11,8 @@ multiplying by +-1 is exact, so a right leg's values equal its direct evaluation
 rounding-symmetric operations.
 
 ``sense_kernel(robot, leg, call)`` is the kinematics part of the step (eqs. 3-4, moment arms, foot
-rotation), ``act_kernel(robot, leg, call)`` the torque part (steps 8 and 10: stance torques, leg-gravity
+rotation), ``cstar_kernel(robot, leg, call)`` the leg's c* of the horizontal distribution (eq. 18's
+target), ``act_kernel(robot, leg, call)`` the torque part (steps 8 and 10: stance torques, leg-gravity
 compensation, null-space PD, swing spring, torque -> duty), each a CasADi Function; with ``call=True``
 it is marked ``never_inline``, so an SX stage calling it keeps a call node and the generated C holds its
 body once per leg type.
@@ -24,6 +25,7 @@ import numpy as np
 from . import numerics as num
 from .actuator import joint_duty, moment_arm
 from .description import Leg, RobotDescription
+from .distribution import c_star
 from .kinematics import _chain_exprs, _geometric_jacobians
 from .qp import spd_solve
 
@@ -152,4 +154,22 @@ def act_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Func
     opts = {"never_inline": True} if call else {}
     _CACHE[key] = ca.Function(f"act_{_type_name(proto)}_{proto.name}", ins, ca.cse([tau, ca.vertcat(*duties), sat]),
                               names, ["tau", "duty", "n_saturated"], opts)
+    return _CACHE[key]
+
+
+def cstar_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Function:
+    """``cstar_<proto>(jc, c_bn, arms, f_max, cmax) -> c*`` of one leg: :func:`controller.distribution.c_star`
+    with the leg's torque capacities n_cyl f_max |r(q)| (:func:`controller.actuator.torque_limits`, at
+    least 1e-3 N m) as the scales; ``f_max`` = :func:`controller.actuator.force_limit`."""
+    proto, _ = prototype(robot, leg)
+    key = ("cstar", id(robot), proto.name, call)
+    if key not in _CACHE:
+        n = proto.dof
+        jc, c_bn, arms = ca.SX.sym("jc", 3, n), ca.SX.sym("c_bn", 3, 3), ca.SX.sym("arms", n)
+        f_max, cmax = ca.SX.sym("f_max"), ca.SX.sym("cmax")
+        tau_lim = ca.vertcat(*[j.actuator.n_cylinders * f_max * ca.fabs(arms[k]) for k, j in enumerate(proto.joints)])
+        cs = c_star([jc], c_bn, [ca.fmax(tau_lim, 1e-3)], cmax)
+        opts = {"never_inline": True} if call else {}
+        _CACHE[key] = ca.Function(f"cstar_{_type_name(proto)}_{proto.name}", [jc, c_bn, arms, f_max, cmax],
+                                  ca.cse([cs]), ["jc", "c_bn", "arms", "f_max", "cmax"], ["cstar"], opts)
     return _CACHE[key]

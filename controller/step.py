@@ -18,15 +18,15 @@ import numpy as np
 from . import interface as itf
 from . import numerics as num
 from . import sanitize
-from .actuator import curve_range, neutral_duty, torque_limits
+from .actuator import curve_range, force_limit, neutral_duty
 from .description import RobotDescription, load_robot
 from .distribution import (
     HORIZONTAL_ITER, HORIZONTAL_KINDS, QP_REG, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_ITER,
-    VERTICAL_KINDS, c_star, cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, select_vertical,
+    VERTICAL_KINDS, cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, select_vertical,
     solve_horizontal, solve_vertical, vertical_hard_qp_data, vertical_qp_data, vertical_start, wrench_of,
 )
 from .kinematics import LegChain, robot_com
-from .legs import act_kernel, prototype, sense_kernel
+from .legs import act_kernel, cstar_kernel, prototype, sense_kernel
 from .pose import ground_normal_in_body, pose_estimate
 from .qp import make_compact_qp, make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve, specialise
 from .sanitize import finite as _finite, sanitize_inputs_vec, sanitize_params_vec
@@ -215,17 +215,12 @@ class _Stages:
         n, cop, cop_err, clamped = select_vertical(x1, x1h, hard_ok, ctx["pts"], ctx["n_star"], ctx["lo"],
                                                    ctx["hi"], ctx["cop_req"], any_stance)
         cmax = P["mu"] / np.sqrt(2.0)
-        arms = ctx["arms"]
-        tau_lim = torque_limits(robot, None, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"], arms=arms)
-        jcs, scales = [], []
-        k = 0
-        for leg in robot.legs:
-            jcs.append(ctx["jc"][:, k:k + leg.dof])
-            scales.append(ca.fmax(tau_lim[leg.q_slice], 1e-3))
-            k += leg.dof
-        cstar = c_star(jcs, ctx["R"].T, scales, cmax)
-        ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=clamped, cmax=cmax,
-                        cstar=cstar, tau_lim=tau_lim))
+        f_max = force_limit(P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
+        c_bn = ctx["R"].T
+        cstar = ca.vertcat(*[cstar_kernel(robot, leg, self.calls)(ctx["jc"][:, leg.q_slice], c_bn,
+                                                                   ctx["arms"][leg.q_slice], f_max, cmax)
+                             for leg in robot.legs])
+        ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=clamped, cmax=cmax, cstar=cstar))
         ctx["qp2"] = horizontal_qp_data(ctx["pts"], n, ctx["zbar"], cstar, cmax, ctx["force"], ctx["moment"],
                                         ctx["force"][2])
         return ctx
