@@ -133,11 +133,10 @@ def act_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Func
     f_lo, f_hi, d0, f0, f1, k_inv = (curve[i] for i in range(6))
     tau = -ca.mtimes(jc.T, f_b)
     tau = tau - gc * ca.mtimes(jm.T, g_b)
-    if n > 3:
+    if n > 3:  # P v = v - J_c^T (J_c J_c^T + NULL_REG I)^-1 J_c v: one 3x3 solve, not the dof x dof P
         jjt = ca.mtimes(jc, jc.T) + NULL_REG * ca.SX.eye(3)
-        proj = ca.SX.eye(n) - ca.mtimes(jc.T, ca.horzcat(*[spd_solve(jjt, jc[:, i]) for i in range(n)]))
-        q_nom = ca.DM(robot.nominal_q[proto.q_slice])
-        tau = tau + ca.mtimes(proj, -null_kp * (q - q_nom) - null_kd * qd) * w
+        pd = -null_kp * (q - ca.DM(robot.nominal_q[proto.q_slice])) - null_kd * qd
+        tau = tau + (pd - ca.mtimes(jc.T, spd_solve(jjt, ca.mtimes(jc, pd)))) * w
     # swing: Cartesian virtual spring on the foot centre, faded in only over the last part of the
     # lift-off ramp (w < SWING_BLEND_W) so it does not pull a still loaded foot off the ground
     f_sw = sw_kp * (target - foot) - sw_kd * ca.mtimes(jw, qd)
