@@ -292,9 +292,10 @@ class _Stages:
                        + S.PARAM_INVALID * ctx["p_bad"] * (1 - ca.fmod(ca.floor(held_status / S.PARAM_INVALID), 2)))
         m_tail = ca.vertcat(ctx["r_next"], ctx["rd_next"], ctx["zi_next"], ctx["xyi_next"], ctx["ai_next"], w,
                             ctx["pose"][3:5])
-        if parts:
+        if parts:  # y_sel: the output unless the held one is used (the new one, or neutral before a first sample)
             return dict(m_new=ca.vertcat(ctx["clock_next"], 1, y_new, m_tail), status_held=status_held,
-                        neutral_duty=neutral[lay["duty"].start], started=M["started"] > 0.5, use_new=use_new)
+                        y_sel=ca.if_else(use_new, y_new, neutral), use_new=use_new,
+                        take_sel=ca.logic_or(use_new, M["started"] <= 0.5))
         y = ca.if_else(use_new, y_new, held)
         y[st] = ca.if_else(use_new, bits, status_held)
         m_new = ca.vertcat(ctx["clock_next"], 1, y, m_tail)
@@ -351,21 +352,18 @@ def _selector(n: int) -> ca.Function:
 def _hold(parts: dict, m):
     """Step 11's sample-and-hold in the MX composition from :meth:`_Stages.stage_c`'s ``parts``: the new
     output and memory if ``use_new``, else the held output (or the neutral one before the first sample)
-    with its status and the held memory with the advanced clock; whole vectors are selected instead of
-    every element (the values of the element-wise ``if_else`` of the SX form)."""
+    with its status and the held memory with the advanced clock; whole vectors are selected (CasADi
+    Switch) instead of every element (the values of the element-wise ``if_else`` of the SX form). Written
+    so that the composition needs no work of its own beyond the two results: the held output and memory
+    are read from the step's input m."""
     lay = itf.layout(itf.OUTPUTS)
-    ny = itf.total_size(itf.OUTPUTS)
     mem = itf.layout(itf.MEMORY)
     st = lay["status"].start
-    assert mem["clock"] == slice(0, 1) and mem["y_held"].stop - mem["y_held"].start == ny, "layout changed"
-    m_new = parts["m_new"]
-    neutral = ca.MX.zeros(ny, 1)
-    neutral[lay["duty"]] = ca.repmat(parts["neutral_duty"], lay["duty"].stop - lay["duty"].start, 1)
-    held = _selector(ny)(parts["started"], m[mem["y_held"]], neutral)
-    y = _selector(ny)(parts["use_new"], m_new[mem["y_held"]], held)
-    y[st] = ca.if_else(parts["use_new"], m_new[mem["y_held"].start + st], parts["status_held"])
-    m_next = _selector(m.shape[0])(parts["use_new"], m_new, m)
-    m_next[0] = m_new[0]  # the advanced clock in either case
+    assert mem["clock"] == slice(0, 1), "layout changed"
+    y = _selector(parts["y_sel"].shape[0])(parts["take_sel"], parts["y_sel"], m[mem["y_held"]])
+    y[st] = ca.if_else(parts["use_new"], parts["y_sel"][st], parts["status_held"])
+    m_next = _selector(m.shape[0])(parts["use_new"], parts["m_new"], m)
+    m_next[0] = parts["m_new"][0]  # the advanced clock in either case
     return y, m_next
 
 
@@ -478,20 +476,21 @@ def _make_compact_step(robot, st, nu, npar, nm):
     al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
     pol = ca.Function("vertical_polish", [vh, al, au],
                       list(polish_fixed_set(*rebuild_h(vh), al, au, reg=num.tol("qp_reg"))))
-    # the MX parts as Functions of their own: their temporaries then share the work area of the called
+    # sanitising as MX Functions of their own: its temporaries then share the work area of the called
     # Functions instead of each taking its own part of the work vector
     U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
     us, u_bad = sanitize_inputs_vec(robot, U)
     ps, p_bad = sanitize_params_vec(Pm)
     never = {"never_inline": True}
-    fs = ca.Function("sanitize", [U, Pm], [us, ps, ca.vertcat(u_bad, p_bad)], never)
-    hold_in = [ca.MX.sym(k, *fc.size_out(i)) for i, k in enumerate(keys_c)]
-    fhold = ca.Function("hold", [*hold_in, Mm], list(_hold(dict(zip(keys_c, hold_in)), Mm)), never)
-    us, ps, bad_mx = fs(U, Pm)
+    fsu = ca.Function("sanitize_u", [U], [us, u_bad], never)
+    fsp = ca.Function("sanitize_p", [Pm], [ps, p_bad], never)
+    us, u_bad = fsu(U)
+    ps, p_bad = fsp(Pm)
+    bad_mx = ca.vertcat(u_bad, p_bad)
     ra = fa(us, ps, Mm)
     xv, at_lo, at_hi = fv(ra[1], ra[3])
     xvh, okv = pol(ra[2], at_lo[:6], at_hi[:6])
     rb = fb(ra[0], ps, xv, xvh, okv)
     xh = fh(rb[1], ca.MX.zeros(14, 1))[0]
-    y, mn = fhold(*fc(ra[0], rb[0], us, ps, Mm, bad_mx, xh), Mm)
+    y, mn = _hold(dict(zip(keys_c, fc(ra[0], rb[0], us, ps, Mm, bad_mx, xh))), Mm)
     return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])
