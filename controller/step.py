@@ -138,6 +138,7 @@ class _Stages:
         pose = pe["pose"]
         R = pe["R"]
         c_bn = R.T
+        g_b = ca.mtimes(c_bn, ca.DM([0, 0, -self.g]))  # gravity in B: leg-gravity torques J_m^T g_B
         pts = pe["p"]
         normal_b = pe["normal_prev_b"]  # the ground normal the contact points were computed with
         jc = []
@@ -202,7 +203,7 @@ class _Stages:
                         int_limited=int_limited, force=force_c, moment=moment, fz_low=fz_low, zbar=zbar,
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
                         jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
-                        jm=ca.horzcat(*[ch.mass_jacobian for ch in chains]),
+                        tau_grav=ca.vertcat(*[ca.mtimes(ch.mass_jacobian.T, g_b) for ch in chains]),
                         arms=ca.vertcat(*[a for _, a, _ in sensed])))  # the kernels share sin(q), cos(q)
         ctx["qp1"] = vertical_qp_data(pts, n_star, lo, hi, cop_req)
         return ctx
@@ -245,7 +246,6 @@ class _Stages:
         R = ctx["R"]
         c_bn = R.T
         q, qd = U["q"], U["qd"]
-        g_b = ca.mtimes(c_bn, ca.DM([0, 0, -self.g]))
         w = ctx["w"]
         f0, f1 = curve_range(P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
         k_inv = ca.fmin(1 / P["act_k"], 1e30)  # one reciprocal for all joints (kept a product, not 24 divisions)
@@ -256,9 +256,9 @@ class _Stages:
             cols = slice(k, k + leg.dof)
             k += leg.dof
             tau, duty, sat = act_kernel(robot, leg, self.calls)(
-                ctx["jc"][:, cols], ctx["jw"][:, cols], ctx["jm"][:, cols], q[leg.q_slice], qd[leg.q_slice],
+                ctx["jc"][:, cols], ctx["jw"][:, cols], ctx["tau_grav"][cols], q[leg.q_slice], qd[leg.q_slice],
                 ctx["arms"][leg.q_slice], ctx["feet_b"][:, l], U["swing_target"][3 * l:3 * l + 3], w[l],
-                ca.mtimes(c_bn, f[:, l]), g_b, P["gravity_comp"], P["null_Kp"], P["null_Kd"], P["swing_Kp"],
+                ca.mtimes(c_bn, f[:, l]), P["gravity_comp"], P["null_Kp"], P["null_Kd"], P["swing_Kp"],
                 P["swing_Kd"], curve)
             taus.append(tau)
             duties.append(duty)
@@ -473,9 +473,9 @@ def _make_compact_step(robot, st, nu, npar, nm):
     fb = ca.Function("stage_b", [za, p, x1, x1h, ok], ca.cse([vec_b, var2]))
     fc = ca.Function("stage_c", [za, zb, u, p, m, bad, x2], ca.cse([ca.SX(parts[k]) for k in keys_c]))
     vh = ca.SX.sym("vh", varh.shape[0])
-    al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
+    al, au = ca.SX.sym("al", 8), ca.SX.sym("au", 8)  # the vertical QP's active bounds; the loads' are the first 6
     pol = ca.Function("vertical_polish", [vh, al, au],
-                      list(polish_fixed_set(*rebuild_h(vh), al, au, reg=num.tol("qp_reg"))))
+                      list(polish_fixed_set(*rebuild_h(vh), al[:6], au[:6], reg=num.tol("qp_reg"))))
     # sanitising as MX Functions of their own: its temporaries then share the work area of the called
     # Functions instead of each taking its own part of the work vector
     U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
@@ -489,7 +489,7 @@ def _make_compact_step(robot, st, nu, npar, nm):
     bad_mx = ca.vertcat(u_bad, p_bad)
     ra = fa(us, ps, Mm)
     xv, at_lo, at_hi = fv(ra[1], ra[3])
-    xvh, okv = pol(ra[2], at_lo[:6], at_hi[:6])
+    xvh, okv = pol(ra[2], at_lo, at_hi)
     rb = fb(ra[0], ps, xv, xvh, okv)
     xh = fh(rb[1], ca.MX.zeros(14, 1))[0]
     y, mn = _hold(dict(zip(keys_c, fc(ra[0], rb[0], us, ps, Mm, bad_mx, xh))), Mm)
