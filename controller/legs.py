@@ -173,3 +173,28 @@ def cstar_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Fu
         _CACHE[key] = ca.Function(f"cstar_{_type_name(proto)}_{proto.name}", [jc, c_bn, arms, f_max, cmax],
                                   ca.cse([cs]), ["jc", "c_bn", "arms", "f_max", "cmax"], ["cstar"], opts)
     return _CACHE[key]
+
+
+def sense_packed(robot: RobotDescription, leg: Leg) -> ca.Function:
+    """:func:`sense_kernel` (never inlined) with its outputs in one vector (column-major, in the order
+    W, J, axes, mass_moment, mass_jacobian, arms, foot_rot; :func:`unpack_sensed` splits it): for a
+    composition that keeps each leg's kinematics in one buffer."""
+    proto, _ = prototype(robot, leg)
+    key = ("sense_packed", id(robot), proto.name)
+    if key not in _CACHE:
+        kern = sense_kernel(robot, leg)
+        q, s = ca.SX.sym("q", proto.dof), ca.SX.sym("s")
+        _CACHE[key] = ca.Function(f"{kern.name()}_packed", [q, s], [ca.veccat(*kern(q, s))], ["q", "s"], ["sensed"],
+                                  {"never_inline": True})
+    return _CACHE[key]
+
+
+def unpack_sensed(leg: Leg, v):
+    """(W, J, axes, mass_moment, mass_jacobian, arms, foot_rot) from a :func:`sense_packed` vector."""
+    n = leg.dof
+    shapes = [(3, 1), (3, n), (3, n), (3, 1), (3, n), (n, 1), (3, 1)]
+    out, k = [], 0
+    for r, c in shapes:
+        out.append(ca.reshape(v[k:k + r * c], r, c))
+        k += r * c
+    return out

@@ -80,9 +80,11 @@ def sanitize_params_vec(p):
     return ca.if_else(fin, vc, ca.DM(start)), bad > 0
 
 
-def sanitize_inputs_vec(robot: RobotDescription, u):
-    """:func:`sanitize_inputs` as vector operations (MX); only the ranged entries are clamped."""
-    lo, hi, safe = _input_tables(robot)
+def sanitize_inputs_vec(robot: RobotDescription, u, rows: slice = slice(None)):
+    """:func:`sanitize_inputs` as vector operations (MX); only the ranged entries are clamped. ``rows``:
+    sanitise only these entries of u (returns them and whether one of them is invalid)."""
+    lo, hi, safe = (t[rows] for t in _input_tables(robot))
+    u = u[rows]
     fin = finite(u)
     vs = ca.if_else(fin, u, ca.DM(safe))
     ranged = np.isfinite(lo) | np.isfinite(hi)

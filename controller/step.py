@@ -26,7 +26,7 @@ from .distribution import (
     solve_horizontal, solve_vertical, vertical_hard_qp_data, vertical_qp_data, vertical_start, wrench_of,
 )
 from .kinematics import LegChain, robot_com
-from .legs import act_kernel, cstar_kernel, prototype, sense_kernel
+from .legs import act_kernel, cstar_kernel, prototype, sense_kernel, sense_packed, unpack_sensed
 from .pose import ground_normal_in_body, pose_estimate
 from .qp import make_compact_qp, make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve, specialise
 from .sanitize import finite as _finite, sanitize_inputs_vec, sanitize_params_vec
@@ -98,9 +98,10 @@ class _Stages:
             out.append((LegChain(foot=w, jacobian=j, axes=ax, mass_moment=mm, mass_jacobian=jm), arms, rot))
         return out
 
-    def stage_a(self, u, p, m, sanitized=False):
+    def stage_a(self, u, p, m, sanitized=False, sensed=None):
         """Up to the vertical QP: sanitising, clock, kinematics, pose, virtual model, COP (steps 1-4).
-        ``sanitized``: u and p are already sanitised (the context then has no u_bad, p_bad)."""
+        ``sanitized``: u and p are already sanitised (the context then has no u_bad, p_bad); ``sensed``:
+        :meth:`sense`'s result if computed by the caller."""
         robot = self.robot
         ctx = {}
         if sanitized:
@@ -121,7 +122,7 @@ class _Stages:
         # --- step 1: kinematics
         q = U["q"]
         qd = U["qd"]
-        sensed = self.sense(q)
+        sensed = self.sense(q) if sensed is None else sensed
         chains = [c for c, _, _ in sensed]
         feet_b = ca.horzcat(*[ch.foot for ch in chains])
         # --- step 9: stance weight ramps, touch-down by kinematics
@@ -439,8 +440,19 @@ def _make_compact_step(robot, st, nu, npar, nm):
     common subexpressions eliminated. Values equal the unrolled step's to rounding."""
     # sanitising as vector operations of the MX composition (loops over constant tables in the C); the
     # sanitised u and p go to the stages as inputs instead of through the stages' contexts
-    u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
-    ctx = st.stage_a(u, p, m, sanitized=True)
+    # each leg's kinematics by its leg-type kernel in the composition, one buffer per leg that the stages
+    # read where they use it (in the SX stages the call results would all be live from the call on)
+    # u in two parts (each sanitised by its own MX Function, small enough for the shared work area)
+    u_split = itf.layout(itf.INPUTS)["qd"].stop
+    u_parts = [ca.SX.sym("u_a", u_split), ca.SX.sym("u_b", nu - u_split)]
+    u, p, m = ca.vertcat(*u_parts), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
+    sense_fn = [sense_packed(robot, leg) for leg in robot.legs]
+    sense_in = [ca.SX.sym(f"sensed_{leg.name}", f.nnz_out(0)) for leg, f in zip(robot.legs, sense_fn)]
+    sensed = []
+    for leg, v in zip(robot.legs, sense_in):
+        w_l, j_l, ax, mm, jm, arms_l, rot = unpack_sensed(leg, v)
+        sensed.append((LegChain(foot=w_l, jacobian=j_l, axes=ax, mass_moment=mm, mass_jacobian=jm), arms_l, rot))
+    ctx = st.stage_a(u, p, m, sanitized=True, sensed=sensed)
     qp1 = ctx.pop("qp1")
     hard = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
     x0v = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
@@ -448,19 +460,20 @@ def _make_compact_step(robot, st, nu, npar, nm):
     varh, rebuild_h = specialise(hard)
     # the stages pass on only what later stages use (found by dependency): stage_a's context (without the
     # inputs, which the later stages read from the composition), stage_b only what it adds
-    inputs = {"m", "us", "ps"}
+    inputs = {"m", "us", "ps", "jw", "arms", "feet_b"}  # the last three: parts of the kernels' buffers
+    from_kernels = {k: ctx[k] for k in ("jw", "arms", "feet_b")}
     ctx = {k: ca.SX(v) for k, v in ctx.items() if k not in inputs}
     sym_a = {k: ca.SX.sym(k, *v.shape) for k, v in ctx.items()}
     x1, x1h, ok = ca.SX.sym("x1", 8), ca.SX.sym("x1h", 6), ca.SX.sym("ok")
-    ctx_b = st.stage_b({**sym_a, "ps": p}, x1, x1h, ok)
+    ctx_b = st.stage_b({**sym_a, **from_kernels, "ps": p}, x1, x1h, ok)
     qp2 = ctx_b.pop("qp2")
     fh, var2 = make_compact_qp("horizontal", "piecewise", HORIZONTAL_KINDS, qp2, HORIZONTAL_ITER, rho=RHO_FRICTION)
-    new_b = {k: ca.SX(v) for k, v in ctx_b.items() if k not in sym_a and k != "ps"}
+    new_b = {k: ca.SX(v) for k, v in ctx_b.items() if k not in sym_a and k not in from_kernels and k != "ps"}
     sym_b = {k: ca.SX.sym(k, *v.shape) for k, v in new_b.items()}
     x2 = ca.SX.sym("x2", 14)
     bad = ca.SX.sym("bad", 2)  # u_bad, p_bad
-    parts = st.stage_c({**sym_a, **sym_b, "m": m, "us": u, "ps": p, "u_bad": bad[0], "p_bad": bad[1]}, x2,
-                       parts=True)
+    parts = st.stage_c({**sym_a, **sym_b, **from_kernels, "m": m, "us": u, "ps": p, "u_bad": bad[0],
+                        "p_bad": bad[1]}, x2, parts=True)
     keys_c = sorted(parts)
     out_c = ca.veccat(*[parts[k] for k in keys_c])
     keys_b = [k for k in sorted(sym_b) if ca.depends_on(out_c, ca.vec(sym_b[k]))]
@@ -469,9 +482,10 @@ def _make_compact_step(robot, st, nu, npar, nm):
     keys_a = [k for k in sorted(sym_a) if ca.depends_on(later, ca.vec(sym_a[k]))]
     za = ca.veccat(*[sym_a[k] for k in keys_a])
     zb = ca.veccat(*[sym_b[k] for k in keys_b])
-    fa = ca.Function("stage_a", [u, p, m], ca.cse([ca.veccat(*[ctx[k] for k in keys_a]), var1, varh, x0v]))
-    fb = ca.Function("stage_b", [za, p, x1, x1h, ok], ca.cse([vec_b, var2]))
-    fc = ca.Function("stage_c", [za, zb, u, p, m, bad, x2], ca.cse([ca.SX(parts[k]) for k in keys_c]))
+    fa = ca.Function("stage_a", [*u_parts, p, m, *sense_in],
+                     ca.cse([ca.veccat(*[ctx[k] for k in keys_a]), var1, varh, x0v]))
+    fb = ca.Function("stage_b", [za, p, x1, x1h, ok, *sense_in], ca.cse([vec_b, var2]))
+    fc = ca.Function("stage_c", [za, zb, *u_parts, p, m, bad, x2, *sense_in], ca.cse([ca.SX(parts[k]) for k in keys_c]))
     vh = ca.SX.sym("vh", varh.shape[0])
     al, au = ca.SX.sym("al", 8), ca.SX.sym("au", 8)  # the vertical QP's active bounds; the loads' are the first 6
     pol = ca.Function("vertical_polish", [vh, al, au],
@@ -479,18 +493,18 @@ def _make_compact_step(robot, st, nu, npar, nm):
     # sanitising as MX Functions of their own: its temporaries then share the work area of the called
     # Functions instead of each taking its own part of the work vector
     U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
-    us, u_bad = sanitize_inputs_vec(robot, U)
-    ps, p_bad = sanitize_params_vec(Pm)
     never = {"never_inline": True}
-    fsu = ca.Function("sanitize_u", [U], [us, u_bad], never)
-    fsp = ca.Function("sanitize_p", [Pm], [ps, p_bad], never)
-    us, u_bad = fsu(U)
+    fsu = [ca.Function(f"sanitize_u{k}", [U], list(sanitize_inputs_vec(robot, U, rows)), never)
+           for k, rows in enumerate((slice(0, u_split), slice(u_split, nu)))]
+    fsp = ca.Function("sanitize_p", [Pm], list(sanitize_params_vec(Pm)), never)
+    (us_a, bad_a), (us_b, bad_b) = (f(U) for f in fsu)
     ps, p_bad = fsp(Pm)
-    bad_mx = ca.vertcat(u_bad, p_bad)
-    ra = fa(us, ps, Mm)
+    bad_mx = ca.vertcat(ca.logic_or(bad_a, bad_b), p_bad)
+    sense_out = [f(ca.vertcat(us_a, us_b)[leg.q_slice], prototype(robot, leg)[1]) for leg, f in zip(robot.legs, sense_fn)]
+    ra = fa(us_a, us_b, ps, Mm, *sense_out)
     xv, at_lo, at_hi = fv(ra[1], ra[3])
     xvh, okv = pol(ra[2], at_lo, at_hi)
-    rb = fb(ra[0], ps, xv, xvh, okv)
+    rb = fb(ra[0], ps, xv, xvh, okv, *sense_out)
     xh = fh(rb[1], ca.MX.zeros(14, 1))[0]
-    y, mn = _hold(dict(zip(keys_c, fc(ra[0], rb[0], us, ps, Mm, bad_mx, xh))), Mm)
+    y, mn = _hold(dict(zip(keys_c, fc(ra[0], rb[0], us_a, us_b, ps, Mm, bad_mx, xh, *sense_out))), Mm)
     return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])

@@ -106,16 +106,17 @@ def test_geometric_jacobians_equal_algorithmic_differentiation(leg_name):
 def test_leg_type_kernel_equals_the_legs_own_kinematics(leg_name):
     """controller.legs: the right legs evaluated as mirror images of the left ones (one kernel per leg
     type) give the leg's own chain (kinematics.leg_function), its moment arms (actuator.moment_arms)
-    and the foot rotation axes (q - q_nom), clipped; and the right legs do use the mirror."""
+    and the foot rotation axes (q - q_nom), clipped; and the right legs do use the mirror. The packed
+    form (one output vector) unpacks to the same values."""
     from controller.actuator import moment_arms
     from controller.kinematics import leg_function
-    from controller.legs import ROLL_ANGLE_MAX, prototype, sense_kernel
+    from controller.legs import ROLL_ANGLE_MAX, prototype, sense_kernel, sense_packed, unpack_sensed
 
     r = robot()
     leg = r.leg(leg_name)
     proto, sign = prototype(r, leg)
     assert (proto.name, sign) == (("L" + leg_name[1], -1.0) if leg_name[0] == "R" else (leg_name, 1.0))
-    kern, own = sense_kernel(r, leg, call=True), leg_function(r, leg)
+    kern, own, packed_f = sense_kernel(r, leg, call=True), leg_function(r, leg), sense_packed(r, leg)
     q24 = ca.SX.sym("q", 24)
     arms_f = ca.Function("arms", [q24], [moment_arms(r, q24)])
     rng = np.random.default_rng(5)
@@ -127,6 +128,9 @@ def test_leg_type_kernel_equals_the_legs_own_kinematics(leg_name):
         np.testing.assert_allclose(got[5].ravel(), np.array(arms_f(q)).ravel()[leg.q_slice], rtol=1e-15, atol=0)
         rot = np.clip(got[2] @ (ql - r.nominal_q[leg.q_slice]), -ROLL_ANGLE_MAX, ROLL_ANGLE_MAX)
         np.testing.assert_allclose(got[6].ravel(), rot, atol=1e-15)
+        packed = unpack_sensed(leg, ca.DM(packed_f(ql, sign)))
+        for k, v in enumerate(packed):
+            np.testing.assert_array_equal(np.array(v), got[k], err_msg=f"packed output {k}")
 
 
 @pytest.mark.parametrize("leg_name", ["LF", "LM", "LR", "RF", "RM", "RR"])
