@@ -15,8 +15,12 @@ STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 #: extra flag for CasADi-generated files only (their functions take unused arguments)
 GENERATED_EXTRA = ["-Wno-unused-parameter"]
 M4_ARCH = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"]
-#: -Os (after STRICT's -O2, so it wins): flash is the scarce resource on the target
-M4_FLAGS = M4_ARCH + STRICT + ["-Os", "-ffunction-sections", "-fdata-sections", "-fstack-usage"]
+#: -Os (after STRICT's -O2, so it wins): flash is the scarce resource on the target. The generated code
+#: calls its helpers (casadi_fmin, ...) from thousands of places and each of its functions once: not
+#: inlining them saves about 4 KB of flash, and the called-once stages keep their own stack frames, so
+#: the deepest call chain, not the sum of the stages, sets the stack (about -0.7 KB)
+M4_FLAGS = M4_ARCH + STRICT + ["-Os", "-fno-inline-small-functions", "-fno-inline-functions-called-once",
+                               "-ffunction-sections", "-fdata-sections", "-fstack-usage", "-fcallgraph-info=su"]
 M4_LINK = M4_ARCH + ["--specs=nano.specs", "--specs=nosys.specs", "-Wl,--gc-sections"]
 
 HOST_CC = os.environ.get("CC", "gcc")
@@ -126,3 +130,38 @@ def max_stack_usage(su_dir: Path) -> dict[str, int]:
             if m:
                 usage[m.group(1)] = max(usage.get(m.group(1), 0), int(m.group(2)))
     return usage
+
+
+_CI_NODE = re.compile(r'^node: \{ title: "([^"]+)" label: "[^"]*?\\n[^"]*?\\n(\d+) bytes')
+_CI_EDGE = re.compile(r'^edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"')
+
+
+def stack_peaks(ci_dir: Path, roots: Sequence[str]) -> dict[str, int]:
+    """Deepest stack (bytes) below each of ``roots``: its frame plus the deepest of its callees', over the
+    call graphs of gcc ``-fcallgraph-info=su`` (``*.ci`` files in ci_dir; functions merged by name across
+    files). Functions without a frame size in these files (libm, libc) count 0."""
+    frame: dict[str, int] = {}
+    calls: dict[str, set[str]] = {}
+
+    def name(title: str) -> str:  # static functions are titled file:name
+        return title.rsplit(":", 1)[-1]
+
+    for ci in ci_dir.glob("*.ci"):
+        for ln in ci.read_text().splitlines():
+            m = _CI_NODE.match(ln)
+            if m:
+                frame[name(m.group(1))] = max(frame.get(name(m.group(1)), 0), int(m.group(2)))
+                continue
+            m = _CI_EDGE.match(ln)
+            if m:
+                calls.setdefault(name(m.group(1)), set()).add(name(m.group(2)))
+    memo: dict[str, int] = {}
+
+    def peak(f: str, path: frozenset) -> int:
+        if f in memo:
+            return memo[f]
+        below = [peak(g, path | {f}) for g in calls.get(f, ()) if g not in path]
+        memo[f] = frame.get(f, 0) + max(below, default=0)
+        return memo[f]
+
+    return {r: peak(r, frozenset()) for r in roots}

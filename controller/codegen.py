@@ -226,7 +226,9 @@ def build_m4(build_dir: Path, objs: list[Path]) -> dict:
             "-l:libr3pc_m4.a", *tc.M4_LINK, "-Wl,-Map=" + str(m4 / "r3pc_m4.map"), "-lm"], cwd=m4)
     stack = tc.max_stack_usage(m4 / "obj")
     sizes = {"library": tc.size_berkeley(lib), "program": tc.size_berkeley(elf),
-             "stack_bytes": {k: v for k, v in stack.items() if k.startswith("r3pc_") or k.startswith("casadi")}}
+             "stack_bytes": {k: v for k, v in stack.items() if k.startswith("r3pc_") or k.startswith("casadi")},
+             # deepest call chain (own frames; the libm calls at its end are not included)
+             "stack_peak_bytes": tc.stack_peaks(m4 / "obj", ["r3pc_step", "r3pc_init"])}
     (m4 / "size.json").write_text(json.dumps(sizes, indent=1))
     return sizes
 

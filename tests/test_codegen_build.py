@@ -97,3 +97,22 @@ def test_rebuild_is_skipped_when_inputs_unchanged(codegen_build):
     assert codegen.build() == codegen_build
     assert stamp.stat().st_mtime_ns == before
     assert json.loads(stamp.read_text())["hash"] == codegen._inputs_hash(codegen.DEFAULT_BACKEND)
+
+
+def test_stack_peaks_follow_the_deepest_call_chain(tmp_path):
+    """cgen_toolchain.stack_peaks on a hand-written gcc -fcallgraph-info=su graph: frame + deepest callee,
+    static functions (file:name titles) merged with their calls from another file, unknown callees 0."""
+    (tmp_path / "a.ci").write_text(
+        'graph: { title: "a.c"\n'
+        'node: { title: "top" label: "top\\na.c:1:1\\n16 bytes (static)" }\n'
+        'node: { title: "a.c:mid" label: "mid\\na.c:2:1\\n100 bytes (static)" }\n'
+        'node: { title: "a.c:leaf" label: "leaf\\na.c:3:1\\n40 bytes (static)" }\n'
+        'edge: { sourcename: "top" targetname: "a.c:mid" label: "a.c:1:5" }\n'
+        'edge: { sourcename: "top" targetname: "gen" label: "a.c:1:6" }\n'
+        'edge: { sourcename: "a.c:mid" targetname: "a.c:leaf" label: "a.c:2:5" }\n'
+        'edge: { sourcename: "a.c:mid" targetname: "sinf" label: "a.c:2:6" }\n}\n')
+    (tmp_path / "b.ci").write_text(
+        'graph: { title: "b.c"\n'
+        'node: { title: "gen" label: "gen\\nb.c:1:1\\n200 bytes (static)" }\n}\n')
+    assert tc.stack_peaks(tmp_path, ["top", "mid", "gen", "absent"]) == {"top": 216, "mid": 140,
+                                                                       "gen": 200, "absent": 0}

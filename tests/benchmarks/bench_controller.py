@@ -138,6 +138,11 @@ def main() -> int:
         print(f"Cortex-M4F [{name}] stack: generated functions {gen_stack} B (sum of frames, an upper bound), API "
               f"{api_stack} B;  flash {flash / 1024:.1f} KB (<= 32 KB: {'met' if flash <= 32768 else 'MISSED'}), "
               f"RAM static + stack {ram / 1024:.2f} KB (<= 4 KB: {'met' if ram <= 4096 else 'MISSED'})")
+        peak = m4.get("stack_peak_bytes", {}).get("r3pc_step")
+        if peak is not None:
+            ram_chain = p["data"] + p["bss"] + peak
+            print(f"Cortex-M4F [{name}] deepest call chain below r3pc_step {peak} B (frames, without libm): RAM "
+                  f"static + stack {ram_chain / 1024:.2f} KB")
     shutil.rmtree(work, ignore_errors=True)
     print(f"\nbenchmark wall time {time.time() - t0:.0f} s")
     return 0
