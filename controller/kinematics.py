@@ -41,7 +41,7 @@ class LegChain:
 
     foot: ca.SX  # 3 x 1, foot-sphere centre W_l
     jacobian: ca.SX  # 3 x dof, dW_l/dq_l
-    axes: ca.SX  # 3 x dof, joint axes in B (angular Jacobian)
+    axes: ca.SX | None  # 3 x dof, joint axes in B (angular Jacobian); None where not needed
     mass_moment: ca.SX  # 3 x 1, sum_k m_k c_k over the leg's links (c_k: link COM in B)
     mass_jacobian: ca.SX  # 3 x dof, d(mass_moment)/dq
 

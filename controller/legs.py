@@ -81,16 +81,19 @@ def _type_name(leg: Leg) -> str:
 
 
 def sense_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Function:
-    """``sense_<proto>(q_l, s) -> (W, J, axes, mass_moment, mass_jacobian, arms, foot_rot)`` for the
-    prototype leg of ``leg`` (:func:`prototype`), mirrored by ``s``: foot centre and Jacobians (eqs. 3-4,
-    geometric form), joint axes in B, moment arms of the leg's actuators, and the foot rotation relative
-    to the nominal stance (axes x angle changes, each component limited to +-ROLL_ANGLE_MAX).
+    """``sense_<proto>(q_l, s, normal) -> (W, J, axes, mass_moment, mass_jacobian, arms, foot_rot, J_c)``
+    for the prototype leg of ``leg`` (:func:`prototype`), mirrored by ``s``: foot centre and Jacobians
+    (eqs. 3-4, geometric form), joint axes in B, moment arms of the leg's actuators, the foot rotation
+    relative to the nominal stance (axes x angle changes, each component limited to +-ROLL_ANGLE_MAX) and
+    the Jacobian of the contact point (foot centre - r n, a point of the tibia) for the ground normal
+    ``normal`` in B: J_c = J + axes x (-r n).
     ``call``: never inlined into a calling SX Function (one body in the generated C)."""
     proto, _ = prototype(robot, leg)
     key = ("sense", id(robot), proto.name, call)
     if key not in _CACHE:
         q = ca.SX.sym(f"q_{proto.name}", proto.dof)
         s = ca.SX.sym("s")
+        normal = ca.SX.sym("normal", 3)
         foot, axes, mm, origins, moments, masses = _chain_exprs(robot, proto, q, parts=True)
         jac, jm = _geometric_jacobians(foot, axes, origins, moments, masses)
         arms = ca.vertcat(*[moment_arm(j.actuator, q[k]) for k, j in enumerate(proto.joints)])
@@ -100,11 +103,13 @@ def sense_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Fu
         axes = axes * ca.repmat(ax, 1, proto.dof)
         rot = ca.mtimes(axes, q - ca.DM(robot.nominal_q[proto.q_slice]))
         rot = ca.fmin(ca.fmax(rot, -ROLL_ANGLE_MAX), ROLL_ANGLE_MAX)
-        outs = ca.cse([foot, jac, axes, mm, jm, arms, rot])
+        delta = -proto.foot_radius * normal
+        jc = ca.horzcat(*[jac[:, k] + ca.cross(axes[:, k], delta) for k in range(proto.dof)])
+        outs = ca.cse([foot, jac, axes, mm, jm, arms, rot, jc])
         opts = {"never_inline": True} if call else {}
         name = f"sense_{_type_name(proto)}_{proto.name}"
-        _CACHE[key] = ca.Function(name, [q, s], outs, ["q", "s"],
-                                  ["W", "J", "axes", "mass_moment", "mass_jacobian", "arms", "foot_rot"], opts)
+        _CACHE[key] = ca.Function(name, [q, s, normal], outs, ["q", "s", "normal"],
+                                  ["W", "J", "axes", "mass_moment", "mass_jacobian", "arms", "foot_rot", "J_c"], opts)
     return _CACHE[key]
 
 
@@ -175,26 +180,32 @@ def cstar_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Fu
     return _CACHE[key]
 
 
+#: the parts of a :func:`sense_packed` vector (the joint axes stay inside the kernel)
+PACKED = ("W", "J", "J_c", "mass_moment", "mass_jacobian", "arms", "foot_rot")
+
+
 def sense_packed(robot: RobotDescription, leg: Leg) -> ca.Function:
-    """:func:`sense_kernel` (never inlined) with its outputs in one vector (column-major, in the order
-    W, J, axes, mass_moment, mass_jacobian, arms, foot_rot; :func:`unpack_sensed` splits it): for a
-    composition that keeps each leg's kinematics in one buffer."""
+    """:func:`sense_kernel` (never inlined) with the outputs ``PACKED`` in one vector (column-major;
+    :func:`unpack_sensed` splits it): for a composition that keeps each leg's kinematics in one buffer."""
     proto, _ = prototype(robot, leg)
     key = ("sense_packed", id(robot), proto.name)
     if key not in _CACHE:
         kern = sense_kernel(robot, leg)
-        q, s = ca.SX.sym("q", proto.dof), ca.SX.sym("s")
-        _CACHE[key] = ca.Function(f"{kern.name()}_packed", [q, s], [ca.veccat(*kern(q, s))], ["q", "s"], ["sensed"],
-                                  {"never_inline": True})
+        q, s, normal = ca.SX.sym("q", proto.dof), ca.SX.sym("s"), ca.SX.sym("normal", 3)
+        out = dict(zip(kern.name_out(), kern(q, s, normal)))
+        _CACHE[key] = ca.Function(f"{kern.name()}_packed", [q, s, normal], [ca.veccat(*[out[k] for k in PACKED])],
+                                  ["q", "s", "normal"], ["sensed"], {"never_inline": True})
     return _CACHE[key]
 
 
-def unpack_sensed(leg: Leg, v):
-    """(W, J, axes, mass_moment, mass_jacobian, arms, foot_rot) from a :func:`sense_packed` vector."""
+def unpack_sensed(leg: Leg, v) -> dict:
+    """The ``PACKED`` parts of a :func:`sense_packed` vector, by name."""
     n = leg.dof
-    shapes = [(3, 1), (3, n), (3, n), (3, 1), (3, n), (n, 1), (3, 1)]
-    out, k = [], 0
-    for r, c in shapes:
-        out.append(ca.reshape(v[k:k + r * c], r, c))
+    shapes = {"W": (3, 1), "J": (3, n), "J_c": (3, n), "mass_moment": (3, 1), "mass_jacobian": (3, n),
+              "arms": (n, 1), "foot_rot": (3, 1)}
+    out, k = {}, 0
+    for name in PACKED:
+        r, c = shapes[name]
+        out[name] = ca.reshape(v[k:k + r * c], r, c)
         k += r * c
     return out

@@ -89,13 +89,14 @@ class _Stages:
         self.g = robot.gravity
         self.calls = calls
 
-    def sense(self, q):
-        """Per leg: (LegChain, moment arms, foot rotation) from the leg-type kernels."""
+    def sense(self, q, normal_b):
+        """Per leg: (LegChain, moment arms, foot rotation, contact-point Jacobian for the ground normal
+        ``normal_b`` in B) from the leg-type kernels."""
         out = []
         for leg in self.robot.legs:
             _, sign = prototype(self.robot, leg)
-            w, j, ax, mm, jm, arms, rot = sense_kernel(self.robot, leg, self.calls)(q[leg.q_slice], sign)
-            out.append((LegChain(foot=w, jacobian=j, axes=ax, mass_moment=mm, mass_jacobian=jm), arms, rot))
+            w, j, ax, mm, jm, arms, rot, jc = sense_kernel(self.robot, leg, self.calls)(q[leg.q_slice], sign, normal_b)
+            out.append((LegChain(foot=w, jacobian=j, axes=ax, mass_moment=mm, mass_jacobian=jm), arms, rot, jc))
         return out
 
     def stage_a(self, u, p, m, sanitized=False, sensed=None):
@@ -122,8 +123,10 @@ class _Stages:
         # --- step 1: kinematics
         q = U["q"]
         qd = U["qd"]
-        sensed = self.sense(q) if sensed is None else sensed
-        chains = [c for c, _, _ in sensed]
+        # the ground normal in B of the previous attitude (the pose estimate's contact points use it too)
+        normal_b = ground_normal_in_body(M["att_prev"][0], M["att_prev"][1])
+        sensed = self.sense(q, normal_b) if sensed is None else sensed
+        chains = [c for c, _, _, _ in sensed]
         feet_b = ca.horzcat(*[ch.foot for ch in chains])
         # --- step 9: stance weight ramps, touch-down by kinematics
         rate = ts / ca.fmax(P["transition_time"], ts)
@@ -134,20 +137,14 @@ class _Stages:
         # --- step 2: pose estimate
         # foot rotations in B relative to the nominal stance (small angles: joint axes x angle changes,
         # limited to legs.ROLL_ANGLE_MAX where the first-order rolling distance r phi stops being meaningful)
-        foot_rot = ca.horzcat(*[rot for _, _, rot in sensed])
+        foot_rot = ca.horzcat(*[rot for _, _, rot, _ in sensed])
         pe = pose_estimate(robot, feet_b, w, M["att_prev"], foot_rot)
         pose = pe["pose"]
         R = pe["R"]
         c_bn = R.T
         g_b = ca.mtimes(c_bn, ca.DM([0, 0, -self.g]))  # gravity in B: leg-gravity torques J_m^T g_B
         pts = pe["p"]
-        normal_b = pe["normal_prev_b"]  # the ground normal the contact points were computed with
-        jc = []
-        for leg, ch in zip(robot.legs, chains):
-            # Jacobian of the contact point (foot centre - r n) as a point of the tibia: J + axes x (-r n)
-            delta = -leg.foot_radius * normal_b
-            cols = [ch.jacobian[:, k] + ca.cross(ch.axes[:, k], delta) for k in range(leg.dof)]
-            jc.append(ca.horzcat(*cols))
+        jc = [j for _, _, _, j in sensed]  # Jacobians of the contact points (foot centre - r n)
         # body velocity (N) from stance legs: v - [p]x w = -R J qd (feet fixed on the ground)
         ata = VEL_REG * ca.SX.eye(6)
         atb = ca.SX.zeros(6, 1)
@@ -205,7 +202,7 @@ class _Stages:
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
                         jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
                         tau_grav=ca.vertcat(*[ca.mtimes(ch.mass_jacobian.T, g_b) for ch in chains]),
-                        arms=ca.vertcat(*[a for _, a, _ in sensed])))  # the kernels share sin(q), cos(q)
+                        arms=ca.vertcat(*[a for _, a, _, _ in sensed])))  # the kernels share sin(q), cos(q)
         ctx["qp1"] = vertical_qp_data(pts, n_star, lo, hi, cop_req)
         return ctx
 
@@ -450,8 +447,9 @@ def _make_compact_step(robot, st, nu, npar, nm):
     sense_in = [ca.SX.sym(f"sensed_{leg.name}", f.nnz_out(0)) for leg, f in zip(robot.legs, sense_fn)]
     sensed = []
     for leg, v in zip(robot.legs, sense_in):
-        w_l, j_l, ax, mm, jm, arms_l, rot = unpack_sensed(leg, v)
-        sensed.append((LegChain(foot=w_l, jacobian=j_l, axes=ax, mass_moment=mm, mass_jacobian=jm), arms_l, rot))
+        k = unpack_sensed(leg, v)
+        sensed.append((LegChain(foot=k["W"], jacobian=k["J"], axes=None, mass_moment=k["mass_moment"],
+                                mass_jacobian=k["mass_jacobian"]), k["arms"], k["foot_rot"], k["J_c"]))
     ctx = st.stage_a(u, p, m, sanitized=True, sensed=sensed)
     qp1 = ctx.pop("qp1")
     hard = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
@@ -460,8 +458,8 @@ def _make_compact_step(robot, st, nu, npar, nm):
     varh, rebuild_h = specialise(hard)
     # the stages pass on only what later stages use (found by dependency): stage_a's context (without the
     # inputs, which the later stages read from the composition), stage_b only what it adds
-    inputs = {"m", "us", "ps", "jw", "arms", "feet_b"}  # the last three: parts of the kernels' buffers
-    from_kernels = {k: ctx[k] for k in ("jw", "arms", "feet_b")}
+    inputs = {"m", "us", "ps", "jc", "jw", "arms", "feet_b"}  # the last four: parts of the kernels' buffers
+    from_kernels = {k: ctx[k] for k in ("jc", "jw", "arms", "feet_b")}
     ctx = {k: ca.SX(v) for k, v in ctx.items() if k not in inputs}
     sym_a = {k: ca.SX.sym(k, *v.shape) for k, v in ctx.items()}
     x1, x1h, ok = ca.SX.sym("x1", 8), ca.SX.sym("x1h", 6), ca.SX.sym("ok")
@@ -500,7 +498,10 @@ def _make_compact_step(robot, st, nu, npar, nm):
     (us_a, bad_a), (us_b, bad_b) = (f(U) for f in fsu)
     ps, p_bad = fsp(Pm)
     bad_mx = ca.vertcat(ca.logic_or(bad_a, bad_b), p_bad)
-    sense_out = [f(ca.vertcat(us_a, us_b)[leg.q_slice], prototype(robot, leg)[1]) for leg, f in zip(robot.legs, sense_fn)]
+    att = Mm[itf.layout(itf.MEMORY)["att_prev"]]
+    normal = ground_normal_in_body(att[0], att[1])
+    sense_out = [f(ca.vertcat(us_a, us_b)[leg.q_slice], prototype(robot, leg)[1], normal)
+                 for leg, f in zip(robot.legs, sense_fn)]
     ra = fa(us_a, us_b, ps, Mm, *sense_out)
     xv, at_lo, at_hi = fv(ra[1], ra[3])
     xvh, okv = pol(ra[2], at_lo, at_hi)

@@ -106,8 +106,8 @@ def test_geometric_jacobians_equal_algorithmic_differentiation(leg_name):
 def test_leg_type_kernel_equals_the_legs_own_kinematics(leg_name):
     """controller.legs: the right legs evaluated as mirror images of the left ones (one kernel per leg
     type) give the leg's own chain (kinematics.leg_function), its moment arms (actuator.moment_arms)
-    and the foot rotation axes (q - q_nom), clipped; and the right legs do use the mirror. The packed
-    form (one output vector) unpacks to the same values."""
+    the foot rotation axes (q - q_nom), clipped, and the contact-point Jacobian J + axes x (-r n); and the
+    right legs do use the mirror. The packed form (one output vector) unpacks to the same values."""
     from controller.actuator import moment_arms
     from controller.kinematics import leg_function
     from controller.legs import ROLL_ANGLE_MAX, prototype, sense_kernel, sense_packed, unpack_sensed
@@ -122,15 +122,20 @@ def test_leg_type_kernel_equals_the_legs_own_kinematics(leg_name):
     rng = np.random.default_rng(5)
     for q in _random_q(rng, 100):
         ql = q[leg.q_slice]
-        got = [np.array(v) for v in kern(ql, sign)]
+        normal = rng.normal(size=3)
+        normal /= np.linalg.norm(normal)
+        got = [np.array(v) for v in kern(ql, sign, normal)]
         for k, ref in enumerate(own(ql)):
             np.testing.assert_allclose(got[k], np.array(ref), rtol=0, atol=1e-15, err_msg=f"output {k}")
         np.testing.assert_allclose(got[5].ravel(), np.array(arms_f(q)).ravel()[leg.q_slice], rtol=1e-15, atol=0)
         rot = np.clip(got[2] @ (ql - r.nominal_q[leg.q_slice]), -ROLL_ANGLE_MAX, ROLL_ANGLE_MAX)
         np.testing.assert_allclose(got[6].ravel(), rot, atol=1e-15)
-        packed = unpack_sensed(leg, ca.DM(packed_f(ql, sign)))
-        for k, v in enumerate(packed):
-            np.testing.assert_array_equal(np.array(v), got[k], err_msg=f"packed output {k}")
+        jc = got[1] + np.cross(got[2].T, -leg.foot_radius * normal).T  # contact point = centre - r n
+        np.testing.assert_allclose(got[7], jc, atol=1e-15)
+        packed = unpack_sensed(leg, ca.DM(packed_f(ql, sign, normal)))
+        for k, name in enumerate(kern.name_out()):
+            if name in packed:
+                np.testing.assert_array_equal(np.array(packed[name]), got[k], err_msg=f"packed {name}")
 
 
 @pytest.mark.parametrize("leg_name", ["LF", "LM", "LR", "RF", "RM", "RR"])
