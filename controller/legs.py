@@ -114,31 +114,30 @@ def sense_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Fu
 
 
 def act_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Function:
-    """``act_<proto>(jc, jw, tau_grav, q, qd, arms, foot, target, w, f_b, gravity_comp, null_Kp, null_Kd,
+    """``act_<proto>(jc, jw, jm, q, qd, arms, foot, target, w, f_b, g_b, gravity_comp, null_Kp, null_Kd,
     swing_Kp, swing_Kd, curve) -> (tau, duty, n_saturated)`` of one leg (steps 8 and 10), for every leg
     of the prototype's type (:func:`prototype`; the arithmetic has no mirrored constants):
 
-    tau = -J_c^T f_B - gravity_comp tau_grav (tau_grav = J_m^T g_B) (+ on redundant legs the null-space PD
+    tau = -J_c^T f_B - gravity_comp J_m^T g_B (+ on redundant legs the null-space PD
     w P (-null_Kp (q - q_nom) - null_Kd qd), P = I - J_c^T (J_c J_c^T + NULL_REG I)^-1 J_c)
     + blend(w) J^T (swing_Kp (target - W) - swing_Kd J qd), and the duties of the leg's actuators
     (:func:`controller.actuator.torque_to_duty`) with ``curve`` = (F_lo, F_hi, d0, F(0), F(1), 1/k) and
-    the number of saturated actuators. ``jc``, ``jw``: contact-point and foot-centre Jacobians (3 x dof),
-    ``tau_grav``: the mass-moment Jacobian's transpose times gravity in B, ``f_b``: the leg's force on
-    the body in B."""
+    the number of saturated actuators. ``jc``, ``jw``, ``jm``: contact-point, foot-centre and
+    mass-moment Jacobians (3 x dof), ``f_b``: the leg's force on the body, ``g_b``: gravity, both in B."""
     proto, _ = prototype(robot, leg)
     key = ("act", id(robot), proto.name, call, num.tol("tiny"))
     if key in _CACHE:
         return _CACHE[key]
     n = proto.dof
-    jc, jw = (ca.SX.sym(k, 3, n) for k in ("jc", "jw"))
-    q, qd, arms, tau_grav = (ca.SX.sym(k, n) for k in ("q", "qd", "arms", "tau_grav"))
-    foot, target, f_b = (ca.SX.sym(k, 3) for k in ("foot", "target", "f_b"))
+    jc, jw, jm = (ca.SX.sym(k, 3, n) for k in ("jc", "jw", "jm"))
+    q, qd, arms = (ca.SX.sym(k, n) for k in ("q", "qd", "arms"))
+    foot, target, f_b, g_b = (ca.SX.sym(k, 3) for k in ("foot", "target", "f_b", "g_b"))
     w, gc, null_kp, null_kd, sw_kp, sw_kd = (ca.SX.sym(k) for k in ("w", "gravity_comp", "null_Kp", "null_Kd",
                                                                        "swing_Kp", "swing_Kd"))
     curve = ca.SX.sym("curve", 6)
     f_lo, f_hi, d0, f0, f1, k_inv = (curve[i] for i in range(6))
     tau = -ca.mtimes(jc.T, f_b)
-    tau = tau - gc * tau_grav
+    tau = tau - gc * ca.mtimes(jm.T, g_b)
     if n > 3:  # P v = v - J_c^T (J_c J_c^T + NULL_REG I)^-1 J_c v: one 3x3 solve, not the dof x dof P
         jjt = ca.mtimes(jc, jc.T) + NULL_REG * ca.SX.eye(3)
         pd = -null_kp * (q - ca.DM(robot.nominal_q[proto.q_slice])) - null_kd * qd
@@ -153,8 +152,8 @@ def act_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Func
         d, s, _ = joint_duty(j.actuator.n_cylinders, tau[k], arms[k], f_lo, f_hi, d0, f0, f1, k_inv)
         duties.append(d)
         sat = sat + s
-    ins = [jc, jw, tau_grav, q, qd, arms, foot, target, w, f_b, gc, null_kp, null_kd, sw_kp, sw_kd, curve]
-    names = ["jc", "jw", "tau_grav", "q", "qd", "arms", "foot", "target", "w", "f_b", "gravity_comp", "null_Kp",
+    ins = [jc, jw, jm, q, qd, arms, foot, target, w, f_b, g_b, gc, null_kp, null_kd, sw_kp, sw_kd, curve]
+    names = ["jc", "jw", "jm", "q", "qd", "arms", "foot", "target", "w", "f_b", "g_b", "gravity_comp", "null_Kp",
              "null_Kd", "swing_Kp", "swing_Kd", "curve"]
     opts = {"never_inline": True} if call else {}
     _CACHE[key] = ca.Function(f"act_{_type_name(proto)}_{proto.name}", ins, ca.cse([tau, ca.vertcat(*duties), sat]),

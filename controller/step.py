@@ -142,7 +142,6 @@ class _Stages:
         pose = pe["pose"]
         R = pe["R"]
         c_bn = R.T
-        g_b = ca.mtimes(c_bn, ca.DM([0, 0, -self.g]))  # gravity in B: leg-gravity torques J_m^T g_B
         pts = pe["p"]
         jc = [j for _, _, _, j in sensed]  # Jacobians of the contact points (foot centre - r n)
         # body velocity (N) from stance legs: v - [p]x w = -R J qd (feet fixed on the ground)
@@ -201,7 +200,7 @@ class _Stages:
                         int_limited=int_limited, force=force_c, moment=moment, fz_low=fz_low, zbar=zbar,
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
                         jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
-                        tau_grav=ca.vertcat(*[ca.mtimes(ch.mass_jacobian.T, g_b) for ch in chains]),
+                        jm=ca.horzcat(*[ch.mass_jacobian for ch in chains]),
                         arms=ca.vertcat(*[a for _, a, _, _ in sensed])))  # the kernels share sin(q), cos(q)
         ctx["qp1"] = vertical_qp_data(pts, n_star, lo, hi, cop_req)
         return ctx
@@ -244,6 +243,7 @@ class _Stages:
         R = ctx["R"]
         c_bn = R.T
         q, qd = U["q"], U["qd"]
+        g_b = ca.mtimes(c_bn, ca.DM([0, 0, -self.g]))  # gravity in B: leg-gravity torques J_m^T g_B
         w = ctx["w"]
         f0, f1 = curve_range(P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
         k_inv = ca.fmin(1 / P["act_k"], 1e30)  # one reciprocal for all joints (kept a product, not 24 divisions)
@@ -254,9 +254,9 @@ class _Stages:
             cols = slice(k, k + leg.dof)
             k += leg.dof
             tau, duty, sat = act_kernel(robot, leg, self.calls)(
-                ctx["jc"][:, cols], ctx["jw"][:, cols], ctx["tau_grav"][cols], q[leg.q_slice], qd[leg.q_slice],
+                ctx["jc"][:, cols], ctx["jw"][:, cols], ctx["jm"][:, cols], q[leg.q_slice], qd[leg.q_slice],
                 ctx["arms"][leg.q_slice], ctx["feet_b"][:, l], U["swing_target"][3 * l:3 * l + 3], w[l],
-                ca.mtimes(c_bn, f[:, l]), P["gravity_comp"], P["null_Kp"], P["null_Kd"], P["swing_Kp"],
+                ca.mtimes(c_bn, f[:, l]), g_b, P["gravity_comp"], P["null_Kp"], P["null_Kd"], P["swing_Kp"],
                 P["swing_Kd"], curve)
             taus.append(tau)
             duties.append(duty)
@@ -458,8 +458,9 @@ def _make_compact_step(robot, st, nu, npar, nm):
     varh, rebuild_h = specialise(hard)
     # the stages pass on only what later stages use (found by dependency): stage_a's context (without the
     # inputs, which the later stages read from the composition), stage_b only what it adds
-    inputs = {"m", "us", "ps", "jc", "jw", "arms", "feet_b"}  # the last four: parts of the kernels' buffers
-    from_kernels = {k: ctx[k] for k in ("jc", "jw", "arms", "feet_b")}
+    kernel_parts = ("jc", "jw", "jm", "arms", "feet_b")  # parts of the kernels' buffers
+    inputs = {"m", "us", "ps", *kernel_parts}
+    from_kernels = {k: ctx[k] for k in kernel_parts}
     ctx = {k: ca.SX(v) for k, v in ctx.items() if k not in inputs}
     sym_a = {k: ca.SX.sym(k, *v.shape) for k, v in ctx.items()}
     x1, x1h, ok = ca.SX.sym("x1", 8), ca.SX.sym("x1h", 6), ca.SX.sym("ok")
