@@ -27,21 +27,33 @@ def neutral_duty(f_lo, f_hi, k, d0):
     return ca.fmin(ca.fmax(d, 0), 1)
 
 
+def moment_arm(act, q):
+    """Linkage moment arm r(q) = dL/dq = sign a b sin(phi) / L, L = sqrt(a^2 + b^2 - 2 a b cos(phi)),
+    phi = phi0 + sign q, of one joint's actuator ``act`` (signed, m/rad; the description's
+    Actuator.moment_arm). sin(phi) and cos(phi) come from sin(q), cos(q) (which the kinematics also uses)
+    by the angle-addition formulas, so a step evaluates one sine/cosine pair per joint instead of two."""
+    sq, cq = ca.sin(q), ca.cos(q)
+    s0, c0 = float(np.sin(act.phi0)), float(np.cos(act.phi0))
+    sphi = s0 * cq + act.sign * c0 * sq
+    cphi = c0 * cq - act.sign * s0 * sq
+    length = ca.sqrt(act.a ** 2 + act.b ** 2 - 2.0 * act.a * act.b * cphi)
+    return act.sign * act.a * act.b * sphi / length
+
+
 def moment_arms(robot: RobotDescription, q):
-    """Linkage moment arms r(q) = dL/dq = sign a b sin(phi) / L, L = sqrt(a^2 + b^2 - 2 a b cos(phi)),
-    phi = phi0 + sign q, of every joint (24, signed, m/rad; the description's Actuator.moment_arm).
-    sin(phi) and cos(phi) come from sin(q), cos(q) (which the kinematics also uses) by the angle-addition
-    formulas, so a step evaluates one sine/cosine pair per joint instead of two."""
-    out = []
-    for j in robot.joints:
-        act = j.actuator
-        sq, cq = ca.sin(q[j.index]), ca.cos(q[j.index])
-        s0, c0 = float(np.sin(act.phi0)), float(np.cos(act.phi0))
-        sphi = s0 * cq + act.sign * c0 * sq
-        cphi = c0 * cq - act.sign * s0 * sq
-        length = ca.sqrt(act.a ** 2 + act.b ** 2 - 2.0 * act.a * act.b * cphi)
-        out.append(act.sign * act.a * act.b * sphi / length)
-    return ca.vertcat(*out)
+    """Moment arms (:func:`moment_arm`) of every joint (24)."""
+    return ca.vertcat(*[moment_arm(j.actuator, q[j.index]) for j in robot.joints])
+
+
+def joint_duty(n_cylinders: int, tau, arm, f_lo, f_hi, d0, f0, f1, k_inv):
+    """Duty of one joint for torque ``tau`` at moment arm ``arm`` (:func:`moment_arm`); ``f0``, ``f1``:
+    :func:`curve_range`, ``k_inv``: 1 / k. Returns (duty, saturated, F_cyl)."""
+    arm = ca.if_else(ca.fabs(arm) < MOMENT_ARM_MIN, ca.if_else(arm < 0, -MOMENT_ARM_MIN, MOMENT_ARM_MIN), arm)
+    force = tau / (n_cylinders * arm)
+    fc = ca.fmin(ca.fmax(force, f0), f1)
+    ratio = (f_hi - f_lo) / ca.fmax(fc - f_lo, 1e-12) - 1
+    d = d0 - ca.log(ca.fmax(ratio, num.tol("tiny"))) * k_inv
+    return ca.fmin(ca.fmax(d, 0), 1), ca.logic_or(force > f1, force < f0), force
 
 
 def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0, arms=None):
@@ -52,22 +64,23 @@ def torque_to_duty(robot: RobotDescription, q, tau, f_lo, f_hi, k, d0, arms=None
     duties, sat, forces = [], [], []
     for j in robot.joints:
         arm = j.actuator.moment_arm(q[j.index], xp=ca) if arms is None else arms[j.index]
-        arm = ca.if_else(ca.fabs(arm) < MOMENT_ARM_MIN, ca.if_else(arm < 0, -MOMENT_ARM_MIN, MOMENT_ARM_MIN), arm)
-        force = tau[j.index] / (j.actuator.n_cylinders * arm)
-        fc = ca.fmin(ca.fmax(force, f0), f1)
-        ratio = (f_hi - f_lo) / ca.fmax(fc - f_lo, 1e-12) - 1
-        d = d0 - ca.log(ca.fmax(ratio, num.tol("tiny"))) * k_inv
-        duties.append(ca.fmin(ca.fmax(d, 0), 1))
-        sat.append(ca.logic_or(force > f1, force < f0))
+        d, s, force = joint_duty(j.actuator.n_cylinders, tau[j.index], arm, f_lo, f_hi, d0, f0, f1, k_inv)
+        duties.append(d)
+        sat.append(s)
         forces.append(force)
     return ca.vertcat(*duties), ca.sum1(ca.vertcat(*sat)) > 0, ca.vertcat(*forces)
+
+
+def force_limit(f_lo, f_hi, k, d0):
+    """Largest mean cylinder force magnitude available in both directions: min(|F(0)|, |F(1)|)."""
+    f0, f1 = curve_range(f_lo, f_hi, k, d0)
+    return ca.fmin(ca.fabs(f0), ca.fabs(f1))
 
 
 def torque_limits(robot: RobotDescription, q, f_lo, f_hi, k, d0, arms=None):
     """Largest joint torque magnitude per joint: n_cyl * min(|F(0)|, |F(1)|) * |r(q)| (24).
     ``arms``: the moment arms at q if already computed (:func:`moment_arms`)."""
-    f0, f1 = curve_range(f_lo, f_hi, k, d0)
-    fmax = ca.fmin(ca.fabs(f0), ca.fabs(f1))
+    fmax = force_limit(f_lo, f_hi, k, d0)
     arms = moment_arms(robot, q) if arms is None else arms
     return ca.vertcat(*[j.actuator.n_cylinders * fmax * ca.fabs(arms[j.index]) for j in robot.joints])
 

@@ -17,23 +17,23 @@ import numpy as np
 
 from . import interface as itf
 from . import numerics as num
-from .actuator import moment_arms, neutral_duty, torque_limits, torque_to_duty
+from . import sanitize
+from .actuator import curve_range, force_limit, neutral_duty
 from .description import RobotDescription, load_robot
 from .distribution import (
-    COP_FEASIBLE_TOL, HORIZONTAL_ITER, HORIZONTAL_KINDS, QP_REG, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_ITER,
-    VERTICAL_KINDS, c_star, cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, select_vertical,
+    COP_FEASIBLE_TOL, HORIZONTAL_ITER, HORIZONTAL_KINDS, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_ITER,
+    VERTICAL_KINDS, cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, select_vertical,
     solve_horizontal, solve_vertical, vertical_hard_qp_data, vertical_qp_data, vertical_start, wrench_of,
 )
-from .kinematics import leg_chain, robot_com
+from .kinematics import LegChain, robot_com
+from .legs import act_kernel, cstar_kernel, prototype, sense_kernel, sense_packed, unpack_sensed
 from .pose import ground_normal_in_body, pose_estimate
 from .qp import make_compact_qp, make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve, specialise
+from .sanitize import finite as _finite, sanitize_inputs_vec, sanitize_params_vec
 
 S = itf.Status
 FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
 VEL_REG = 1e-6  # regularisation of the body-velocity least squares
-NULL_REG = 1e-12  # regularisation of the null-space projector
-SWING_BLEND_W = 0.2  # 1: the swing spring acts with weight clip(1 - w / SWING_BLEND_W, 0, 1)
-ROLL_ANGLE_MAX = 0.3  # rad: per-axis limit of a foot's rotation used for its rolling anchor (pose estimate)
 FZ_ABS_MIN = 1e-3  # N: Fz is never below this, whatever Fz_min (the distribution divides by Fz)
 #: "compact" (default): MX composition of common-subexpression-eliminated SX stages around the QP
 #: iterations as ``fold`` loops (small C, fast from cache); "unrolled": one straight-line SX Function;
@@ -45,48 +45,6 @@ DEFAULT_BACKEND = "compact"
 def _split(vec, signals):
     lay = itf.layout(signals)
     return {k: vec[s] for k, s in lay.items()}
-
-
-def _finite(x):
-    return ca.fabs(x) < ca.inf
-
-
-def _sanitize_params(p):
-    """Non-finite parameters -> default, out-of-range -> clamped; returns (p_safe, invalid)."""
-    out = []
-    bad = 0
-    k = 0
-    for s in itf.PARAMS:
-        start = s.start_vector()
-        for i in range(s.size):
-            v = p[k]
-            lo = -np.inf if s.min is None else s.min
-            hi = np.inf if s.max is None else s.max
-            fin = _finite(v)
-            vc = ca.fmin(ca.fmax(v, lo), hi)
-            bad = bad + ca.logic_or(ca.logic_not(fin), vc != v)
-            out.append(ca.if_else(fin, vc, start[i]))
-            k += 1
-    return ca.vertcat(*out), bad > 0
-
-
-def _sanitize_inputs(robot, u):
-    """Non-finite inputs -> safe values; returns (u_safe, invalid). Ranged inputs are clamped."""
-    safe = np.concatenate([robot.nominal_q, np.zeros(24), np.ones(6), np.zeros(6),
-                           robot.foot_positions(robot.nominal_q).ravel(), [0.0]])
-    out, bad = [], 0
-    k = 0
-    for s in itf.INPUTS:
-        for i in range(s.size):
-            v = u[k]
-            fin = _finite(v)
-            bad = bad + ca.logic_not(fin)
-            vs = ca.if_else(fin, v, safe[k])
-            if s.min is not None:
-                vs = ca.fmin(ca.fmax(vs, s.min), s.max)
-            out.append(vs)
-            k += 1
-    return ca.vertcat(*out), bad > 0
 
 
 def _cmd_prefilter(r, rd, cmd, omega, ts):
@@ -124,16 +82,35 @@ def _wrap(a):
 class _Stages:
     """Expression-level stages of the step (shared by both QP backends)."""
 
-    def __init__(self, robot: RobotDescription):
+    def __init__(self, robot: RobotDescription, calls: bool = False):
+        """``calls``: the per-leg-type kernels (:mod:`controller.legs`) stay calls in the SX stages
+        (one body each in the C) instead of being inlined."""
         self.robot = robot
         self.g = robot.gravity
+        self.calls = calls
 
-    def stage_a(self, u, p, m):
-        """Up to the vertical QP: sanitising, clock, kinematics, pose, virtual model, COP (steps 1-4)."""
+    def sense(self, q, normal_b):
+        """Per leg: (LegChain, moment arms, foot rotation, contact-point Jacobian for the ground normal
+        ``normal_b`` in B) from the leg-type kernels."""
+        out = []
+        for leg in self.robot.legs:
+            _, sign = prototype(self.robot, leg)
+            w, j, ax, mm, jm, arms, rot, jc = sense_kernel(self.robot, leg, self.calls)(q[leg.q_slice], sign, normal_b)
+            out.append((LegChain(foot=w, jacobian=j, axes=ax, mass_moment=mm, mass_jacobian=jm), arms, rot, jc))
+        return out
+
+    def stage_a(self, u, p, m, sanitized=False, sensed=None):
+        """Up to the vertical QP: sanitising, clock, kinematics, pose, virtual model, COP (steps 1-4).
+        ``sanitized``: u and p are already sanitised (the context then has no u_bad, p_bad); ``sensed``:
+        :meth:`sense`'s result if computed by the caller."""
         robot = self.robot
         ctx = {}
-        ps, p_bad = _sanitize_params(p)
-        us, u_bad = _sanitize_inputs(robot, u)
+        if sanitized:
+            us, ps = u, p
+        else:
+            ps, p_bad = sanitize.sanitize_params(p)
+            us, u_bad = sanitize.sanitize_inputs(robot, u)
+            ctx.update(p_bad=p_bad, u_bad=u_bad)
         U = _split(us, itf.INPUTS)
         P = _split(ps, itf.PARAMS)
         M = _split(m, itf.MEMORY)
@@ -146,7 +123,10 @@ class _Stages:
         # --- step 1: kinematics
         q = U["q"]
         qd = U["qd"]
-        chains = [leg_chain(robot, leg, q[leg.q_slice]) for leg in robot.legs]
+        # the ground normal in B of the previous attitude (the pose estimate's contact points use it too)
+        normal_b = ground_normal_in_body(M["att_prev"][0], M["att_prev"][1])
+        sensed = self.sense(q, normal_b) if sensed is None else sensed
+        chains = [c for c, _, _, _ in sensed]
         feet_b = ca.horzcat(*[ch.foot for ch in chains])
         # --- step 9: stance weight ramps, touch-down by kinematics
         rate = ts / ca.fmax(P["transition_time"], ts)
@@ -156,22 +136,13 @@ class _Stages:
         w = w_prev + ca.if_else(dw > 0, dw * near, dw)
         # --- step 2: pose estimate
         # foot rotations in B relative to the nominal stance (small angles: joint axes x angle changes,
-        # limited to ROLL_ANGLE_MAX where the first-order rolling distance r phi stops being meaningful)
-        foot_rot = ca.horzcat(*[ca.mtimes(ch.axes, q[leg.q_slice] - ca.DM(robot.nominal_q[leg.q_slice]))
-                                for leg, ch in zip(robot.legs, chains)])
-        foot_rot = ca.fmin(ca.fmax(foot_rot, -ROLL_ANGLE_MAX), ROLL_ANGLE_MAX)
+        # limited to legs.ROLL_ANGLE_MAX where the first-order rolling distance r phi stops being meaningful)
+        foot_rot = ca.horzcat(*[rot for _, _, rot, _ in sensed])
         pe = pose_estimate(robot, feet_b, w, M["att_prev"], foot_rot)
         pose = pe["pose"]
         R = pe["R"]
-        c_bn = R.T
         pts = pe["p"]
-        normal_b = pe["normal_prev_b"]  # the ground normal the contact points were computed with
-        jc = []
-        for leg, ch in zip(robot.legs, chains):
-            # Jacobian of the contact point (foot centre - r n) as a point of the tibia: J + axes x (-r n)
-            delta = -leg.foot_radius * normal_b
-            cols = [ch.jacobian[:, k] + ca.cross(ch.axes[:, k], delta) for k in range(leg.dof)]
-            jc.append(ca.horzcat(*cols))
+        jc = [j for _, _, _, j in sensed]  # Jacobians of the contact points (foot centre - r n)
         # body velocity (N) from stance legs: v - [p]x w = -R J qd (feet fixed on the ground)
         ata = VEL_REG * ca.SX.eye(6)
         atb = ca.SX.zeros(6, 1)
@@ -221,7 +192,7 @@ class _Stages:
         ns_sum = ca.sum1(n_star_raw)
         n_star = ca.if_else(ns_sum > 1e-9, n_star_raw / ns_sum, w / ca.fmax(wsum, 1e-9))
         lo, hi = load_bounds(w, P["n_min"])
-        ctx.update(dict(us=us, ps=ps, m=m, p_bad=p_bad, u_bad=u_bad, new=new, clock_next=clock_next, w=w,
+        ctx.update(dict(us=us, ps=ps, m=m, new=new, clock_next=clock_next, w=w,
                         pose=pose, R=R, pts=pts, degraded=pe["degraded"], n_stance=pe["n_stance"],
                         v_lin=v_lin, omega=omega, r_next=r_next, rd_next=rd_next, zi_next=zi_next,
                         xyi_next=xyi_next, ai_next=ai_next,
@@ -229,7 +200,7 @@ class _Stages:
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
                         jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
                         jm=ca.horzcat(*[ch.mass_jacobian for ch in chains]),
-                        arms=moment_arms(robot, q)))  # with the kinematics: shares sin(q), cos(q)
+                        arms=ca.vertcat(*[a for _, a, _, _ in sensed])))  # the kernels share sin(q), cos(q)
         ctx["qp1"] = vertical_qp_data(pts, n_star, lo, hi, cop_req)
         return ctx
 
@@ -241,23 +212,19 @@ class _Stages:
         n, cop, cop_err, clamped = select_vertical(x1, x1h, hard_ok, ctx["pts"], ctx["n_star"], ctx["lo"],
                                                    ctx["hi"], ctx["cop_req"], any_stance)
         cmax = P["mu"] / np.sqrt(2.0)
-        arms = ctx["arms"]
-        tau_lim = torque_limits(robot, None, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"], arms=arms)
-        jcs, scales = [], []
-        k = 0
-        for leg in robot.legs:
-            jcs.append(ctx["jc"][:, k:k + leg.dof])
-            scales.append(ca.fmax(tau_lim[leg.q_slice], 1e-3))
-            k += leg.dof
-        cstar = c_star(jcs, ctx["R"].T, scales, cmax)
-        ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=clamped, cmax=cmax,
-                        cstar=cstar, tau_lim=tau_lim))
+        f_max = force_limit(P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
+        c_bn = ctx["R"].T
+        cstar = ca.vertcat(*[cstar_kernel(robot, leg, self.calls)(ctx["jc"][:, leg.q_slice], c_bn,
+                                                                   ctx["arms"][leg.q_slice], f_max, cmax)
+                             for leg in robot.legs])
+        ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=clamped, cmax=cmax, cstar=cstar))
         ctx["qp2"] = horizontal_qp_data(ctx["pts"], n, ctx["zbar"], cstar, cmax, ctx["force"], ctx["moment"],
                                         ctx["force"][2])
         return ctx
 
-    def stage_c(self, ctx, x2):
-        """Forces, torques, duties, status, sample-and-hold (steps 7-11)."""
+    def stage_c(self, ctx, x2, parts=False):
+        """Forces, torques, duties, status, sample-and-hold (steps 7-11). ``parts``: instead of
+        (y, m_next) return what :func:`_hold` selects them from (the selection done by the caller)."""
         robot = self.robot
         U = _split(ctx["us"], itf.INPUTS)
         P = _split(ctx["ps"], itf.PARAMS)
@@ -275,33 +242,25 @@ class _Stages:
         R = ctx["R"]
         c_bn = R.T
         q, qd = U["q"], U["qd"]
-        g_b = ca.mtimes(c_bn, ca.DM([0, 0, -self.g]))
+        g_b = ca.mtimes(c_bn, ca.DM([0, 0, -self.g]))  # gravity in B: leg-gravity torques J_m^T g_B
         w = ctx["w"]
-        taus = []
+        f0, f1 = curve_range(P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
+        k_inv = ca.fmin(1 / P["act_k"], 1e30)  # one reciprocal for all joints (kept a product, not 24 divisions)
+        curve = ca.vertcat(P["act_F_lo"], P["act_F_hi"], P["act_d0"], f0, f1, k_inv)
+        taus, duties, n_sat = [], [], 0
         k = 0
         for l, leg in enumerate(robot.legs):
-            jc = ctx["jc"][:, k:k + leg.dof]
+            cols = slice(k, k + leg.dof)
             k += leg.dof
-            ql, qdl = q[leg.q_slice], qd[leg.q_slice]
-            tau = -ca.mtimes(jc.T, ca.mtimes(c_bn, f[:, l]))
-            jw = ctx["jw"][:, k - leg.dof:k]
-            tau = tau - P["gravity_comp"] * ca.mtimes(ctx["jm"][:, k - leg.dof:k].T, g_b)
-            if leg.dof > 3:
-                jjt = ca.mtimes(jc, jc.T) + NULL_REG * ca.SX.eye(3)
-                proj = ca.SX.eye(leg.dof) - ca.mtimes(jc.T, ca.horzcat(*[spd_solve(jjt, jc[:, i]) for i in range(leg.dof)]))
-                q_nom = ca.DM(robot.nominal_q[leg.q_slice])
-                tau = tau + ca.mtimes(proj, -P["null_Kp"] * (ql - q_nom) - P["null_Kd"] * qdl) * w[l]
-            # swing: Cartesian virtual spring on the foot centre, faded in only over the last part of the
-            # lift-off ramp (w < SWING_BLEND_W) so it does not pull a still loaded foot off the ground
-            w_target = U["swing_target"][3 * l:3 * l + 3]
-            wdot = ca.mtimes(jw, qdl)
-            f_sw = P["swing_Kp"] * (w_target - ctx["feet_b"][:, l]) - P["swing_Kd"] * wdot
-            blend = ca.fmin(ca.fmax(1 - w[l] / SWING_BLEND_W, 0), 1)
-            tau = tau + blend * ca.mtimes(jw.T, f_sw)
+            tau, duty, sat = act_kernel(robot, leg, self.calls)(
+                ctx["jc"][:, cols], ctx["jw"][:, cols], ctx["jm"][:, cols], q[leg.q_slice], qd[leg.q_slice],
+                ctx["arms"][leg.q_slice], ctx["feet_b"][:, l], U["swing_target"][3 * l:3 * l + 3], w[l],
+                ca.mtimes(c_bn, f[:, l]), g_b, P["gravity_comp"], P["null_Kp"], P["null_Kd"], P["swing_Kp"],
+                P["swing_Kd"], curve)
             taus.append(tau)
-        tau = ca.vertcat(*taus)
-        duty, sat, _ = torque_to_duty(robot, q, tau, P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"],
-                                      arms=ctx["arms"])
+            duties.append(duty)
+            n_sat = n_sat + sat
+        tau, duty, sat = ca.vertcat(*taus), ca.vertcat(*duties), n_sat > 0
         # --- status
         few = ctx["n_stance"] < 3
         collinear = ctx["degraded"] * (ctx["n_stance"] >= 3)
@@ -325,13 +284,18 @@ class _Stages:
         y_ok = ca.mmin(_finite(y_new)) > 0
         compute = ca.logic_and(ctx["new"], ca.logic_not(ctx["u_bad"]))
         use_new = ca.logic_and(compute, y_ok)
+        status_held = (held_status + S.INPUT_INVALID * ctx["u_bad"]
+                       + S.INPUT_INVALID * ca.logic_and(compute, ca.logic_not(y_ok))
+                       + S.PARAM_INVALID * ctx["p_bad"] * (1 - ca.fmod(ca.floor(held_status / S.PARAM_INVALID), 2)))
+        m_tail = ca.vertcat(ctx["r_next"], ctx["rd_next"], ctx["zi_next"], ctx["xyi_next"], ctx["ai_next"], w,
+                            ctx["pose"][3:5])
+        if parts:  # y_sel: the output unless the held one is used (the new one, or neutral before a first sample)
+            return dict(m_new=ca.vertcat(ctx["clock_next"], 1, y_new, m_tail), status_held=status_held,
+                        y_sel=ca.if_else(use_new, y_new, neutral), use_new=use_new,
+                        take_sel=ca.logic_or(use_new, M["started"] <= 0.5))
         y = ca.if_else(use_new, y_new, held)
-        y_status = ca.if_else(use_new, bits, held_status + S.INPUT_INVALID * ctx["u_bad"]
-                              + S.INPUT_INVALID * ca.logic_and(compute, ca.logic_not(y_ok))
-                              + S.PARAM_INVALID * ctx["p_bad"] * (1 - ca.fmod(ca.floor(held_status / S.PARAM_INVALID), 2)))
-        y[st] = y_status
-        m_new = ca.vertcat(ctx["clock_next"], 1, y, ctx["r_next"], ctx["rd_next"], ctx["zi_next"],
-                           ctx["xyi_next"], ctx["ai_next"], w, ctx["pose"][3:5])
+        y[st] = ca.if_else(use_new, bits, status_held)
+        m_new = ca.vertcat(ctx["clock_next"], 1, y, m_tail)
         m_hold = ca.vertcat(ctx["clock_next"], M["started"], M["y_held"], M["cmd_filt"], M["cmd_rate"],
                             M["z_int"], M["xy_int"], M["att_int"], M["w_ramp"], M["att_prev"])
         m_next = ca.if_else(use_new, m_new, m_hold)
@@ -362,7 +326,7 @@ def _make_posture_step(robot: RobotDescription | None, qp_backend: str) -> ca.Fu
     if qp_backend not in QP_BACKENDS:
         raise ValueError(f"qp_backend must be one of {QP_BACKENDS}, got {qp_backend!r}")
     nu, npar, nm = (itf.total_size(s) for s in (itf.INPUTS, itf.PARAMS, itf.MEMORY))
-    st = _Stages(robot)
+    st = _Stages(robot, calls=qp_backend == "compact")
     names_in, names_out = ["u", "p", "m"], ["y", "m_next"]
     if qp_backend == "unrolled":
         u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
@@ -373,6 +337,31 @@ def _make_posture_step(robot: RobotDescription | None, qp_backend: str) -> ca.Fu
         y, m_next = ca.cse([y, m_next])  # common subexpressions of the inlined stages (about -10 %)
         return ca.Function("posture_step", [u, p, m], [y, m_next], names_in, names_out)
     return _make_staged_step(robot, st, nu, npar, nm, qp_backend)
+
+
+def _selector(n: int) -> ca.Function:
+    """``select_n(c, a[n], b[n]) -> c ? a : b`` as a CasADi Switch: only the chosen vector is copied."""
+    a, b = ca.MX.sym("a", n), ca.MX.sym("b", n)
+    return ca.Function.if_else(f"select_{n}", ca.Function(f"take_a_{n}", [a, b], [a]),
+                               ca.Function(f"take_b_{n}", [a, b], [b]))
+
+
+def _hold(parts: dict, m):
+    """Step 11's sample-and-hold in the MX composition from :meth:`_Stages.stage_c`'s ``parts``: the new
+    output and memory if ``use_new``, else the held output (or the neutral one before the first sample)
+    with its status and the held memory with the advanced clock; whole vectors are selected (CasADi
+    Switch) instead of every element (the values of the element-wise ``if_else`` of the SX form). Written
+    so that the composition needs no work of its own beyond the two results: the held output and memory
+    are read from the step's input m."""
+    lay = itf.layout(itf.OUTPUTS)
+    mem = itf.layout(itf.MEMORY)
+    st = lay["status"].start
+    assert mem["clock"] == slice(0, 1), "layout changed"
+    y = _selector(parts["y_sel"].shape[0])(parts["take_sel"], parts["y_sel"], m[mem["y_held"]])
+    y[st] = ca.if_else(parts["use_new"], parts["y_sel"][st], parts["status_held"])
+    m_next = _selector(m.shape[0])(parts["use_new"], parts["m_new"], m)
+    m_next[0] = parts["m_new"][0]  # the advanced clock in either case
+    return y, m_next
 
 
 def _pack(d):
@@ -464,41 +453,78 @@ def _make_compact_step(robot, st, nu, npar, nm):
     (:func:`controller.qp.make_compact_qp`: unit weights, structural zeros of A and fixed bounds stay
     constants, so the loop bodies have the unrolled solvers' simplified arithmetic) and each SX stage's
     common subexpressions eliminated. Values equal the unrolled step's to rounding."""
-    u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
-    ctx = st.stage_a(u, p, m)
+    # sanitising as vector operations of the MX composition (loops over constant tables in the C); the
+    # sanitised u and p go to the stages as inputs instead of through the stages' contexts
+    # each leg's kinematics by its leg-type kernel in the composition, one buffer per leg that the stages
+    # read where they use it (in the SX stages the call results would all be live from the call on)
+    # u in two parts (each sanitised by its own MX Function, small enough for the shared work area)
+    u_split = itf.layout(itf.INPUTS)["qd"].stop
+    u_parts = [ca.SX.sym("u_a", u_split), ca.SX.sym("u_b", nu - u_split)]
+    u, p, m = ca.vertcat(*u_parts), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
+    sense_fn = [sense_packed(robot, leg) for leg in robot.legs]
+    sense_in = [ca.SX.sym(f"sensed_{leg.name}", f.nnz_out(0)) for leg, f in zip(robot.legs, sense_fn)]
+    sensed = []
+    for leg, v in zip(robot.legs, sense_in):
+        k = unpack_sensed(leg, v)
+        sensed.append((LegChain(foot=k["W"], jacobian=k["J"], axes=None, mass_moment=k["mass_moment"],
+                                mass_jacobian=k["mass_jacobian"]), k["arms"], k["foot_rot"], k["J_c"]))
+    ctx = st.stage_a(u, p, m, sanitized=True, sensed=sensed)
     qp1 = ctx.pop("qp1")
     hard = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
     x0v = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
     fv, var1 = make_compact_qp("vertical", "active_set", VERTICAL_KINDS, qp1, VERTICAL_ITER)
     varh, rebuild_h = specialise(hard)
-    # the stages pass on only what later stages use: stage_a's context (without the memory vector, which
-    # stage_c reads from the step's input), stage_b only what it adds
-    ctx = {k: ca.SX(v) for k, v in ctx.items() if k != "m"}
-    keys_a, vec_a, shapes_a = _pack(ctx)
-    fa = ca.Function("stage_a", [u, p, m], ca.cse([vec_a, var1, varh, x0v]))
-    za = ca.SX.sym("za", vec_a.shape[0])
+    # the stages pass on only what later stages use (found by dependency): stage_a's context (without the
+    # inputs, which the later stages read from the composition), stage_b only what it adds
+    kernel_parts = ("jc", "jw", "jm", "arms", "feet_b")  # parts of the kernels' buffers
+    inputs = {"m", "us", "ps", *kernel_parts}
+    from_kernels = {k: ctx[k] for k in kernel_parts}
+    ctx = {k: ca.SX(v) for k, v in ctx.items() if k not in inputs}
+    sym_a = {k: ca.SX.sym(k, *v.shape) for k, v in ctx.items()}
     x1, x1h, ok = ca.SX.sym("x1", 8), ca.SX.sym("x1h", 6), ca.SX.sym("ok")
-    ctx_a = _unpack(keys_a, shapes_a, za)
-    ctx_b = st.stage_b(dict(ctx_a), x1, x1h, ok)
+    ctx_b = st.stage_b({**sym_a, **from_kernels, "ps": p}, x1, x1h, ok)
     qp2 = ctx_b.pop("qp2")
     fh, var2 = make_compact_qp("horizontal", "piecewise", HORIZONTAL_KINDS, qp2, HORIZONTAL_ITER, rho=RHO_FRICTION)
-    new_b = {k: ca.SX(v) for k, v in ctx_b.items() if k not in ctx_a}
-    keys_b, vec_b, shapes_b = _pack(new_b)
-    fb = ca.Function("stage_b", [za, x1, x1h, ok], ca.cse([vec_b, var2]))
-    zb = ca.SX.sym("zb", vec_b.shape[0])
+    new_b = {k: ca.SX(v) for k, v in ctx_b.items() if k not in sym_a and k not in from_kernels and k != "ps"}
+    sym_b = {k: ca.SX.sym(k, *v.shape) for k, v in new_b.items()}
     x2 = ca.SX.sym("x2", 14)
-    mc = ca.SX.sym("m", nm)
-    y, m_next = st.stage_c({**_unpack(keys_a, shapes_a, za), **_unpack(keys_b, shapes_b, zb), "m": mc}, x2)
-    fc = ca.Function("stage_c", [za, zb, mc, x2], ca.cse([y, m_next]))
+    bad = ca.SX.sym("bad", 2)  # u_bad, p_bad
+    parts = st.stage_c({**sym_a, **sym_b, **from_kernels, "m": m, "us": u, "ps": p, "u_bad": bad[0],
+                        "p_bad": bad[1]}, x2, parts=True)
+    keys_c = sorted(parts)
+    out_c = ca.veccat(*[parts[k] for k in keys_c])
+    keys_b = [k for k in sorted(sym_b) if ca.depends_on(out_c, ca.vec(sym_b[k]))]
+    vec_b = ca.veccat(*[new_b[k] for k in keys_b])
+    later = ca.veccat(out_c, vec_b, var2)
+    keys_a = [k for k in sorted(sym_a) if ca.depends_on(later, ca.vec(sym_a[k]))]
+    za = ca.veccat(*[sym_a[k] for k in keys_a])
+    zb = ca.veccat(*[sym_b[k] for k in keys_b])
+    fa = ca.Function("stage_a", [*u_parts, p, m, *sense_in],
+                     ca.cse([ca.veccat(*[ctx[k] for k in keys_a]), var1, varh, x0v]))
+    fb = ca.Function("stage_b", [za, p, x1, x1h, ok, *sense_in], ca.cse([vec_b, var2]))
+    fc = ca.Function("stage_c", [za, zb, *u_parts, p, m, bad, x2, *sense_in], ca.cse([ca.SX(parts[k]) for k in keys_c]))
     vh = ca.SX.sym("vh", varh.shape[0])
-    al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
+    al, au = ca.SX.sym("al", 8), ca.SX.sym("au", 8)  # the vertical QP's active bounds; the loads' are the first 6
     pol = ca.Function("vertical_polish", [vh, al, au],
-                      list(polish_fixed_set(*rebuild_h(vh), al, au, reg=num.tol("qp_reg"))))
+                      list(polish_fixed_set(*rebuild_h(vh), al[:6], au[:6], reg=num.tol("qp_reg"))))
+    # sanitising as MX Functions of their own: its temporaries then share the work area of the called
+    # Functions instead of each taking its own part of the work vector
     U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
-    ra = fa(U, Pm, Mm)
+    never = {"never_inline": True}
+    fsu = [ca.Function(f"sanitize_u{k}", [U], list(sanitize_inputs_vec(robot, U, rows)), never)
+           for k, rows in enumerate((slice(0, u_split), slice(u_split, nu)))]
+    fsp = ca.Function("sanitize_p", [Pm], list(sanitize_params_vec(Pm)), never)
+    (us_a, bad_a), (us_b, bad_b) = (f(U) for f in fsu)
+    ps, p_bad = fsp(Pm)
+    bad_mx = ca.vertcat(ca.logic_or(bad_a, bad_b), p_bad)
+    att = Mm[itf.layout(itf.MEMORY)["att_prev"]]
+    normal = ground_normal_in_body(att[0], att[1])
+    sense_out = [f(ca.vertcat(us_a, us_b)[leg.q_slice], prototype(robot, leg)[1], normal)
+                 for leg, f in zip(robot.legs, sense_fn)]
+    ra = fa(us_a, us_b, ps, Mm, *sense_out)
     xv, at_lo, at_hi = fv(ra[1], ra[3])
-    xvh, okv = pol(ra[2], at_lo[:6], at_hi[:6])
-    rb = fb(ra[0], xv, xvh, okv)
+    xvh, okv = pol(ra[2], at_lo, at_hi)
+    rb = fb(ra[0], ps, xv, xvh, okv, *sense_out)
     xh = fh(rb[1], ca.MX.zeros(14, 1))[0]
-    y, mn = fc(ra[0], rb[0], Mm, xh)
+    y, mn = _hold(dict(zip(keys_c, fc(ra[0], rb[0], us_a, us_b, ps, Mm, bad_mx, xh, *sense_out))), Mm)
     return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])
