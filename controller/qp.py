@@ -238,10 +238,11 @@ def polish_fixed_set(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b:
     return x, ok
 
 
-def _reciprocal_curvature(h, out, rho):
-    """1 / (h + rho out) per variable, out in {0, 1}. With constant h and rho it is a selection between
-    two constants (no division in the iteration; a reciprocal here would make every product with it
-    a division after CasADi's x * (1/y) -> x / y rewrite)."""
+def _curvature_select(h, out, rho, reciprocal):
+    """Per variable h + rho out (out in {0, 1}), or its reciprocal. With constant h and rho it is an
+    arithmetic selection between two constants, c0 + (c1 - c0) out (no division in the iteration; a
+    reciprocal here would make every product with it a division after CasADi's x * (1/y) -> x / y
+    rewrite), else the expression itself."""
     n = h.shape[0]
     rho_const = isinstance(rho, (int, float)) or ca.SX(rho).is_constant()
     vals = []
@@ -249,12 +250,18 @@ def _reciprocal_curvature(h, out, rho):
         hi_ = ca.SX(h[i])
         oi = ca.SX(out[i])
         if rho_const and hi_.is_constant():
-            c0 = 1.0 / float(ca.DM(hi_))
-            c1 = 1.0 / (float(ca.DM(hi_)) + float(ca.DM(ca.SX(rho))))
-            vals.append(ca.SX(c0) if oi.is_zero() else ca.if_else(oi, c1, c0))
+            h0 = float(ca.DM(hi_))
+            h1 = h0 + float(ca.DM(ca.SX(rho)))
+            c0, c1 = (1.0 / h0, 1.0 / h1) if reciprocal else (h0, h1)
+            vals.append(ca.SX(c0) if oi.is_zero() else c0 + (c1 - c0) * oi)
         else:
-            vals.append(1 / (hi_ + rho * oi))
+            vals.append(1 / (hi_ + rho * oi) if reciprocal else hi_ + rho * oi)
     return ca.vertcat(*vals)
+
+
+def _reciprocal_curvature(h, out, rho):
+    """1 / (h + rho out) per variable, out in {0, 1} (see :func:`_curvature_select`)."""
+    return _curvature_select(h, out, rho, True)
 
 
 def _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg):
@@ -278,57 +285,68 @@ def _pw_init(target, h, lo, hi, a, b, kinds, rho, reg):
 def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
     """One iteration of :func:`piecewise_active_set_qp`; returns (x, above, below).
 
-    The piece flags are exactly 0 or 1 and used as conditions directly; free variables never block.
+    The piece flags are exactly 0 or 1 and enter as 0/1 arithmetic; free variables never block.
     Per soft variable: the next breakpoint in the direction of motion is lo (below, moving up) or hi
-    (inside) when moving up, hi (above) or lo (inside) when moving down; none if moving further out."""
+    (inside) when moving up, hi (above) or lo (inside) when moving down; none if moving further out.
+
+    The two candidates lie on the segment x + t d, d = xh - x: the breakpoint point (t = alpha) and the
+    full step xh (t = 1). Their cost difference is evaluated exactly without evaluating the cost: the
+    quadratic model Q of the current pieces equals the cost on [0, alpha] (no piece boundary is crossed
+    before alpha) and has its minimum on A x = b at xh, so Q(x_lim) - Q(xh) = c (1 - alpha)^2 / 2 with
+    c = d^T H_Q d, and cost(xh) - Q(xh) is the penalty difference of the variables whose piece at xh
+    differs from their flag."""
     n = target.shape[0]
     soft = [k == SOFT for k in kinds]
     big = BIG
     tol = num.tol("pw_step")
-
-    def cost(xx):
-        terms = []
-        for i in range(n):
-            e = h[i] * (xx[i] - target[i]) ** 2
-            if soft[i]:
-                e = e + rho * (ca.fmax(xx[i] - hi[i], 0) + ca.fmax(lo[i] - xx[i], 0)) ** 2
-            terms.append(e)
-        return 0.5 * ca.sum1(ca.vertcat(*terms))
-
+    out = above + below
     xh, _ = _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg)
     d = xh - x
-    ratio, up = [], []
+    ratio, up, inside = [], [], []
     for i in range(n):
         if not soft[i]:
             ratio.append(ca.SX(big))
             up.append(None)
+            inside.append(None)
             continue
         u = d[i] > 0
-        bound = ca.if_else(u, ca.if_else(below[i], lo[i], hi[i]), ca.if_else(above[i], hi[i], lo[i]))
-        valid = ca.logic_and(ca.fabs(d[i]) > tol, ca.if_else(u, 1 - above[i], 1 - below[i]))
+        ins = 1 - out[i]
+        up_in = u * ins
+        # breakpoint ahead: hi when (moving up and inside) or above (moving down), else lo (exact selection)
+        bound = ca.if_else(above[i] + up_in, hi[i], lo[i])
+        # moving further out (up while above, down while below): no breakpoint ahead
+        away = below[i] + u * (above[i] - below[i])
+        valid = ca.logic_and(ca.fabs(d[i]) > tol, ca.logic_not(away))
         # no division guard needed: an invalid ratio is discarded by the (non-propagating) selection
         ratio.append(ca.if_else(valid, ca.fmax((bound - x[i]) / d[i], 0), big))
-        up.append(u)
+        up.append(up_in)
+        inside.append(ins)
     ratio = ca.vertcat(*ratio)
     alpha = ca.fmin(ca.mmin(ratio), 1.0)
     blocked = alpha < 1.0
-    # candidate 1: step to the first breakpoint, the blocking variable changes piece
+    # candidate 1: step to the first breakpoint, the blocking variable(s) change piece
     x_lim = x + alpha * d
-    tie = alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs")
-    ab_lim, be_lim, ab_full, be_full = [], [], [], []
+    # tie threshold of the blocking variables; below every ratio (>= 0) when nothing blocks
+    tie = ca.if_else(blocked, alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs"), -1.0)
+    hq = _curvature_select(h, out, rho, False)
+    ab_lim, be_lim, ab_full, be_full, pen = [], [], [], [], []
     for i in range(n):
         if not soft[i]:
             for lst in (ab_lim, be_lim, ab_full, be_full):
                 lst.append(ca.SX(0))
             continue
-        hit = ca.logic_and(ratio[i] <= tie, blocked)
-        inside = 1 - above[i] - below[i]
-        ab_lim.append(ca.if_else(hit, inside * up[i], above[i]))
-        be_lim.append(ca.if_else(hit, inside * (d[i] < 0), below[i]))
+        hit = ratio[i] <= tie
+        # a hit variable leaves its piece: inside -> above (up) or below (down), outside -> inside
+        ab_lim.append(ca.if_else(hit, up[i], above[i]))
+        be_lim.append(ca.if_else(hit, inside[i] - up[i], below[i]))
         # candidate 2: the full (generalised Newton) step, pieces from the new position
-        ab_full.append(xh[i] > hi[i])
-        be_full.append(xh[i] < lo[i])
-    take_full = cost(xh) <= cost(x_lim)
+        af, bf = xh[i] > hi[i], xh[i] < lo[i]
+        ab_full.append(af)
+        be_full.append(bf)
+        # cost(xh_i) - Q_i(xh_i): penalty of the piece at xh minus the flagged piece's (up to rho/2)
+        pen.append((af - above[i]) * (xh[i] - hi[i]) ** 2 + (bf - below[i]) * (lo[i] - xh[i]) ** 2)
+    model = 0.5 * ca.sum1(hq * d ** 2) * (1 - alpha) ** 2  # Q(x_lim) - Q(xh)
+    take_full = 0.5 * rho * ca.sum1(ca.vertcat(*pen)) <= model
     return (ca.if_else(take_full, xh, x_lim), ca.if_else(take_full, ca.vertcat(*ab_full), ca.vertcat(*ab_lim)),
             ca.if_else(take_full, ca.vertcat(*be_full), ca.vertcat(*be_lim)))
 
@@ -420,6 +438,7 @@ def specialise(data: Sequence[ca.SX]):
     the problem's structure gives, so SX simplification removes their operations, as in the unrolled
     solvers, while the loop body is generated once."""
     var = []
+    index = {}  # node identity -> position in var: a repeated entry (n_l in several rows of A) is passed once
     layout = []
     for d in data:
         d = ca.densify(ca.SX(d))
@@ -429,9 +448,12 @@ def specialise(data: Sequence[ca.SX]):
                 e = d[i, j]
                 if e.is_constant():
                     cells.append(float(ca.DM(e)))
-                else:
-                    cells.append(len(var))
+                    continue
+                key = e.element_hash()
+                if key not in index:
+                    index[key] = len(var)
                     var.append(e)
+                cells.append(index[key])
         layout.append((d.size1(), d.size2(), cells))
 
     def rebuild(v):
@@ -491,9 +513,9 @@ def make_compact_qp(name: str, method: str, kinds: Sequence[str], data: Sequence
         xf = _pw_finish(xs, s2, s1, h, a, b, rho, reg)
     else:
         raise ValueError(f"method must be 'active_set' or 'piecewise', got {method!r}")
-    f_init = ca.Function(f"{name}_init", [v, x0], [init])
-    body = ca.Function(f"{name}_iter", [state, v], [ca.vertcat(xn, pick(s1n), pick(s2n))])
-    f_fin = ca.Function(f"{name}_finish", [state, v], [xf, s1, s2])
+    f_init = ca.Function(f"{name}_init", [v, x0], ca.cse([init]))
+    body = ca.Function(f"{name}_iter", [state, v], ca.cse([ca.vertcat(xn, pick(s1n), pick(s2n))]))
+    f_fin = ca.Function(f"{name}_finish", [state, v], ca.cse([xf, s1, s2]))
     mv, mx0 = ca.MX.sym("v", var.shape[0]), ca.MX.sym("x0", n)
     st = f_init(mv, mx0)
     for _ in range(n_iter):
