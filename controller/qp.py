@@ -126,57 +126,78 @@ def make_qrqp_solver(name: str, kinds: Sequence[str], m: int, rho: float = 0.0) 
                        ["x"])
 
 
-def _eqp(target, h, a, b, x, fixed, m, reg):
-    """Equality-constrained QP on the free variables, fixed ones held at ``x``: returns (x_hat, lam)."""
+def _eqp(target, h, a, b, x, fixed, m, reg, with_atl=False):
+    """Equality-constrained QP on the free variables, fixed ones held at ``x``: returns (x_hat, lam)
+    (and A^T lam if ``with_atl``). ``fixed`` is 0/1."""
     free = 1 - fixed
     hinv = free / h
-    tgt = fixed * x + free * target
+    tgt = ca.if_else(fixed, x, target)  # exact selection (fixed variables stay bitwise on their bound)
     s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
     lam = spd_solve(s, b - ca.mtimes(a, tgt))
-    xh = tgt + hinv * ca.mtimes(a.T, lam)
+    atl = ca.mtimes(a.T, lam)
+    xh = tgt + hinv * atl
     # one step of iterative refinement removes the O(reg |lam|) row residual of the regularised solve
     dl = spd_solve(s, b - ca.mtimes(a, xh))
-    return xh + hinv * ca.mtimes(a.T, dl), lam + dl
+    atd = ca.mtimes(a.T, dl)
+    if with_atl:
+        return xh + hinv * atd, lam + dl, atl + atd
+    return xh + hinv * atd, lam + dl
 
 
 def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
-    """One iteration of :func:`primal_active_set_qp`; returns (x, at_lo, at_hi, lam)."""
+    """One iteration of :func:`primal_active_set_qp`; returns (x, at_lo, at_hi, lam).
+
+    The working-set flags are exactly 0 or 1 and enter as 0/1 arithmetic (a variable is in at most one
+    of at_lo, at_hi)."""
     n = target.shape[0]
-    m = a.shape[0]
     hard = ca.DM([1.0 if k == HARD else 0.0 for k in kinds])
     big = BIG
     fixed = at_lo + at_hi
-    xh, lam = _eqp(target, h, a, b, x, fixed, m, reg)
+    xh, lam, atl = _eqp(target, h, a, b, x, fixed, a.shape[0], reg, with_atl=True)
     d = xh - x
     # ratio test over free hard variables
-    ratios = []
+    ratios, bounds, ups = [], [], []
     for i in range(n):
         if kinds[i] != HARD:
             ratios.append(ca.SX(big))
+            bounds.append(None)
+            ups.append(None)
             continue
-        # one division: the bound in the direction of motion
-        bound = ca.if_else(d[i] > 0, hi[i], lo[i])
-        moving = ca.logic_and(ca.fabs(d[i]) > tol, fixed[i] < 0.5)
-        ratios.append(ca.if_else(moving, (bound - x[i]) / ca.if_else(moving, d[i], 1), big))
+        # one division: the bound in the direction of motion; no division guard needed, an invalid
+        # ratio is discarded by the (non-propagating) selection
+        up = d[i] > 0
+        bound = ca.if_else(up, hi[i], lo[i])
+        moving = ca.logic_and(ca.fabs(d[i]) > tol, ca.logic_not(fixed[i]))
+        ratios.append(ca.if_else(moving, (bound - x[i]) / d[i], big))
+        bounds.append(bound)
+        ups.append(up)
     ratios = ca.vertcat(*ratios)
     alpha = ca.fmax(ca.fmin(ca.mmin(ratios), 1.0), 0.0)
     blocked = alpha < 1.0
     x = x + alpha * d
-    # newly blocking variables join the working set
-    hit = ca.logic_and(ratios <= alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs"), blocked)
-    new_hi = ca.logic_and(hit, d > 0)
-    new_lo = ca.logic_and(hit, d < 0)
-    # full step: bound multipliers of the working set; release the most negative
-    atl = ca.mtimes(a.T, lam)
-    mu = at_hi * (atl - h * (x - target)) + at_lo * (h * (x - target) - atl)
-    mu_m = ca.if_else(fixed > 0.5, mu, big)
+    # newly blocking variables join the working set (tie threshold below every ratio when nothing blocks:
+    # then all ratios are >= 1)
+    tie = ca.if_else(blocked, alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs"), -1.0)
+    # full step: bound multipliers of the working set (sign at_hi - at_lo); release the most negative
+    mu = (at_hi - at_lo) * (atl - h * (x - target))
+    mu_m = ca.if_else(fixed, mu, big)
     mu_min = ca.mmin(mu_m)
-    release = ca.logic_and(ca.logic_and(mu_m <= mu_min, mu_min < -num.tol("release")), ca.logic_not(blocked))
-    at_hi = ca.if_else(blocked, ca.fmax(at_hi, new_hi), at_hi * (1 - release)) * hard
-    at_lo = ca.if_else(blocked, ca.fmax(at_lo, new_lo), at_lo * (1 - release)) * hard
-    # snap working-set variables exactly onto their bounds
-    x = at_lo * lo + at_hi * hi + (1 - at_lo - at_hi) * x
-    return x, at_lo, at_hi, lam
+    may_release = ca.logic_and(mu_min < -num.tol("release"), ca.logic_not(blocked))
+    lo_n, hi_n, xs = [], [], []
+    for i in range(n):
+        if kinds[i] != HARD:
+            lo_n.append(ca.SX(0))
+            hi_n.append(ca.SX(0))
+            xs.append(x[i])
+            continue
+        hit = ratios[i] <= tie
+        keep = 1 - ca.logic_and(mu_m[i] <= mu_min, may_release)
+        new_hi = hit * ups[i]
+        hi_n.append(at_hi[i] * keep + new_hi)
+        lo_n.append(at_lo[i] * keep + (hit - new_hi))
+        # snap newly blocking variables exactly onto their bounds (working-set ones already are)
+        xs.append(ca.if_else(hit, bounds[i], x[i]))
+    return ca.vertcat(*xs), ca.vertcat(*lo_n), ca.vertcat(*hi_n), lam
 
 
 def primal_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX,
