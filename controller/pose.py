@@ -21,21 +21,21 @@ STANCE_THRESHOLD = 0.5  # a leg with stance weight above this counts as a stance
 PLANE_DET_MIN = 1e-10  # m^4 (weights 1): determinant of the plane-fit matrix below which the fit is singular
 
 
-def rot_x(a):
-    """Rotation about x (SX)."""
-    c, s = ca.cos(a), ca.sin(a)
+def rot_x(a, cs=None):
+    """Rotation about x (SX); ``cs``: (cos a, sin a) if already known."""
+    c, s = (ca.cos(a), ca.sin(a)) if cs is None else cs
     return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
 
 
-def rot_y(a):
-    """Rotation about y (SX)."""
-    c, s = ca.cos(a), ca.sin(a)
+def rot_y(a, cs=None):
+    """Rotation about y (SX); ``cs``: (cos a, sin a) if already known."""
+    c, s = (ca.cos(a), ca.sin(a)) if cs is None else cs
     return ca.vertcat(ca.horzcat(c, 0, s), ca.horzcat(0, 1, 0), ca.horzcat(-s, 0, c))
 
 
-def rot_z(a):
-    """Rotation about z (SX)."""
-    c, s = ca.cos(a), ca.sin(a)
+def rot_z(a, cs=None):
+    """Rotation about z (SX); ``cs``: (cos a, sin a) if already known."""
+    c, s = (ca.cos(a), ca.sin(a)) if cs is None else cs
     return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
 
 
@@ -81,7 +81,13 @@ def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev, foot_rot_b=
     nb = nb / ca.norm_2(nb)
     pitch = ca.if_else(ok, -ca.asin(nb[0]), att_prev[1])
     roll = ca.if_else(ok, ca.atan2(nb[1], nb[2]), att_prev[0])
-    r_rp = ca.mtimes(rot_y(pitch), rot_x(roll))
+    # cosines and sines of the fitted angles from the normal itself (|n_B| = 1, n_Bz > 0):
+    # cos p = sqrt(n_By^2 + n_Bz^2), sin p = -n_Bx, cos r = n_Bz / cos p, sin r = n_By / cos p; the held
+    # angles' ones are those of the ground normal above (no further sine/cosine evaluations)
+    cp_fit = ca.sqrt(nb[1] ** 2 + nb[2] ** 2)
+    cs_pitch = (ca.if_else(ok, cp_fit, ca.cos(att_prev[1])), ca.if_else(ok, -nb[0], ca.sin(att_prev[1])))
+    cs_roll = (ca.if_else(ok, nb[2] / cp_fit, ca.cos(att_prev[0])), ca.if_else(ok, nb[1] / cp_fit, ca.sin(att_prev[0])))
+    r_rp = ca.mtimes(rot_y(pitch, cs_pitch), rot_x(roll, cs_roll))
     p_rp = ca.mtimes(r_rp, contacts)
     wsum = ca.sum1(weight)
     height = -ca.sum2(p_rp[2, :] * weight.T) / ca.fmax(wsum, 1e-9)
@@ -98,7 +104,11 @@ def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev, foot_rot_b=
     cross = ca.sum2(dn[0, :] * dp[1, :] - dn[1, :] * dp[0, :])
     dot = ca.sum2(dn[0, :] * dp[0, :] + dn[1, :] * dp[1, :])
     yaw = -ca.atan2(cross, dot)
-    rz = rot_z(yaw)
+    # cos, sin of yaw = -atan2(cross, dot) algebraically (atan2(0, 0) = 0: cos 1, sin 0)
+    r_cd = ca.sqrt(cross ** 2 + dot ** 2)
+    pos = r_cd > 0
+    r_safe = ca.if_else(pos, r_cd, 1)
+    rz = rot_z(yaw, (ca.if_else(pos, dot / r_safe, 1), ca.if_else(pos, -cross / r_safe, 0)))
     t_xy = ca.DM(f_bar.reshape(2, 1)) - ca.mtimes(rz[:2, :2], p_bar)
     r_full = ca.mtimes(rz, r_rp)
     pose = ca.vertcat(t_xy, height, roll, pitch, yaw)

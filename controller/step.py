@@ -118,7 +118,8 @@ def _integral(prev, increment, limit, on):
 
 
 def _wrap(a):
-    return ca.atan2(ca.sin(a), ca.cos(a))
+    """a wrapped to [-pi, pi) (exactly a inside; no sine, cosine or atan2)."""
+    return a - 2 * np.pi * ca.floor((a + np.pi) / (2 * np.pi))
 
 
 class _Stages:
