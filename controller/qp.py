@@ -46,11 +46,58 @@ class QPResult:
     at_hi: ca.SX | None = None  # n x 1 (0/1) working set: variable held at its upper bound
 
 
-def spd_solve(s: ca.SX, r: ca.SX) -> ca.SX:
+def _fill(pattern: list[list[bool]], order: Sequence[int]) -> int:
+    """Nonzeros of the L factor of a symmetric pattern eliminated in ``order``."""
+    pat = [row[:] for row in pattern]
+    rest = list(order)
+    nnz = 0
+    while rest:
+        k = rest.pop(0)
+        nb = [i for i in rest if pat[i][k]]
+        nnz += len(nb)
+        for i in nb:
+            for j in nb:
+                pat[i][j] = True
+    return nnz
+
+
+def elimination_order(s: ca.SX) -> list[int]:
+    """Greedy minimum-degree elimination order of the structural pattern of ``s`` (constant zeros of
+    an SX matrix), or the natural order when that does not reduce the fill of the factor."""
+    n = s.shape[0]
+    pattern = [[not ca.SX(s[i, j]).is_zero() or i == j for j in range(n)] for i in range(n)]
+    pat = [row[:] for row in pattern]
+    rest, order = list(range(n)), []
+    while rest:
+        k = min(rest, key=lambda i: (sum(pat[i][j] for j in rest if j != i), i))
+        rest.remove(k)
+        order.append(k)
+        nb = [i for i in rest if pat[i][k]]
+        for i in nb:
+            for j in nb:
+                pat[i][j] = True
+    return order if _fill(pattern, order) < _fill(pattern, range(n)) else list(range(n))
+
+
+def spd_solve(s: ca.SX, r: ca.SX, reorder: bool = False) -> ca.SX:
     """Solve s z = r for a small symmetric positive definite ``s`` by an unrolled LDL^T factorisation
     (no square roots, no pivoting; about a third of the operations of CasADi's generic SX solve).
     One reciprocal per pivot, then multiplications (capped at BIG so that CasADi does not rewrite the
-    products x * (1/d) into divisions, which cost 10-20x a multiplication on the targets' FPUs)."""
+    products x * (1/d) into divisions, which cost 10-20x a multiplication on the targets' FPUs).
+    ``reorder``: eliminate in the minimum-degree order of the structural zeros of ``s``
+    (:func:`elimination_order`; the horizontal QP's rows 0/4 and 1/3 act on disjoint variables)."""
+    order = elimination_order(s) if reorder else list(range(s.shape[0]))
+    if order != list(range(s.shape[0])):
+        z = _ldl_solve(s[order, order], r[order])
+        out = [None] * len(order)
+        for k, i in enumerate(order):
+            out[i] = z[k]
+        return ca.vertcat(*out)
+    return _ldl_solve(s, r)
+
+
+def _ldl_solve(s: ca.SX, r: ca.SX) -> ca.SX:
+    """The unrolled LDL^T solve of :func:`spd_solve` in the given order."""
     n = s.shape[0]
     lmat = [[None] * n for _ in range(n)]
     d = [None] * n
@@ -291,7 +338,7 @@ def _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg):
     hinv = _reciprocal_curvature(h, out, rho)
     tgt = (h * target + rho * (above * hi + below * lo)) * hinv
     s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
-    lam = spd_solve(s, b - ca.mtimes(a, tgt))
+    lam = spd_solve(s, b - ca.mtimes(a, tgt), reorder=True)
     return tgt + hinv * ca.mtimes(a.T, lam), lam
 
 
@@ -377,8 +424,8 @@ def _pw_finish(x, above, below, h, a, b, rho, reg):
     m = a.shape[0]
     hinv = _reciprocal_curvature(h, above + below, rho)
     s_fin = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
-    x = x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x)))
-    return x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x)))
+    x = x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x), reorder=True))
+    return x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x), reorder=True))
 
 
 def piecewise_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX,
