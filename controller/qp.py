@@ -178,7 +178,7 @@ def _eqp(target, h, a, b, x, fixed, m, reg, with_atl=False):
     (and A^T lam if ``with_atl``). ``fixed`` is 0/1."""
     free = 1 - fixed
     hinv = free / h
-    tgt = ca.if_else(fixed, x, target)  # exact selection (fixed variables stay bitwise on their bound)
+    tgt = fixed * x + free * target  # 0/1 blend: fixed variables stay bitwise on their bound
     s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
     lam = spd_solve(s, b - ca.mtimes(a, tgt))
     atl = ca.mtimes(a.T, lam)
@@ -195,7 +195,8 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
     """One iteration of :func:`primal_active_set_qp`; returns (x, at_lo, at_hi, lam).
 
     The working-set flags are exactly 0 or 1 and enter as 0/1 arithmetic (a variable is in at most one
-    of at_lo, at_hi)."""
+    of at_lo, at_hi; products with the finite data instead of selections: no data-dependent branches
+    in the generated C)."""
     n = target.shape[0]
     hard = ca.DM([1.0 if k == HARD else 0.0 for k in kinds])
     big = BIG
@@ -213,9 +214,11 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
         # one division: the bound in the direction of motion; no division guard needed, an invalid
         # ratio is discarded by the (non-propagating) selection
         up = d[i] > 0
-        bound = ca.if_else(up, hi[i], lo[i])
-        moving = ca.logic_and(ca.fabs(d[i]) > tol, ca.logic_not(fixed[i]))
-        ratios.append(ca.if_else(moving, (bound - x[i]) / d[i], big))
+        bound = up * hi[i] + (1 - up) * lo[i]  # 0/1 blend: bitwise the bound
+        moving = (ca.fabs(d[i]) > tol) * (1 - fixed[i])
+        # a ratio that does not move divides by 1 and is pushed beyond BIG's reach (finite data)
+        d_safe = moving * d[i] + (1 - moving)
+        ratios.append((bound - x[i]) / d_safe + (1 - moving) * big)
         bounds.append(bound)
         ups.append(up)
     ratios = ca.vertcat(*ratios)
@@ -227,7 +230,7 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
     tie = ca.if_else(blocked, alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs"), -1.0)
     # full step: bound multipliers of the working set (sign at_hi - at_lo); release the most negative
     mu = (at_hi - at_lo) * (atl - h * (x - target))
-    mu_m = ca.if_else(fixed, mu, big)
+    mu_m = mu + (1 - fixed) * big  # mu = 0 off the working set
     mu_min = ca.mmin(mu_m)
     may_release = ca.logic_and(mu_min < -num.tol("release"), ca.logic_not(blocked))
     lo_n, hi_n, xs = [], [], []
@@ -238,12 +241,12 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
             xs.append(x[i])
             continue
         hit = ratios[i] <= tie
-        keep = 1 - ca.logic_and(mu_m[i] <= mu_min, may_release)
+        keep = 1 - (mu_m[i] <= mu_min) * may_release
         new_hi = hit * ups[i]
         hi_n.append(at_hi[i] * keep + new_hi)
         lo_n.append(at_lo[i] * keep + (hit - new_hi))
         # snap newly blocking variables exactly onto their bounds (working-set ones already are)
-        xs.append(ca.if_else(hit, bounds[i], x[i]))
+        xs.append(hit * bounds[i] + (1 - hit) * x[i])
     return ca.vertcat(*xs), ca.vertcat(*lo_n), ca.vertcat(*hi_n), lam
 
 
@@ -353,7 +356,8 @@ def _pw_init(target, h, lo, hi, a, b, kinds, rho, reg):
 def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
     """One iteration of :func:`piecewise_active_set_qp`; returns (x, above, below).
 
-    The piece flags are exactly 0 or 1 and enter as 0/1 arithmetic; free variables never block.
+    The piece flags are exactly 0 or 1 and enter as 0/1 arithmetic (products with the finite data
+    instead of selections: no data-dependent branches in the generated C); free variables never block.
     Per soft variable: the next breakpoint in the direction of motion is lo (below, moving up) or hi
     (inside) when moving up, hi (above) or lo (inside) when moving down; none if moving further out.
 
@@ -380,13 +384,14 @@ def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
         u = d[i] > 0
         ins = 1 - out[i]
         up_in = u * ins
-        # breakpoint ahead: hi when (moving up and inside) or above (moving down), else lo (exact selection)
-        bound = ca.if_else(above[i] + up_in, hi[i], lo[i])
+        # breakpoint ahead: hi when (moving up and inside) or above (moving down), else lo
+        bound = lo[i] + (above[i] + up_in) * (hi[i] - lo[i])
         # moving further out (up while above, down while below): no breakpoint ahead
         away = below[i] + u * (above[i] - below[i])
-        valid = ca.logic_and(ca.fabs(d[i]) > tol, ca.logic_not(away))
-        # no division guard needed: an invalid ratio is discarded by the (non-propagating) selection
-        ratio.append(ca.if_else(valid, ca.fmax((bound - x[i]) / d[i], 0), big))
+        valid = (ca.fabs(d[i]) > tol) * (1 - away)
+        # an invalid ratio divides by 1 and is pushed beyond BIG's reach (finite data: exact for valid)
+        d_safe = valid * d[i] + (1 - valid)
+        ratio.append(ca.fmax((bound - x[i]) / d_safe, 0) + (1 - valid) * big)
         up.append(up_in)
         inside.append(ins)
     ratio = ca.vertcat(*ratio)
@@ -405,8 +410,8 @@ def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
             continue
         hit = ratio[i] <= tie
         # a hit variable leaves its piece: inside -> above (up) or below (down), outside -> inside
-        ab_lim.append(ca.if_else(hit, up[i], above[i]))
-        be_lim.append(ca.if_else(hit, inside[i] - up[i], below[i]))
+        ab_lim.append(above[i] + hit * (up[i] - above[i]))
+        be_lim.append(below[i] + hit * (inside[i] - up[i] - below[i]))
         # candidate 2: the full (generalised Newton) step, pieces from the new position
         af, bf = xh[i] > hi[i], xh[i] < lo[i]
         ab_full.append(af)
@@ -414,9 +419,11 @@ def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
         # cost(xh_i) - Q_i(xh_i): penalty of the piece at xh minus the flagged piece's (up to rho/2)
         pen.append((af - above[i]) * (xh[i] - hi[i]) ** 2 + (bf - below[i]) * (lo[i] - xh[i]) ** 2)
     model = 0.5 * ca.sum1(hq * d ** 2) * (1 - alpha) ** 2  # Q(x_lim) - Q(xh)
-    take_full = 0.5 * rho * ca.sum1(ca.vertcat(*pen)) <= model
-    return (ca.if_else(take_full, xh, x_lim), ca.if_else(take_full, ca.vertcat(*ab_full), ca.vertcat(*ab_lim)),
-            ca.if_else(take_full, ca.vertcat(*be_full), ca.vertcat(*be_lim)))
+    full = 0.5 * rho * ca.sum1(ca.vertcat(*pen)) <= model
+    # 0/1 blends: one term is exactly zero, the other the chosen value (bitwise)
+    keep = 1 - full
+    return (full * xh + keep * x_lim, full * ca.vertcat(*ab_full) + keep * ca.vertcat(*ab_lim),
+            full * ca.vertcat(*be_full) + keep * ca.vertcat(*be_lim))
 
 
 def _pw_finish(x, above, below, h, a, b, rho, reg):
