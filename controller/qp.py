@@ -183,9 +183,8 @@ def _eqp(target, h, a, b, x, fixed, m, reg, with_atl=False):
     lam = spd_solve(s, b - ca.mtimes(a, tgt))
     atl = ca.mtimes(a.T, lam)
     xh = tgt + hinv * atl
-    # one step of iterative refinement removes the row residual of the regularised solve, which is
-    # b - A xh = reg lam (A H^-1 A^T lam = (s - reg I) lam = b - A tgt - reg lam): no residual evaluation
-    dl = spd_solve(s, reg * lam)
+    # one step of iterative refinement removes the O(reg |lam|) row residual of the regularised solve
+    dl = spd_solve(s, b - ca.mtimes(a, xh))
     atd = ca.mtimes(a.T, dl)
     if with_atl:
         return xh + hinv * atd, lam + dl, atl + atd
