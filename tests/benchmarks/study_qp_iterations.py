@@ -14,7 +14,10 @@ itself exactly: the step is the closed form of the same pieces). Instances:
 Prints the distribution of the iterations needed and the worst case; the solvers' fixed counts
 (``distribution.VERTICAL_ITER``, ``HORIZONTAL_ITER``) must be at least that worst case.
 
-    python tests/benchmarks/study_qp_iterations.py [--n-step 20000] [--max-iter 16]
+    python tests/benchmarks/study_qp_iterations.py [--n-step 20000] [--max-iter 16] [--seed 1]
+
+Other seeds draw other inputs and parameters: with the counts 16/11, seed 2 (20000 step inputs) has one
+horizontal QP that needs 18 iterations, and --n-step 5000 (seed 1) one that needs 17.
 """
 from __future__ import annotations
 
@@ -147,6 +150,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-test", type=int, default=10_000, help="instances per QP from the QP tests' generators")
     ap.add_argument("--n-step", type=int, default=20_000, help="posture-step inputs (InputGenerator)")
+    ap.add_argument("--seed", type=int, default=1, help="InputGenerator seed of the posture-step inputs")
     ap.add_argument("--max-iter", type=int, default=20)
     a = ap.parse_args()
     t0 = time.time()
@@ -168,7 +172,7 @@ def main() -> int:
 
     print("QP iteration convergence study (state bitwise fixed from the reported iteration on)")
     run("QP tests' instances", *test_instances(a.n_test))
-    run("posture-step inputs", *step_instances(a.n_step))
+    run("posture-step inputs", *step_instances(a.n_step, seed=a.seed))
     print(f"worst case over all: vertical {worst['vertical']}, horizontal {worst['horizontal']} "
           f"(study wall time {time.time() - t0:.0f} s)")
     return 0
