@@ -339,7 +339,9 @@ def _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg):
     m = a.shape[0]
     out = above + below
     hinv = _reciprocal_curvature(h, out, rho)
-    tgt = (h * target + rho * (above * hi + below * lo)) * hinv
+    # above, below are 0/1 and exclusive: the same value as rho (above hi + below lo), rho hi and rho lo
+    # formed once for equal bounds
+    tgt = (h * target + above * (rho * hi) + below * (rho * lo)) * hinv
     s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
     lam = spd_solve(s, b - ca.mtimes(a, tgt), reorder=True)
     return tgt + hinv * ca.mtimes(a.T, lam), lam
