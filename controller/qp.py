@@ -46,11 +46,58 @@ class QPResult:
     at_hi: ca.SX | None = None  # n x 1 (0/1) working set: variable held at its upper bound
 
 
-def spd_solve(s: ca.SX, r: ca.SX) -> ca.SX:
+def _fill(pattern: list[list[bool]], order: Sequence[int]) -> int:
+    """Nonzeros of the L factor of a symmetric pattern eliminated in ``order``."""
+    pat = [row[:] for row in pattern]
+    rest = list(order)
+    nnz = 0
+    while rest:
+        k = rest.pop(0)
+        nb = [i for i in rest if pat[i][k]]
+        nnz += len(nb)
+        for i in nb:
+            for j in nb:
+                pat[i][j] = True
+    return nnz
+
+
+def elimination_order(s: ca.SX) -> list[int]:
+    """Greedy minimum-degree elimination order of the structural pattern of ``s`` (constant zeros of
+    an SX matrix), or the natural order when that does not reduce the fill of the factor."""
+    n = s.shape[0]
+    pattern = [[not ca.SX(s[i, j]).is_zero() or i == j for j in range(n)] for i in range(n)]
+    pat = [row[:] for row in pattern]
+    rest, order = list(range(n)), []
+    while rest:
+        k = min(rest, key=lambda i: (sum(pat[i][j] for j in rest if j != i), i))
+        rest.remove(k)
+        order.append(k)
+        nb = [i for i in rest if pat[i][k]]
+        for i in nb:
+            for j in nb:
+                pat[i][j] = True
+    return order if _fill(pattern, order) < _fill(pattern, range(n)) else list(range(n))
+
+
+def spd_solve(s: ca.SX, r: ca.SX, reorder: bool = False) -> ca.SX:
     """Solve s z = r for a small symmetric positive definite ``s`` by an unrolled LDL^T factorisation
     (no square roots, no pivoting; about a third of the operations of CasADi's generic SX solve).
     One reciprocal per pivot, then multiplications (capped at BIG so that CasADi does not rewrite the
-    products x * (1/d) into divisions, which cost 10-20x a multiplication on the targets' FPUs)."""
+    products x * (1/d) into divisions, which cost 10-20x a multiplication on the targets' FPUs).
+    ``reorder``: eliminate in the minimum-degree order of the structural zeros of ``s``
+    (:func:`elimination_order`; the horizontal QP's rows 0/4 and 1/3 act on disjoint variables)."""
+    order = elimination_order(s) if reorder else list(range(s.shape[0]))
+    if order != list(range(s.shape[0])):
+        z = _ldl_solve(s[order, order], r[order])
+        out = [None] * len(order)
+        for k, i in enumerate(order):
+            out[i] = z[k]
+        return ca.vertcat(*out)
+    return _ldl_solve(s, r)
+
+
+def _ldl_solve(s: ca.SX, r: ca.SX) -> ca.SX:
+    """The unrolled LDL^T solve of :func:`spd_solve` in the given order."""
     n = s.shape[0]
     lmat = [[None] * n for _ in range(n)]
     d = [None] * n
@@ -126,57 +173,81 @@ def make_qrqp_solver(name: str, kinds: Sequence[str], m: int, rho: float = 0.0) 
                        ["x"])
 
 
-def _eqp(target, h, a, b, x, fixed, m, reg):
-    """Equality-constrained QP on the free variables, fixed ones held at ``x``: returns (x_hat, lam)."""
+def _eqp(target, h, a, b, x, fixed, m, reg, with_atl=False):
+    """Equality-constrained QP on the free variables, fixed ones held at ``x``: returns (x_hat, lam)
+    (and A^T lam if ``with_atl``). ``fixed`` is 0/1."""
     free = 1 - fixed
     hinv = free / h
-    tgt = fixed * x + free * target
+    tgt = fixed * x + free * target  # 0/1 blend: fixed variables stay bitwise on their bound
     s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
     lam = spd_solve(s, b - ca.mtimes(a, tgt))
-    xh = tgt + hinv * ca.mtimes(a.T, lam)
+    atl = ca.mtimes(a.T, lam)
+    xh = tgt + hinv * atl
     # one step of iterative refinement removes the O(reg |lam|) row residual of the regularised solve
     dl = spd_solve(s, b - ca.mtimes(a, xh))
-    return xh + hinv * ca.mtimes(a.T, dl), lam + dl
+    atd = ca.mtimes(a.T, dl)
+    if with_atl:
+        return xh + hinv * atd, lam + dl, atl + atd
+    return xh + hinv * atd, lam + dl
 
 
 def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
-    """One iteration of :func:`primal_active_set_qp`; returns (x, at_lo, at_hi, lam)."""
+    """One iteration of :func:`primal_active_set_qp`; returns (x, at_lo, at_hi, lam).
+
+    The working-set flags are exactly 0 or 1 and enter as 0/1 arithmetic (a variable is in at most one
+    of at_lo, at_hi; products with the finite data instead of selections: no data-dependent branches
+    in the generated C)."""
     n = target.shape[0]
-    m = a.shape[0]
     hard = ca.DM([1.0 if k == HARD else 0.0 for k in kinds])
     big = BIG
     fixed = at_lo + at_hi
-    xh, lam = _eqp(target, h, a, b, x, fixed, m, reg)
+    xh, lam, atl = _eqp(target, h, a, b, x, fixed, a.shape[0], reg, with_atl=True)
     d = xh - x
     # ratio test over free hard variables
-    ratios = []
+    ratios, bounds, ups = [], [], []
     for i in range(n):
         if kinds[i] != HARD:
             ratios.append(ca.SX(big))
+            bounds.append(None)
+            ups.append(None)
             continue
-        # one division: the bound in the direction of motion
-        bound = ca.if_else(d[i] > 0, hi[i], lo[i])
-        moving = ca.logic_and(ca.fabs(d[i]) > tol, fixed[i] < 0.5)
-        ratios.append(ca.if_else(moving, (bound - x[i]) / ca.if_else(moving, d[i], 1), big))
+        # one division: the bound in the direction of motion; no division guard needed, an invalid
+        # ratio is discarded by the (non-propagating) selection
+        up = d[i] > 0
+        bound = up * hi[i] + (1 - up) * lo[i]  # 0/1 blend: bitwise the bound
+        moving = (ca.fabs(d[i]) > tol) * (1 - fixed[i])
+        # a ratio that does not move divides by 1 and is pushed beyond BIG's reach (finite data)
+        d_safe = moving * d[i] + (1 - moving)
+        ratios.append((bound - x[i]) / d_safe + (1 - moving) * big)
+        bounds.append(bound)
+        ups.append(up)
     ratios = ca.vertcat(*ratios)
     alpha = ca.fmax(ca.fmin(ca.mmin(ratios), 1.0), 0.0)
     blocked = alpha < 1.0
     x = x + alpha * d
-    # newly blocking variables join the working set
-    hit = ca.logic_and(ratios <= alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs"), blocked)
-    new_hi = ca.logic_and(hit, d > 0)
-    new_lo = ca.logic_and(hit, d < 0)
-    # full step: bound multipliers of the working set; release the most negative
-    atl = ca.mtimes(a.T, lam)
-    mu = at_hi * (atl - h * (x - target)) + at_lo * (h * (x - target) - atl)
-    mu_m = ca.if_else(fixed > 0.5, mu, big)
+    # newly blocking variables join the working set (tie threshold below every ratio when nothing blocks:
+    # then all ratios are >= 1)
+    tie = ca.if_else(blocked, alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs"), -1.0)
+    # full step: bound multipliers of the working set (sign at_hi - at_lo); release the most negative
+    mu = (at_hi - at_lo) * (atl - h * (x - target))
+    mu_m = mu + (1 - fixed) * big  # mu = 0 off the working set
     mu_min = ca.mmin(mu_m)
-    release = ca.logic_and(ca.logic_and(mu_m <= mu_min, mu_min < -num.tol("release")), ca.logic_not(blocked))
-    at_hi = ca.if_else(blocked, ca.fmax(at_hi, new_hi), at_hi * (1 - release)) * hard
-    at_lo = ca.if_else(blocked, ca.fmax(at_lo, new_lo), at_lo * (1 - release)) * hard
-    # snap working-set variables exactly onto their bounds
-    x = at_lo * lo + at_hi * hi + (1 - at_lo - at_hi) * x
-    return x, at_lo, at_hi, lam
+    may_release = ca.logic_and(mu_min < -num.tol("release"), ca.logic_not(blocked))
+    lo_n, hi_n, xs = [], [], []
+    for i in range(n):
+        if kinds[i] != HARD:
+            lo_n.append(ca.SX(0))
+            hi_n.append(ca.SX(0))
+            xs.append(x[i])
+            continue
+        hit = ratios[i] <= tie
+        keep = 1 - (mu_m[i] <= mu_min) * may_release
+        new_hi = hit * ups[i]
+        hi_n.append(at_hi[i] * keep + new_hi)
+        lo_n.append(at_lo[i] * keep + (hit - new_hi))
+        # snap newly blocking variables exactly onto their bounds (working-set ones already are)
+        xs.append(hit * bounds[i] + (1 - hit) * x[i])
+    return ca.vertcat(*xs), ca.vertcat(*lo_n), ca.vertcat(*hi_n), lam
 
 
 def primal_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX,
@@ -238,10 +309,11 @@ def polish_fixed_set(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b:
     return x, ok
 
 
-def _reciprocal_curvature(h, out, rho):
-    """1 / (h + rho out) per variable, out in {0, 1}. With constant h and rho it is a selection between
-    two constants (no division in the iteration; a reciprocal here would make every product with it
-    a division after CasADi's x * (1/y) -> x / y rewrite)."""
+def _curvature_select(h, out, rho, reciprocal):
+    """Per variable h + rho out (out in {0, 1}), or its reciprocal. With constant h and rho it is an
+    arithmetic selection between two constants, c0 + (c1 - c0) out (no division in the iteration; a
+    reciprocal here would make every product with it a division after CasADi's x * (1/y) -> x / y
+    rewrite), else the expression itself."""
     n = h.shape[0]
     rho_const = isinstance(rho, (int, float)) or ca.SX(rho).is_constant()
     vals = []
@@ -249,21 +321,29 @@ def _reciprocal_curvature(h, out, rho):
         hi_ = ca.SX(h[i])
         oi = ca.SX(out[i])
         if rho_const and hi_.is_constant():
-            c0 = 1.0 / float(ca.DM(hi_))
-            c1 = 1.0 / (float(ca.DM(hi_)) + float(ca.DM(ca.SX(rho))))
-            vals.append(ca.SX(c0) if oi.is_zero() else ca.if_else(oi, c1, c0))
+            h0 = float(ca.DM(hi_))
+            h1 = h0 + float(ca.DM(ca.SX(rho)))
+            c0, c1 = (1.0 / h0, 1.0 / h1) if reciprocal else (h0, h1)
+            vals.append(ca.SX(c0) if oi.is_zero() else c0 + (c1 - c0) * oi)
         else:
-            vals.append(1 / (hi_ + rho * oi))
+            vals.append(1 / (hi_ + rho * oi) if reciprocal else hi_ + rho * oi)
     return ca.vertcat(*vals)
+
+
+def _reciprocal_curvature(h, out, rho):
+    """1 / (h + rho out) per variable, out in {0, 1} (see :func:`_curvature_select`)."""
+    return _curvature_select(h, out, rho, True)
 
 
 def _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg):
     m = a.shape[0]
     out = above + below
     hinv = _reciprocal_curvature(h, out, rho)
-    tgt = (h * target + rho * (above * hi + below * lo)) * hinv
+    # above, below are 0/1 and exclusive: the same value as rho (above hi + below lo), rho hi and rho lo
+    # formed once for equal bounds
+    tgt = (h * target + above * (rho * hi) + below * (rho * lo)) * hinv
     s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
-    lam = spd_solve(s, b - ca.mtimes(a, tgt))
+    lam = spd_solve(s, b - ca.mtimes(a, tgt), reorder=True)
     return tgt + hinv * ca.mtimes(a.T, lam), lam
 
 
@@ -278,59 +358,74 @@ def _pw_init(target, h, lo, hi, a, b, kinds, rho, reg):
 def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
     """One iteration of :func:`piecewise_active_set_qp`; returns (x, above, below).
 
-    The piece flags are exactly 0 or 1 and used as conditions directly; free variables never block.
+    The piece flags are exactly 0 or 1 and enter as 0/1 arithmetic (products with the finite data
+    instead of selections: no data-dependent branches in the generated C); free variables never block.
     Per soft variable: the next breakpoint in the direction of motion is lo (below, moving up) or hi
-    (inside) when moving up, hi (above) or lo (inside) when moving down; none if moving further out."""
+    (inside) when moving up, hi (above) or lo (inside) when moving down; none if moving further out.
+
+    The two candidates lie on the segment x + t d, d = xh - x: the breakpoint point (t = alpha) and the
+    full step xh (t = 1). Their cost difference is evaluated exactly without evaluating the cost: the
+    quadratic model Q of the current pieces equals the cost on [0, alpha] (no piece boundary is crossed
+    before alpha) and has its minimum on A x = b at xh, so Q(x_lim) - Q(xh) = c (1 - alpha)^2 / 2 with
+    c = d^T H_Q d, and cost(xh) - Q(xh) is the penalty difference of the variables whose piece at xh
+    differs from their flag."""
     n = target.shape[0]
     soft = [k == SOFT for k in kinds]
     big = BIG
     tol = num.tol("pw_step")
-
-    def cost(xx):
-        terms = []
-        for i in range(n):
-            e = h[i] * (xx[i] - target[i]) ** 2
-            if soft[i]:
-                e = e + rho * (ca.fmax(xx[i] - hi[i], 0) + ca.fmax(lo[i] - xx[i], 0)) ** 2
-            terms.append(e)
-        return 0.5 * ca.sum1(ca.vertcat(*terms))
-
+    out = above + below
     xh, _ = _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg)
     d = xh - x
-    ratio, up = [], []
+    ratio, up, inside = [], [], []
     for i in range(n):
         if not soft[i]:
             ratio.append(ca.SX(big))
             up.append(None)
+            inside.append(None)
             continue
         u = d[i] > 0
-        bound = ca.if_else(u, ca.if_else(below[i], lo[i], hi[i]), ca.if_else(above[i], hi[i], lo[i]))
-        valid = ca.logic_and(ca.fabs(d[i]) > tol, ca.if_else(u, 1 - above[i], 1 - below[i]))
-        # no division guard needed: an invalid ratio is discarded by the (non-propagating) selection
-        ratio.append(ca.if_else(valid, ca.fmax((bound - x[i]) / d[i], 0), big))
-        up.append(u)
+        ins = 1 - out[i]
+        up_in = u * ins
+        # breakpoint ahead: hi when (moving up and inside) or above (moving down), else lo
+        bound = lo[i] + (above[i] + up_in) * (hi[i] - lo[i])
+        # moving further out (up while above, down while below): no breakpoint ahead
+        away = below[i] + u * (above[i] - below[i])
+        valid = (ca.fabs(d[i]) > tol) * (1 - away)
+        # an invalid ratio divides by 1 and is pushed beyond BIG's reach (finite data: exact for valid)
+        d_safe = valid * d[i] + (1 - valid)
+        ratio.append(ca.fmax((bound - x[i]) / d_safe, 0) + (1 - valid) * big)
+        up.append(up_in)
+        inside.append(ins)
     ratio = ca.vertcat(*ratio)
     alpha = ca.fmin(ca.mmin(ratio), 1.0)
     blocked = alpha < 1.0
-    # candidate 1: step to the first breakpoint, the blocking variable changes piece
+    # candidate 1: step to the first breakpoint, the blocking variable(s) change piece
     x_lim = x + alpha * d
-    tie = alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs")
-    ab_lim, be_lim, ab_full, be_full = [], [], [], []
+    # tie threshold of the blocking variables; below every ratio (>= 0) when nothing blocks
+    tie = ca.if_else(blocked, alpha * (1 + num.tol("hit_rel")) + num.tol("hit_abs"), -1.0)
+    hq = _curvature_select(h, out, rho, False)
+    ab_lim, be_lim, ab_full, be_full, pen = [], [], [], [], []
     for i in range(n):
         if not soft[i]:
             for lst in (ab_lim, be_lim, ab_full, be_full):
                 lst.append(ca.SX(0))
             continue
-        hit = ca.logic_and(ratio[i] <= tie, blocked)
-        inside = 1 - above[i] - below[i]
-        ab_lim.append(ca.if_else(hit, inside * up[i], above[i]))
-        be_lim.append(ca.if_else(hit, inside * (d[i] < 0), below[i]))
+        hit = ratio[i] <= tie
+        # a hit variable leaves its piece: inside -> above (up) or below (down), outside -> inside
+        ab_lim.append(above[i] + hit * (up[i] - above[i]))
+        be_lim.append(below[i] + hit * (inside[i] - up[i] - below[i]))
         # candidate 2: the full (generalised Newton) step, pieces from the new position
-        ab_full.append(xh[i] > hi[i])
-        be_full.append(xh[i] < lo[i])
-    take_full = cost(xh) <= cost(x_lim)
-    return (ca.if_else(take_full, xh, x_lim), ca.if_else(take_full, ca.vertcat(*ab_full), ca.vertcat(*ab_lim)),
-            ca.if_else(take_full, ca.vertcat(*be_full), ca.vertcat(*be_lim)))
+        af, bf = xh[i] > hi[i], xh[i] < lo[i]
+        ab_full.append(af)
+        be_full.append(bf)
+        # cost(xh_i) - Q_i(xh_i): penalty of the piece at xh minus the flagged piece's (up to rho/2)
+        pen.append((af - above[i]) * (xh[i] - hi[i]) ** 2 + (bf - below[i]) * (lo[i] - xh[i]) ** 2)
+    model = 0.5 * ca.sum1(hq * d ** 2) * (1 - alpha) ** 2  # Q(x_lim) - Q(xh)
+    full = 0.5 * rho * ca.sum1(ca.vertcat(*pen)) <= model
+    # 0/1 blends: one term is exactly zero, the other the chosen value (bitwise)
+    keep = 1 - full
+    return (full * xh + keep * x_lim, full * ca.vertcat(*ab_full) + keep * ca.vertcat(*ab_lim),
+            full * ca.vertcat(*be_full) + keep * ca.vertcat(*be_lim))
 
 
 def _pw_finish(x, above, below, h, a, b, rho, reg):
@@ -338,8 +433,8 @@ def _pw_finish(x, above, below, h, a, b, rho, reg):
     m = a.shape[0]
     hinv = _reciprocal_curvature(h, above + below, rho)
     s_fin = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
-    x = x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x)))
-    return x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x)))
+    x = x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x), reorder=True))
+    return x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x), reorder=True))
 
 
 def piecewise_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX,
@@ -420,6 +515,7 @@ def specialise(data: Sequence[ca.SX]):
     the problem's structure gives, so SX simplification removes their operations, as in the unrolled
     solvers, while the loop body is generated once."""
     var = []
+    index = {}  # node identity -> position in var: a repeated entry (n_l in several rows of A) is passed once
     layout = []
     for d in data:
         d = ca.densify(ca.SX(d))
@@ -429,9 +525,12 @@ def specialise(data: Sequence[ca.SX]):
                 e = d[i, j]
                 if e.is_constant():
                     cells.append(float(ca.DM(e)))
-                else:
-                    cells.append(len(var))
+                    continue
+                key = e.element_hash()
+                if key not in index:
+                    index[key] = len(var)
                     var.append(e)
+                cells.append(index[key])
         layout.append((d.size1(), d.size2(), cells))
 
     def rebuild(v):
@@ -491,9 +590,9 @@ def make_compact_qp(name: str, method: str, kinds: Sequence[str], data: Sequence
         xf = _pw_finish(xs, s2, s1, h, a, b, rho, reg)
     else:
         raise ValueError(f"method must be 'active_set' or 'piecewise', got {method!r}")
-    f_init = ca.Function(f"{name}_init", [v, x0], [init])
-    body = ca.Function(f"{name}_iter", [state, v], [ca.vertcat(xn, pick(s1n), pick(s2n))])
-    f_fin = ca.Function(f"{name}_finish", [state, v], [xf, s1, s2])
+    f_init = ca.Function(f"{name}_init", [v, x0], ca.cse([init]))
+    body = ca.Function(f"{name}_iter", [state, v], ca.cse([ca.vertcat(xn, pick(s1n), pick(s2n))]))
+    f_fin = ca.Function(f"{name}_finish", [state, v], ca.cse([xf, s1, s2]))
     mv, mx0 = ca.MX.sym("v", var.shape[0]), ca.MX.sym("x0", n)
     st = f_init(mv, mx0)
     for _ in range(n_iter):
