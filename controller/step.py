@@ -412,7 +412,7 @@ def _make_staged_step(robot, st, nu, npar, nm, backend):
         xv = make_qrqp_solver("vertical", VERTICAL_KINDS, 3)(*ra[1:7])
         xvh, okv = _qrqp_hard_vertical(hard, xv, ra[7:13])
         rb = fb(ra[0], xv, xvh, okv)
-        xh = make_qrqp_solver("horizontal", HORIZONTAL_KINDS, 5, rho=RHO_FRICTION)(*rb[1:7])
+        xh = _qrqp_horizontal(rb[1:7])
     else:
         fv = make_folded_qp("vertical", "active_set", VERTICAL_KINDS, 3, VERTICAL_ITER, reg=num.tol("qp_reg"))
         xv, at_lo, at_hi = fv(*ra[1:7], ra[13])
@@ -447,6 +447,23 @@ def _qrqp_hard_vertical(hard, x_soft, data):
     reached = ca.norm_2(x_soft[6:8] - data[5][1:3]) < COP_FEASIBLE_TOL
     xvh, ok = cond(reached, *data, x_soft)
     return xvh, ok
+
+
+def _qrqp_horizontal(data):
+    """qrqp backend: the horizontal QP (eq. 18) where its rows can be met, else c = c*.
+
+    With a single loaded leg the rows Fx, Fy, Mz act on that leg's two directions only and cannot all
+    hold; qrqp then fails and the generated step would return R3PC_ERR_EVAL (12 % of the benchmark's
+    steps). The baseline therefore solves only with two or more loaded legs (n_l > 0, read from row 0 of
+    A) and otherwise returns the targets c*, its defined answer in that FEW_STANCE_LEGS mode (the default
+    backend returns its regularised least-squares directions there)."""
+    args = [ca.MX.sym(k, *v.shape) for k, v in zip("thluab", data)]
+    solve = make_qrqp_solver("horizontal", HORIZONTAL_KINDS, 5, rho=RHO_FRICTION)
+    f_solve = ca.Function("horizontal_solve", args, [solve(*args)])
+    f_skip = ca.Function("horizontal_skip", args, [args[0]])
+    cond = ca.Function.conditional("horizontal", [f_skip], f_solve)
+    loaded = ca.sum2(data[4][0, 0:12:2] > 1e-9)
+    return cond(loaded >= 2, *data)
 
 
 def _make_compact_step(robot, st, nu, npar, nm):
