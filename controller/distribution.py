@@ -28,7 +28,9 @@ RHO_APPENDIX = 1e6  # 1/m^2: weight of the Appendix Mx, My rows (uneven feet)
 COP_FEASIBLE_TOL = 1e-4  # m: a soft-COP shift below this means the request may be feasible (hard re-solve)
 VERTICAL_ITER = 11  # primal active-set iterations of the vertical QP (fixed: data-independent work; the
 #   convergence study tests/benchmarks/study_qp_iterations.py found posture-step inputs that need 10)
-HORIZONTAL_ITER = 16  # active-piece iterations of the horizontal QP (the study found step inputs that need 15)
+HORIZONTAL_ITER = 16  # active-piece iterations of the horizontal QP (the study found step inputs that need 15;
+#   other seeds have rare ones needing 17-18, about 1 in 5000-20000: a truncated run still satisfies the rows
+#   Fx, Fy, Mz (the wrench) with a cost not above its start, only the split among the legs is suboptimal)
 CSTAR_REG = 1e-9  # regularisation of the 2x2 c* least squares
 CSTAR_MARGIN = 0.9  # c* is clamped to this fraction of the friction-pyramid half-width mu/sqrt(2)
 QP_REG = 1e-12  # Tikhonov term of the QP Schur complements (double; numerics.tol("qp_reg") when building)
