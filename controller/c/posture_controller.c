@@ -24,7 +24,6 @@ R3PC_API int r3pc_init(r3pc_memory *mem, const r3pc_params *params) {
     mem->initialized = 0UL;
     if (!r3pc_work_fits()) return R3PC_ERR_WORK;
     if (r3pc_params_first_invalid(params) >= 0) return R3PC_ERR_PARAM;
-    mem->params = *params;
     r3pc_params_pack_real(params, mem->p);
     r3pc_memory_start_real(mem->m);
     for (i = 0; i < R3PC_N_MEMORY; ++i) mem->m_next[i] = mem->m[i];
@@ -40,7 +39,6 @@ R3PC_API int r3pc_set_params(r3pc_memory *mem, const r3pc_params *params) {
     if (!mem || !params) return R3PC_ERR_NULL;
     if (mem->initialized != R3PC_MEMORY_MAGIC) return R3PC_ERR_NOT_INIT;
     if (r3pc_params_first_invalid(params) >= 0) return R3PC_ERR_PARAM;
-    mem->params = *params;
     r3pc_params_pack_real(params, mem->p);
     return 0;
 }

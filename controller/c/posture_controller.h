@@ -40,7 +40,8 @@ extern "C" {
 #define R3PC_MEMORY_MAGIC 0x52335043UL /* "R3PC" */
 
 /** One controller instance: memory vector, parameters and all CasADi work arrays (static sizes), in the
- *  generated code's real type r3pc_real (double on the host, float in the single-precision target build). */
+ *  generated code's real type r3pc_real (double on the host, float in the single-precision target build).
+ *  The accepted parameters are kept only as the flat vector p (interface order, see r3pc_params_pack). */
 typedef struct r3pc_memory {
     r3pc_real m[R3PC_N_MEMORY > 0 ? R3PC_N_MEMORY : 1];      /**< controller memory (filters, integrators, clock) */
     r3pc_real m_next[R3PC_N_MEMORY > 0 ? R3PC_N_MEMORY : 1]; /**< scratch: next memory */
@@ -49,7 +50,6 @@ typedef struct r3pc_memory {
     r3pc_real y[R3PC_N_OUTPUT];                              /**< scratch: flat output vector */
     r3pc_real w[R3PC_SZ_W];                                  /**< CasADi real work */
     r3pc_casadi_int iw[R3PC_SZ_IW];                       /**< CasADi integer work */
-    r3pc_params params;                                   /**< the accepted parameters */
     unsigned long initialized;                            /**< R3PC_MEMORY_MAGIC once initialised */
 } r3pc_memory;
 
