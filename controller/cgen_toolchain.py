@@ -23,6 +23,11 @@ M4_FLAGS = M4_ARCH + STRICT + ["-Os", "-fno-inline-small-functions", "-fno-inlin
                                "-ffunction-sections", "-fdata-sections", "-fstack-usage", "-fcallgraph-info=su"]
 M4_LINK = M4_ARCH + ["--specs=nano.specs", "--specs=nosys.specs", "-Wl,--gc-sections"]
 
+#: prepended to CasADi-generated C: its entry points are internal to the library that embeds it (CasADi
+#: marks them __declspec(dllexport) on Windows, so a DLL embedding it, e.g. an FMU, would export them)
+INTERNAL_ENTRY_POINTS = ("/* robot3-posture: the CasADi entry points below are internal to the embedding library */\n"
+                         "#ifndef CASADI_SYMBOL_EXPORT\n#define CASADI_SYMBOL_EXPORT\n#endif\n")
+
 HOST_CC = os.environ.get("CC", "gcc")
 ARM_CC = "arm-none-eabi-gcc"
 

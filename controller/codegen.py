@@ -132,10 +132,7 @@ def generate(f: ca.Function, gen_dir: Path, real: str = "double") -> dict:
     if real == "float":
         c_text = _MATH_RE.sub(lambda m: m.group(1) + "f(", c_text)
     c_text = _inline_minmax(c_text)
-    # the CasADi entry points are internal to the library (CasADi marks them __declspec(dllexport) on
-    # Windows, so a DLL embedding the library, e.g. an FMU, would export them); the API is posture_controller.h
-    c_text = ("/* robot3-posture: the CasADi entry points below are internal to the library */\n"
-              "#ifndef CASADI_SYMBOL_EXPORT\n#define CASADI_SYMBOL_EXPORT\n#endif\n" + c_text)
+    c_text = tc.INTERNAL_ENTRY_POINTS + c_text  # the library's API is posture_controller.h
     (gen_dir / f"{FUNCTION_NAME}.c").write_text(c_text)
     h_text = (gen_dir / f"{FUNCTION_NAME}.h").read_text()
     hit = _ALLOC_RE.search(c_text)

@@ -198,7 +198,6 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
     of at_lo, at_hi; products with the finite data instead of selections: no data-dependent branches
     in the generated C)."""
     n = target.shape[0]
-    hard = ca.DM([1.0 if k == HARD else 0.0 for k in kinds])
     big = BIG
     fixed = at_lo + at_hi
     xh, lam, atl = _eqp(target, h, a, b, x, fixed, a.shape[0], reg, with_atl=True)

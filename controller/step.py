@@ -477,6 +477,7 @@ def _make_compact_step(robot, st, nu, npar, nm):
     # read where they use it (in the SX stages the call results would all be live from the call on)
     # u in two parts (each sanitised by its own MX Function, small enough for the shared work area)
     u_split = itf.layout(itf.INPUTS)["qd"].stop
+    assert itf.layout(itf.INPUTS)["q"].stop <= u_split
     u_parts = [ca.SX.sym("u_a", u_split), ca.SX.sym("u_b", nu - u_split)]
     u, p, m = ca.vertcat(*u_parts), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
     sense_fn = [sense_packed(robot, leg) for leg in robot.legs]
@@ -537,7 +538,7 @@ def _make_compact_step(robot, st, nu, npar, nm):
     bad_mx = ca.vertcat(ca.logic_or(bad_a, bad_b), p_bad)
     att = Mm[itf.layout(itf.MEMORY)["att_prev"]]
     normal = ground_normal_in_body(att[0], att[1])
-    sense_out = [f(ca.vertcat(us_a, us_b)[leg.q_slice], prototype(robot, leg)[1], normal)
+    sense_out = [f(us_a[leg.q_slice], prototype(robot, leg)[1], normal)  # q lies in the first part of u
                  for leg, f in zip(robot.legs, sense_fn)]
     ra = fa(us_a, us_b, ps, Mm, *sense_out)
     xv, at_lo, at_hi = fv(ra[1], ra[3])

@@ -26,6 +26,7 @@ from pathlib import Path
 import casadi as ca
 
 from controller.build_lock import build_lock as file_lock
+from controller.cgen_toolchain import INTERNAL_ENTRY_POINTS
 from controller.description.model import DEFAULT_URDF
 
 from .discrete import DiscreteModel, build_discrete, stiffness_report
@@ -109,12 +110,6 @@ def _defaults_header(model: DiscreteModel) -> str:
     return "\n".join(lines)
 
 
-#: prepended to the generated C: its CasADi entry points are internal to the library that embeds it (CasADi
-#: marks them __declspec(dllexport) on Windows, so an FMU's DLL would export them besides the FMI functions)
-INTERNAL_ENTRY_POINTS = ("/* robot3-posture: the CasADi entry points below are internal to the embedding library */\n"
-                         "#ifndef CASADI_SYMBOL_EXPORT\n#define CASADI_SYMBOL_EXPORT\n#endif\n")
-
-
 def generate_c(model: DiscreteModel, gen_dir: Path) -> None:
     """Write the CasADi-generated C (prefixed r3pn_gen_) and the defaults header into gen_dir."""
     gen_dir.mkdir(parents=True, exist_ok=True)
@@ -125,7 +120,7 @@ def generate_c(model: DiscreteModel, gen_dir: Path) -> None:
         cg.add(ca.Function(name, args, fn.call(args), fn.name_in(), fn.name_out()))
     cg.generate(str(gen_dir) + "/")
     src = gen_dir / "r3pn_gen.c"
-    src.write_text(INTERNAL_ENTRY_POINTS + src.read_text())
+    src.write_text(INTERNAL_ENTRY_POINTS + src.read_text())  # the API is pneumatic_actuators.h
     (gen_dir / "r3pn_gen_defaults.h").write_text(_defaults_header(model))
 
 
