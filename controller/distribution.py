@@ -28,9 +28,13 @@ RHO_APPENDIX = 1e6  # 1/m^2: weight of the Appendix Mx, My rows (uneven feet)
 COP_FEASIBLE_TOL = 1e-4  # m: a soft-COP shift below this means the request may be feasible (hard re-solve)
 VERTICAL_ITER = 11  # primal active-set iterations of the vertical QP (fixed: data-independent work; the
 #   convergence study tests/benchmarks/study_qp_iterations.py found posture-step inputs that need 10)
-HORIZONTAL_ITER = 16  # active-piece iterations of the horizontal QP (the study found step inputs that need 15;
-#   other seeds have rare ones needing 17-18, about 1 in 5000-20000: a truncated run still satisfies the rows
-#   Fx, Fy, Mz (the wrench) with a cost not above its start, only the split among the legs is suboptimal)
+HORIZONTAL_NEWTON = 4  # generalised Newton steps of the horizontal QP before its monotone iterations (each
+#   changes many friction pieces at once, at about 40 % of an iteration's work; alone they cycle on about
+#   0.1 % of the instances, which the monotone iterations then finish)
+HORIZONTAL_ITER = 10  # monotone active-piece iterations after them (the study found step inputs that need 8,
+#   seeds 1-4 of 20000 each; without the Newton steps 16 iterations left rare inputs needing 17-18). A
+#   truncated run still satisfies the rows Fx, Fy, Mz (the wrench); only the split among the legs is then
+#   suboptimal
 CSTAR_REG = 1e-9  # regularisation of the 2x2 c* least squares
 CSTAR_MARGIN = 0.9  # c* is clamped to this fraction of the friction-pyramid half-width mu/sqrt(2)
 QP_REG = 1e-12  # Tikhonov term of the QP Schur complements (double; numerics.tol("qp_reg") when building)
@@ -154,10 +158,11 @@ def horizontal_qp_data(p, n, zbar, cstar, cmax, force, moment, fz):
 
 
 def solve_horizontal(qp2):
-    """Eq. (18) with the soft friction pyramid: the unrolled active-piece solve of ``horizontal_qp_data``."""
+    """Eq. (18) with the soft friction pyramid: the unrolled Newton and active-piece solve of
+    ``horizontal_qp_data``."""
     t, h, lo, hi, a, b = qp2
     return piecewise_active_set_qp(t, h, lo, hi, a, b, HORIZONTAL_KINDS, RHO_FRICTION, n_iter=HORIZONTAL_ITER,
-                                   reg=num.tol("qp_reg")).x
+                                   reg=num.tol("qp_reg"), n_newton=HORIZONTAL_NEWTON).x
 
 
 def leg_forces(n, c, fz):

@@ -14,8 +14,9 @@ data-independent worst case and no loops:
   bound, release of the most negative bound multiplier; every iterate is feasible and the cost
   never increases, so a truncated run still returns a feasible answer.
 * :func:`piecewise_active_set_qp` (soft boxes, eq. 18 with the friction pyramid): iterates on
-  A x = b over the pieces of the convex piecewise-quadratic cost, taking the cheaper of the step to
-  the first breakpoint and the full generalised-Newton step.
+  A x = b over the pieces of the convex piecewise-quadratic cost: a few generalised Newton steps
+  (many pieces change at once, the cost may rise), then iterations taking the cheaper of the step to
+  the first breakpoint and the full Newton step (monotone).
 * :func:`polish_fixed_set` re-solves a working set exactly and certifies it by its KKT conditions.
 
 With the right active set one step is the exact closed form, so converged answers satisfy the rows to
@@ -347,15 +348,29 @@ def _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg):
 
 
 def _pw_init(target, h, lo, hi, a, b, kinds, rho, reg):
-    """Start of :func:`piecewise_active_set_qp`: equality QP with every variable inside its box."""
-    soft = ca.DM([1.0 if k == SOFT else 0.0 for k in kinds])
+    """Start of :func:`piecewise_active_set_qp`: equality QP with every variable inside its box (the
+    generalised Newton step from the all-inside pieces)."""
     zero = ca.SX.zeros(target.shape[0], 1)
-    x, _ = _pw_eqp(zero, zero, target, h, lo, hi, a, b, rho, reg)
+    return _pw_newton(zero, zero, target, h, lo, hi, a, b, kinds, rho, reg)
+
+
+def _pw_newton(above, below, target, h, lo, hi, a, b, kinds, rho, reg, xh=None):
+    """One generalised (semismooth) Newton step of :func:`piecewise_active_set_qp`: the equality QP of the
+    current pieces, its solution's own pieces read from its position; returns (x, above, below).
+
+    It is the Newton step of the dual (a concave piecewise quadratic in the row multipliers; reading the
+    pieces from x_h = target + H^-1 A^T lam is reading them from the multipliers). Every iterate satisfies
+    A x = b, but the cost may rise and the pieces may cycle, so the method uses a few of these steps to
+    change many pieces at once and then the monotone iteration :func:`_pw_step`. ``xh``: that equality
+    QP's solution if the caller computed it."""
+    soft = ca.DM([1.0 if k == SOFT else 0.0 for k in kinds])
+    x = _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg)[0] if xh is None else xh
     return x, (x > hi) * soft, (x < lo) * soft
 
 
-def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
-    """One iteration of :func:`piecewise_active_set_qp`; returns (x, above, below).
+def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg, xh=None):
+    """One iteration of :func:`piecewise_active_set_qp`; returns (x, above, below). ``xh``: the equality QP
+    solution of the current pieces (:func:`_pw_eqp`) if the caller computed it.
 
     The piece flags are exactly 0 or 1 and enter as 0/1 arithmetic (products with the finite data
     instead of selections: no data-dependent branches in the generated C); free variables never block.
@@ -373,7 +388,8 @@ def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg):
     big = BIG
     tol = num.tol("pw_step")
     out = above + below
-    xh, _ = _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg)
+    if xh is None:
+        xh, _ = _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg)
     d = xh - x
     ratio, up, inside = [], [], []
     for i in range(n):
@@ -438,17 +454,22 @@ def _pw_finish(x, above, below, h, a, b, rho, reg):
 
 def piecewise_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b: ca.SX,
                             kinds: Sequence[str], rho: ca.SX | float, n_iter: int = 8,
-                            reg: float = 1e-12) -> QPResult:
-    """Primal active-piece method for soft boxes (and free variables), unrolled for ``n_iter`` iterations.
+                            reg: float = 1e-12, n_newton: int = 0) -> QPResult:
+    """Primal active-piece method for soft boxes (and free variables), unrolled for ``n_newton`` generalised
+    Newton steps and then ``n_iter`` monotone iterations.
 
     The cost is convex piecewise quadratic (a soft variable is 'inside', 'above' or 'below' its box,
     with curvature h or h + rho). Start from the equality QP with every variable inside (feasible for
-    A x = b); each iteration solves the equality QP of the current pieces and steps toward it up to the
-    first breakpoint crossing (that variable changes piece) or takes the full step (generalised Newton,
-    pieces re-read from the new position), whichever costs less. Iterates stay on A x = b and the cost
-    never increases; once no breakpoint blocks the full step, the answer is the exact minimiser.
+    A x = b); each Newton step (:func:`_pw_newton`) solves the equality QP of the current pieces and
+    re-reads the pieces at its solution, changing many pieces at once but not necessarily lowering the
+    cost. Each monotone iteration solves the same equality QP and steps toward it up to the first
+    breakpoint crossing (that variable changes piece) or takes the full step, whichever costs less.
+    Iterates stay on A x = b, the monotone iterations never raise the cost, and once no breakpoint blocks
+    the full step the answer is the exact minimiser.
     """
     x, above, below = _pw_init(target, h, lo, hi, a, b, kinds, rho, reg)
+    for _ in range(n_newton):
+        x, above, below = _pw_newton(above, below, target, h, lo, hi, a, b, kinds, rho, reg)
     for _ in range(n_iter):
         x, above, below = _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg)
     x = _pw_finish(x, above, below, h, a, b, rho, reg)
@@ -456,11 +477,13 @@ def piecewise_active_set_qp(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca
 
 
 def make_folded_qp(name: str, method: str, kinds: Sequence[str], m: int, n_iter: int, rho: float = 0.0,
-                   reg: float = 1e-12) -> ca.Function:
+                   reg: float = 1e-12, n_newton: int = 0) -> ca.Function:
     """The same unrolled method as a loop: MX Function ``(target, h, lo, hi, A, b, x0) -> (x, at_lo,
     at_hi)`` whose iteration body is one SX Function applied ``n_iter`` times with ``fold`` (the
-    generated C contains the body once: the same arithmetic, a fraction of the code).
+    generated C contains the body once: the same arithmetic, a fraction of the code), after ``n_newton``
+    Newton steps (method 'piecewise' only; one SX Function folded likewise).
     ``method``: 'active_set' (x0 used) or 'piecewise' (x0 ignored, at_lo/at_hi = below/above)."""
+    _check_newton(method, n_newton)
     n = len(kinds)
     t, h, lo, hi = (ca.SX.sym(k, n) for k in ("target", "h", "lo", "hi"))
     a, b, x0 = ca.SX.sym("A", m, n), ca.SX.sym("b", m), ca.SX.sym("x0", n)
@@ -483,6 +506,8 @@ def make_folded_qp(name: str, method: str, kinds: Sequence[str], m: int, n_iter:
         xn, s2n, s1n = _pw_step(xs, s2, s1, tt, hh, ll, uu, aa, bb, kinds, rho, reg)
         xi, ab, be = _pw_init(t, h, lo, hi, a, b, kinds, rho, reg)
         init = ca.vertcat(xi, be, ab)
+        xw, s2w, s1w = _pw_newton(s2, s1, tt, hh, ll, uu, aa, bb, kinds, rho, reg)
+        newton = ca.Function(f"{name}_newton", [state], [ca.vertcat(xw, s1w, s2w, dv)])
     else:
         raise ValueError(f"method must be 'active_set' or 'piecewise', got {method!r}")
     body = ca.Function(f"{name}_iter", [state], [ca.vertcat(xn, s1n, s2n, dv)])
@@ -497,11 +522,19 @@ def make_folded_qp(name: str, method: str, kinds: Sequence[str], m: int, n_iter:
     mt, mh, ml, mu = (ca.MX.sym(k, n) for k in ("target", "h", "lo", "hi"))
     ma, mb, mx0 = ca.MX.sym("A", m, n), ca.MX.sym("b", m), ca.MX.sym("x0", n)
     st0 = f_init(mt, mh, ml, mu, ma, mb, mx0)
+    if n_newton:
+        st0 = newton.fold(n_newton)(st0)
     out = f_fin(loop(st0))
     return ca.Function(name, [mt, mh, ml, mu, ma, mb, mx0], list(out),
                        ["target", "h", "lo", "hi", "A", "b", "x0"], ["x", "at_lo", "at_hi"])
 
 
+
+
+def _check_newton(method: str, n_newton: int) -> None:
+    if n_newton < 0 or (n_newton and method != "piecewise"):
+        raise ValueError(f"n_newton must be >= 0 and is only defined for method 'piecewise', got {n_newton} "
+                         f"for {method!r}")
 
 
 def specialise(data: Sequence[ca.SX]):
@@ -546,7 +579,7 @@ def specialise(data: Sequence[ca.SX]):
 
 
 def make_compact_qp(name: str, method: str, kinds: Sequence[str], data: Sequence[ca.SX], n_iter: int,
-                    rho: float = 0.0, reg: float | None = None):
+                    rho: float = 0.0, reg: float | None = None, n_newton: int = 0):
     """The unrolled method of :func:`make_folded_qp` specialised to the constant structure of ``data``
     (target, h, lo, hi, A, b as SX expressions of the caller's symbols, see :func:`specialise`).
 
@@ -554,7 +587,9 @@ def make_compact_qp(name: str, method: str, kinds: Sequence[str], data: Sequence
     Function ``(var, x0) -> (x, at_lo, at_hi)``; the initialisation, the iteration body and the finish
     are SX Functions of (state, var), the body called ``n_iter`` times in sequence (the C calls one
     body; no per-iteration copies of the data and no accumulator storage). ``method``: 'active_set'
-    (x0 used) or 'piecewise' (x0 ignored, at_lo/at_hi = below/above)."""
+    (x0 used) or 'piecewise' (x0 ignored, at_lo/at_hi = below/above); ``n_newton`` Newton steps
+    ('piecewise' only, a second SX body called that many times) precede the iterations."""
+    _check_newton(method, n_newton)
     reg = num.tol("qp_reg") if reg is None else reg
     n = len(kinds)
     var, rebuild = specialise(data)
@@ -578,23 +613,32 @@ def make_compact_qp(name: str, method: str, kinds: Sequence[str], data: Sequence
         return ca.vertcat(*[full[i] for i in boxed])
 
     s1, s2 = spread(state[n:n + nb]), spread(state[n + nb:])
+    mv, mx0 = ca.MX.sym("v", var.shape[0]), ca.MX.sym("x0", n)
     if method == "active_set":
         xn, s1n, s2n, _ = _pas_step(xs, s1, s2, t, h, lo, hi, a, b, kinds, reg, num.tol("as_step"))
-        init = ca.vertcat(x0, ca.SX.zeros(2 * nb, 1))
         xf = _pas_finish(xs, s1, s2, h, lo, hi, a, b, kinds, reg)
+        f_init = ca.Function(f"{name}_init", [v, x0], ca.cse([ca.vertcat(x0, ca.SX.zeros(2 * nb, 1))]))
+        body = ca.Function(f"{name}_iter", [state, v], ca.cse([ca.vertcat(xn, pick(s1n), pick(s2n))]))
+        st = f_init(mv, mx0)
+        for _ in range(n_iter):
+            st = body(st, mv)
     elif method == "piecewise":
-        xn, s2n, s1n = _pw_step(xs, s2, s1, t, h, lo, hi, a, b, kinds, rho, reg)
-        xi, ab, be = _pw_init(t, h, lo, hi, a, b, kinds, rho, reg)
-        init = ca.vertcat(xi, pick(be), pick(ab))
+        # the equality QP of the current pieces is one SX Function, called by the start (all pieces
+        # inside), by every Newton step and by every iteration: its code exists once
+        xh = ca.SX.sym("xh", n)
+        eqp = ca.Function(f"{name}_eqp", [state, v], ca.cse([_pw_eqp(s2, s1, t, h, lo, hi, a, b, rho, reg)[0]]))
+        _, s2w, s1w = _pw_newton(s2, s1, t, h, lo, hi, a, b, kinds, rho, reg, xh=xh)
+        newton = ca.Function(f"{name}_newton", [xh, v], ca.cse([ca.vertcat(xh, pick(s1w), pick(s2w))]))
+        xn, s2n, s1n = _pw_step(xs, s2, s1, t, h, lo, hi, a, b, kinds, rho, reg, xh=xh)
+        body = ca.Function(f"{name}_iter", [state, xh, v], ca.cse([ca.vertcat(xn, pick(s1n), pick(s2n))]))
         xf = _pw_finish(xs, s2, s1, h, a, b, rho, reg)
+        st = ca.MX.zeros(n + 2 * nb, 1)  # all pieces inside: its Newton step is the start (_pw_init)
+        for _ in range(n_newton + 1):
+            st = newton(eqp(st, mv), mv)
+        for _ in range(n_iter):
+            st = body(st, eqp(st, mv), mv)
     else:
         raise ValueError(f"method must be 'active_set' or 'piecewise', got {method!r}")
-    f_init = ca.Function(f"{name}_init", [v, x0], ca.cse([init]))
-    body = ca.Function(f"{name}_iter", [state, v], ca.cse([ca.vertcat(xn, pick(s1n), pick(s2n))]))
     f_fin = ca.Function(f"{name}_finish", [state, v], ca.cse([xf, s1, s2]))
-    mv, mx0 = ca.MX.sym("v", var.shape[0]), ca.MX.sym("x0", n)
-    st = f_init(mv, mx0)
-    for _ in range(n_iter):
-        st = body(st, mv)
     f = ca.Function(name, [mv, mx0], list(f_fin(st, mv)), ["v", "x0"], ["x", "at_lo", "at_hi"])
     return f, var

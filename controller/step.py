@@ -21,8 +21,8 @@ from . import sanitize
 from .actuator import curve_range, force_limit, neutral_duty
 from .description import RobotDescription, load_robot
 from .distribution import (
-    COP_FEASIBLE_TOL, HORIZONTAL_ITER, HORIZONTAL_KINDS, RHO_FRICTION, VERTICAL_HARD_KINDS, VERTICAL_ITER,
-    VERTICAL_KINDS, cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, select_vertical,
+    COP_FEASIBLE_TOL, HORIZONTAL_ITER, HORIZONTAL_KINDS, HORIZONTAL_NEWTON, RHO_FRICTION, VERTICAL_HARD_KINDS,
+    VERTICAL_ITER, VERTICAL_KINDS, cop_from_wrench, horizontal_qp_data, leg_forces, load_bounds, select_vertical,
     solve_horizontal, solve_vertical, vertical_hard_qp_data, vertical_qp_data, vertical_start, wrench_of,
 )
 from .kinematics import LegChain, robot_com
@@ -423,7 +423,7 @@ def _make_staged_step(robot, st, nu, npar, nm, backend):
         xvh, okv = pol(*ra[7:13], at_lo[:6], at_hi[:6])
         rb = fb(ra[0], xv, xvh, okv)
         fh = make_folded_qp("horizontal", "piecewise", HORIZONTAL_KINDS, 5, HORIZONTAL_ITER, rho=RHO_FRICTION,
-                            reg=num.tol("qp_reg"))
+                            reg=num.tol("qp_reg"), n_newton=HORIZONTAL_NEWTON)
         xh = fh(*rb[1:7], ca.MX.zeros(14, 1))[0]
     y, mn = fc(rb[0], xh)
     return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])
@@ -503,7 +503,8 @@ def _make_compact_step(robot, st, nu, npar, nm):
     x1, x1h, ok = ca.SX.sym("x1", 8), ca.SX.sym("x1h", 6), ca.SX.sym("ok")
     ctx_b = st.stage_b({**sym_a, **from_kernels, "ps": p}, x1, x1h, ok)
     qp2 = ctx_b.pop("qp2")
-    fh, var2 = make_compact_qp("horizontal", "piecewise", HORIZONTAL_KINDS, qp2, HORIZONTAL_ITER, rho=RHO_FRICTION)
+    fh, var2 = make_compact_qp("horizontal", "piecewise", HORIZONTAL_KINDS, qp2, HORIZONTAL_ITER, rho=RHO_FRICTION,
+                               n_newton=HORIZONTAL_NEWTON)
     new_b = {k: ca.SX(v) for k, v in ctx_b.items() if k not in sym_a and k not in from_kernels and k != "ps"}
     sym_b = {k: ca.SX.sym(k, *v.shape) for k, v in new_b.items()}
     x2 = ca.SX.sym("x2", 14)

@@ -224,6 +224,34 @@ def test_horizontal_qp_agrees_with_qrqp_where_qrqp_is_optimal(horizontal_case):
     assert err.max() < 1e-8, f"{(err > 1e-8).sum()} differ from qrqp, worst {err.max():.2e}"
 
 
+def test_horizontal_newton_phase_keeps_the_monotone_methods_answer(horizontal_case):
+    """The HORIZONTAL_NEWTON generalised Newton steps change only how the answer is reached: on all 10^4
+    instances it equals the monotone active-piece method's (no Newton steps) run to 40 iterations, to
+    1e-12; the Newton steps alone (30 of them) leave instances unconverged, which is why the monotone
+    iterations follow; a Newton phase is refused for the active-set method."""
+    from controller.qp import make_folded_qp, piecewise_active_set_qp
+
+    hc = horizontal_case
+    t, h, lo, hi, a, b = hc["data"]
+    n = t.shape[1]
+    ts, hs, ls, us = (ca.SX.sym(k, 14) for k in "thlu")
+    as_, bs = ca.SX.sym("A", 5, 14), ca.SX.sym("b", 5)
+
+    def solve(n_iter, n_newton):
+        x = piecewise_active_set_qp(ts, hs, ls, us, as_, bs, HORIZONTAL_KINDS, RHO_FRICTION, n_iter=n_iter,
+                                    n_newton=n_newton).x
+        f = ca.Function("s", [ts, hs, ls, us, as_, bs], [x]).map(n)
+        return np.array(f(t, h, lo, hi, a.reshape(5, n * 14), b))
+
+    mono = solve(40, 0)
+    assert np.abs(mono - hc["x"]).max() < 1e-12
+    newton_only = solve(0, 30)
+    stat, _ = _kkt_horizontal(newton_only, t, h, lo, hi, a, b)
+    assert (stat > 1e-6).sum() >= 1
+    with pytest.raises(ValueError, match="n_newton"):
+        make_folded_qp("v", "active_set", VERTICAL_KINDS, 3, 2, n_newton=1)
+
+
 def test_iteration_counts_are_fixed_and_finite_answers_on_degenerate_data():
     """Zero load shares (no stance), collinear feet and NaN-free extreme requests give finite answers."""
     assert HORIZONTAL_ITER >= 8
@@ -245,7 +273,7 @@ def test_fixed_iteration_counts_cover_the_posture_step_qps():
     """The convergence study (tests/benchmarks/study_qp_iterations.py) on 20000 QPs as the posture step
     builds them from InputGenerator inputs of every kind: every instance's iteration state is bitwise
     fixed within the solvers' fixed counts (with 8 vertical iterations, 3 instances were not, one by
-    0.08 in x)."""
+    0.08 in x; the horizontal count is that after its HORIZONTAL_NEWTON Newton steps)."""
     import sys
     from pathlib import Path
 

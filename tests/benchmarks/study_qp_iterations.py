@@ -6,7 +6,7 @@ pieces) no longer changes bitwise from iteration k on (with the right active set
 itself exactly: the step is the closed form of the same pieces). Instances:
 
 * vertical (eq. 17, soft COP, primal active set) and horizontal (eq. 18, soft friction pyramid, active
-  pieces): the 10^4 instances of ``tests/test_controller_qp.py`` (``_instances``, ``_horizontal_instances``);
+  pieces, counted after its fixed ``HORIZONTAL_NEWTON`` generalised Newton steps): the 10^4 instances of ``tests/test_controller_qp.py`` (``_instances``, ``_horizontal_instances``);
 * both QPs as the posture step builds them from ``tests/_codegen_support.InputGenerator`` inputs of every
   kind (feasible, bound-active, NaN/inf, 0/3 stance legs, collinear feet, infeasible COP, ramps) with the
   default and random parameters.
@@ -16,8 +16,9 @@ Prints the distribution of the iterations needed and the worst case; the solvers
 
     python tests/benchmarks/study_qp_iterations.py [--n-step 20000] [--max-iter 16] [--seed 1]
 
-Other seeds draw other inputs and parameters: with the counts 16/11, seed 2 (20000 step inputs) has one
-horizontal QP that needs 18 iterations, and --n-step 5000 (seed 1) one that needs 17.
+Other seeds draw other inputs and parameters: with 4 Newton steps, seeds 1-4 (20000 step inputs each) need
+at most 8 horizontal iterations after them (seed 2: 6); before the Newton steps (16 iterations alone) seed 2
+had one horizontal QP needing 18. ``--newton K`` studies another number of Newton steps.
 """
 from __future__ import annotations
 
@@ -34,14 +35,15 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from controller import interface as itf  # noqa: E402
 from controller.distribution import (  # noqa: E402
-    HORIZONTAL_ITER, HORIZONTAL_KINDS, QP_REG, RHO_FRICTION, VERTICAL_ITER, VERTICAL_KINDS, horizontal_qp_data,
-    vertical_qp_data, vertical_start,
+    HORIZONTAL_ITER, HORIZONTAL_KINDS, HORIZONTAL_NEWTON, QP_REG, RHO_FRICTION, VERTICAL_ITER, VERTICAL_KINDS,
+    horizontal_qp_data, vertical_qp_data, vertical_start,
 )
-from controller.qp import _pas_step, _pw_init, _pw_step  # noqa: E402
+from controller.qp import _pas_step, _pw_init, _pw_newton, _pw_step  # noqa: E402
 
 
-def _iter_functions():
-    """SX Functions of one iteration of each method (as the step unrolls them), mapped later."""
+def _iter_functions(n_newton=HORIZONTAL_NEWTON):
+    """SX Functions of one iteration of each method (as the step unrolls them), mapped later; the horizontal
+    start ``h_init`` includes its ``n_newton`` Newton steps."""
     n1, m1 = 8, 3
     t, h, lo, hi = (ca.SX.sym(k, n1) for k in "thlu")
     av, b = ca.SX.sym("A", m1 * n1), ca.SX.sym("b", m1)
@@ -57,6 +59,8 @@ def _iter_functions():
     xn, abn, ben = _pw_step(x, ab, be, t, h, lo, hi, a, b, HORIZONTAL_KINDS, RHO_FRICTION, QP_REG)
     fh = ca.Function("h_iter", [x, ab, be, t, h, lo, hi, av, b], [xn, abn, ben])
     xi, abi, bei = _pw_init(t, h, lo, hi, a, b, HORIZONTAL_KINDS, RHO_FRICTION, QP_REG)
+    for _ in range(n_newton):
+        xi, abi, bei = _pw_newton(abi, bei, t, h, lo, hi, a, b, HORIZONTAL_KINDS, RHO_FRICTION, QP_REG)
     fh0 = ca.Function("h_init", [t, h, lo, hi, av, b], [xi, abi, bei])
     return fv, fh, fh0
 
@@ -152,9 +156,10 @@ def main() -> int:
     ap.add_argument("--n-step", type=int, default=20_000, help="posture-step inputs (InputGenerator)")
     ap.add_argument("--seed", type=int, default=1, help="InputGenerator seed of the posture-step inputs")
     ap.add_argument("--max-iter", type=int, default=20)
+    ap.add_argument("--newton", type=int, default=HORIZONTAL_NEWTON, help="horizontal Newton steps before counting")
     a = ap.parse_args()
     t0 = time.time()
-    fv, fh, fh0 = _iter_functions()
+    fv, fh, fh0 = _iter_functions(a.newton)
     worst = {"vertical": 0, "horizontal": 0}
 
     def run(label, vd, hd):
@@ -170,7 +175,8 @@ def main() -> int:
         worst["horizontal"] = max(worst["horizontal"], report(f"horizontal [{label}]", nh, a.max_iter,
                                                               HORIZONTAL_ITER, dxh))
 
-    print("QP iteration convergence study (state bitwise fixed from the reported iteration on)")
+    print("QP iteration convergence study (state bitwise fixed from the reported iteration on; horizontal: "
+          f"iterations after {a.newton} Newton steps)")
     run("QP tests' instances", *test_instances(a.n_test))
     run("posture-step inputs", *step_instances(a.n_step, seed=a.seed))
     print(f"worst case over all: vertical {worst['vertical']}, horizontal {worst['horizontal']} "
