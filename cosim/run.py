@@ -10,13 +10,11 @@ from __future__ import annotations
 import dataclasses
 import importlib.metadata as im
 import platform
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping
 
-import numpy as np
 import orjson
 
 from controller.description import RobotDescription, load_robot

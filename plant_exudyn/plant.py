@@ -381,7 +381,7 @@ class Robot3Plant:
         return self._sensors(self._t, x, v)
 
     def _sensors(self, t: float, x: np.ndarray, v: np.ndarray) -> Sensors:
-        cfg, lay, mbs = self.config, self.layout, self.mbs
+        cfg, lay = self.config, self.layout
         n0, nf = N_BASE, len(self._foot_markers)
         rpy = x[5:2:-1].copy()
         rpy_dot = v[5:2:-1]

@@ -16,7 +16,7 @@ from controller import interface as itf
 from controller.cgen_toolchain import HOST_CC, STRICT
 from controller.codegen import C_DIR
 from controller.description import load_robot
-from _codegen_support import (ERR_NOT_INIT, ERR_NULL, ERR_PARAM, LAY_IN, LAY_OUT, N_IN, N_PAR,  # noqa: F401
+from _codegen_support import (ERR_NOT_INIT, ERR_NULL, ERR_PARAM, LAY_IN, N_IN, N_PAR,  # noqa: F401
                               InputGenerator, codegen_build, codegen_lib, codegen_step_fn)
 
 

@@ -28,7 +28,7 @@ from controller import interface as itf
 from controller.actuator import torque_limits
 from controller.description import load_robot
 from controller.step import FRICTION_TOL
-from _codegen_support import LAY_IN, LAY_OUT, N_OUT, InputGenerator, Lib, casadi_trajectory, codegen_build  # noqa: F401
+from _codegen_support import LAY_IN, LAY_OUT, InputGenerator, Lib, casadi_trajectory, codegen_build  # noqa: F401
 
 TOLS = {"duty": 1e-3, "n": 1e-3, "c": 1e-2, "cop": 1e-3, "pose_est": 1e-3, "feet": 1e-4}
 

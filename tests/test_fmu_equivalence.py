@@ -86,7 +86,6 @@ def _pn_fmu_outputs(inst: Instance) -> dict[str, np.ndarray]:
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("mode", [0, 1])
 def test_pneumatics_fmu_equals_c_api(version, mode):
-    rng = np.random.default_rng(3 + mode)
     c = Pneumatics(version)
     p = c.default_params()
     inst = Instance("PneumaticActuators", version)

@@ -10,7 +10,6 @@ import math
 import numpy as np
 import orjson
 import pandas as pd
-import pytest
 
 from cosim.sweep.execute import pending_cases
 from cosim.sweep.plots import metric_grid, pass_fraction_grid, passing_boundary, plot_sweep

@@ -115,7 +115,7 @@ def step_instances(n, seed=1):
     from _codegen_support import InputGenerator
     from controller.description import load_robot
     from controller.step import _Stages
-    from controller.distribution import select_vertical, solve_vertical
+    from controller.distribution import solve_vertical
 
     robot = load_robot()
     nu, npar, nm = (itf.total_size(s) for s in (itf.INPUTS, itf.PARAMS, itf.MEMORY))
