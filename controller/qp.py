@@ -532,6 +532,8 @@ def make_folded_qp(name: str, method: str, kinds: Sequence[str], m: int, n_iter:
 
 
 def _check_newton(method: str, n_newton: int) -> None:
+    """Refuse a Newton phase where it is not defined (the active-set method keeps its iterates feasible,
+    which Newton steps would not) or a negative count."""
     if n_newton < 0 or (n_newton and method != "piecewise"):
         raise ValueError(f"n_newton must be >= 0 and is only defined for method 'piecewise', got {n_newton} "
                          f"for {method!r}")
