@@ -6,7 +6,8 @@ pieces) no longer changes bitwise from iteration k on (with the right active set
 itself exactly: the step is the closed form of the same pieces). Instances:
 
 * vertical (eq. 17, soft COP, primal active set) and horizontal (eq. 18, soft friction pyramid, active
-  pieces, counted after its fixed ``HORIZONTAL_NEWTON`` generalised Newton steps): the 10^4 instances of ``tests/test_controller_qp.py`` (``_instances``, ``_horizontal_instances``);
+  pieces, counted after its fixed ``HORIZONTAL_NEWTON`` generalised Newton steps): the 10^4 instances of
+  ``tests/test_controller_qp.py`` (``_instances``, ``_horizontal_instances``);
 * both QPs as the posture step builds them from ``tests/_codegen_support.InputGenerator`` inputs of every
   kind (feasible, bound-active, NaN/inf, 0/3 stance legs, collinear feet, infeasible COP, ramps) with the
   default and random parameters.
