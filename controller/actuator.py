@@ -77,12 +77,18 @@ def force_limit(f_lo, f_hi, k, d0):
     return ca.fmin(ca.fabs(f0), ca.fabs(f1))
 
 
+def joint_torque_limit(n_cylinders: int, f_max, arm):
+    """Largest torque magnitude of one joint: n_cyl * f_max * |r| (f_max: :func:`force_limit`, r: the
+    joint's moment arm)."""
+    return n_cylinders * f_max * ca.fabs(arm)
+
+
 def torque_limits(robot: RobotDescription, q, f_lo, f_hi, k, d0, arms=None):
     """Largest joint torque magnitude per joint: n_cyl * min(|F(0)|, |F(1)|) * |r(q)| (24).
     ``arms``: the moment arms at q if already computed (:func:`moment_arms`)."""
     fmax = force_limit(f_lo, f_hi, k, d0)
     arms = moment_arms(robot, q) if arms is None else arms
-    return ca.vertcat(*[j.actuator.n_cylinders * fmax * ca.fabs(arms[j.index]) for j in robot.joints])
+    return ca.vertcat(*[joint_torque_limit(j.actuator.n_cylinders, fmax, arms[j.index]) for j in robot.joints])
 
 
 def make_torque_to_duty(robot: RobotDescription) -> ca.Function:

@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from . import numerics as num
-from .actuator import joint_duty, moment_arm
+from .actuator import joint_duty, joint_torque_limit, moment_arm
 from .description import Leg, RobotDescription
 from .distribution import c_star
 from .kinematics import _chain_exprs, _geometric_jacobians
@@ -163,15 +163,16 @@ def act_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Func
 
 def cstar_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Function:
     """``cstar_<proto>(jc, c_bn, arms, f_max, cmax) -> c*`` of one leg: :func:`controller.distribution.c_star`
-    with the leg's torque capacities n_cyl f_max |r(q)| (:func:`controller.actuator.torque_limits`, at
-    least 1e-3 N m) as the scales; ``f_max`` = :func:`controller.actuator.force_limit`."""
+    with the leg's torque capacities n_cyl f_max |r(q)| (:func:`controller.actuator.joint_torque_limit`,
+    at least 1e-3 N m) as the scales; ``f_max`` = :func:`controller.actuator.force_limit`."""
     proto, _ = prototype(robot, leg)
     key = ("cstar", id(robot), proto.name, call)
     if key not in _CACHE:
         n = proto.dof
         jc, c_bn, arms = ca.SX.sym("jc", 3, n), ca.SX.sym("c_bn", 3, 3), ca.SX.sym("arms", n)
         f_max, cmax = ca.SX.sym("f_max"), ca.SX.sym("cmax")
-        tau_lim = ca.vertcat(*[j.actuator.n_cylinders * f_max * ca.fabs(arms[k]) for k, j in enumerate(proto.joints)])
+        tau_lim = ca.vertcat(*[joint_torque_limit(j.actuator.n_cylinders, f_max, arms[k])
+                               for k, j in enumerate(proto.joints)])
         cs = c_star([jc], c_bn, [ca.fmax(tau_lim, 1e-3)], cmax)
         opts = {"never_inline": True} if call else {}
         _CACHE[key] = ca.Function(f"cstar_{_type_name(proto)}_{proto.name}", [jc, c_bn, arms, f_max, cmax],
@@ -197,14 +198,13 @@ def sense_packed(robot: RobotDescription, leg: Leg) -> ca.Function:
     return _CACHE[key]
 
 
-def unpack_sensed(leg: Leg, v) -> dict:
-    """The ``PACKED`` parts of a :func:`sense_packed` vector, by name."""
-    n = leg.dof
-    shapes = {"W": (3, 1), "J": (3, n), "J_c": (3, n), "mass_moment": (3, 1), "mass_jacobian": (3, n),
-              "arms": (n, 1), "foot_rot": (3, 1)}
+def unpack_sensed(robot: RobotDescription, leg: Leg, v) -> dict:
+    """The ``PACKED`` parts of a :func:`sense_packed` vector, by name (shapes those of
+    :func:`sense_kernel`'s outputs)."""
+    kern = sense_kernel(robot, leg)
     out, k = {}, 0
     for name in PACKED:
-        r, c = shapes[name]
+        r, c = kern.size_out(name)
         out[name] = ca.reshape(v[k:k + r * c], r, c)
         k += r * c
     return out

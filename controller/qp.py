@@ -47,6 +47,16 @@ class QPResult:
     at_hi: ca.SX | None = None  # n x 1 (0/1) working set: variable held at its upper bound
 
 
+def _eliminate(pat: list[list[bool]], rest: Sequence[int], k: int) -> int:
+    """Eliminate ``k`` from the symmetric pattern ``pat`` (in place: its remaining neighbours ``rest``
+    become a clique); returns the number of those neighbours (the nonzeros of L's column k)."""
+    nb = [i for i in rest if pat[i][k]]
+    for i in nb:
+        for j in nb:
+            pat[i][j] = True
+    return len(nb)
+
+
 def _fill(pattern: list[list[bool]], order: Sequence[int]) -> int:
     """Nonzeros of the L factor of a symmetric pattern eliminated in ``order``."""
     pat = [row[:] for row in pattern]
@@ -54,11 +64,7 @@ def _fill(pattern: list[list[bool]], order: Sequence[int]) -> int:
     nnz = 0
     while rest:
         k = rest.pop(0)
-        nb = [i for i in rest if pat[i][k]]
-        nnz += len(nb)
-        for i in nb:
-            for j in nb:
-                pat[i][j] = True
+        nnz += _eliminate(pat, rest, k)
     return nnz
 
 
@@ -73,10 +79,7 @@ def elimination_order(s: ca.SX) -> list[int]:
         k = min(rest, key=lambda i: (sum(pat[i][j] for j in rest if j != i), i))
         rest.remove(k)
         order.append(k)
-        nb = [i for i in rest if pat[i][k]]
-        for i in nb:
-            for j in nb:
-                pat[i][j] = True
+        _eliminate(pat, rest, k)
     return order if _fill(pattern, order) < _fill(pattern, range(n)) else list(range(n))
 
 
@@ -174,13 +177,20 @@ def make_qrqp_solver(name: str, kinds: Sequence[str], m: int, rho: float = 0.0) 
                        ["x"])
 
 
-def _eqp(target, h, a, b, x, fixed, m, reg, with_atl=False):
+def _schur(a, hinv, reg):
+    """A diag(hinv) A^T + reg I: the m x m Schur complement of the equality QPs (hinv: the free
+    variables' reciprocal curvatures, 0 for fixed ones)."""
+    m = a.shape[0]
+    return ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
+
+
+def _eqp(target, h, a, b, x, fixed, reg, with_atl=False):
     """Equality-constrained QP on the free variables, fixed ones held at ``x``: returns (x_hat, lam)
     (and A^T lam if ``with_atl``). ``fixed`` is 0/1."""
     free = 1 - fixed
     hinv = free / h
     tgt = fixed * x + free * target  # 0/1 blend: fixed variables stay bitwise on their bound
-    s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
+    s = _schur(a, hinv, reg)
     lam = spd_solve(s, b - ca.mtimes(a, tgt))
     atl = ca.mtimes(a.T, lam)
     xh = tgt + hinv * atl
@@ -201,7 +211,7 @@ def _pas_step(x, at_lo, at_hi, target, h, lo, hi, a, b, kinds, reg, tol):
     n = target.shape[0]
     big = BIG
     fixed = at_lo + at_hi
-    xh, lam, atl = _eqp(target, h, a, b, x, fixed, a.shape[0], reg, with_atl=True)
+    xh, lam, atl = _eqp(target, h, a, b, x, fixed, reg, with_atl=True)
     d = xh - x
     # ratio test over free hard variables
     ratios, bounds, ups = [], [], []
@@ -277,10 +287,9 @@ def _pas_finish(x, at_lo, at_hi, h, lo, hi, a, b, kinds, reg):
     """Two corrections onto A x = b moving only the free variables (removes the drift that the
     regularised solves leave on nearly rank-deficient working sets); kept only if the hard variables
     stay within their bounds (1e-12)."""
-    m = a.shape[0]
     hard = ca.DM([1.0 if k == HARD else 0.0 for k in kinds])
     hinv = (1 - at_lo - at_hi) / h
-    s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
+    s = _schur(a, hinv, reg)
     xc = x
     for _ in range(2):
         xc = xc + hinv * ca.mtimes(a.T, spd_solve(s, b - ca.mtimes(a, xc)))
@@ -294,13 +303,11 @@ def polish_fixed_set(target: ca.SX, h: ca.SX, lo: ca.SX, hi: ca.SX, a: ca.SX, b:
     """Solve the equality QP with a given working set (hard boxes) and certify it: returns (x, ok) with
     ok = 1 when x is within the bounds, satisfies A x = b, and the bound multipliers are >= 0, i.e.
     x is the exact KKT point of the hard QP."""
-    m = a.shape[0]
     reg = num.tol("qp_reg") if reg is None else reg
     tol = num.tol("bound") if tol is None else tol
     fixed = at_lo + at_hi
     x0 = at_lo * lo + at_hi * hi
-    x, lam = _eqp(target, h, a, b, x0, fixed, m, reg)
-    atl = ca.mtimes(a.T, lam)
+    x, _, atl = _eqp(target, h, a, b, x0, fixed, reg, with_atl=True)
     mu = at_hi * (atl - h * (x - target)) + at_lo * (h * (x - target) - atl)
     scale = 1 + ca.mmax(ca.fabs(atl))
     ok = ca.logic_and(ca.logic_and(ca.mmin(x - lo) > -tol, ca.mmin(hi - x) > -tol),
@@ -336,13 +343,14 @@ def _reciprocal_curvature(h, out, rho):
 
 
 def _pw_eqp(above, below, target, h, lo, hi, a, b, rho, reg):
-    m = a.shape[0]
+    """The equality QP of the current pieces (curvature h or h + rho, targets moved toward the crossed
+    bound outside): returns (x, lam)."""
     out = above + below
     hinv = _reciprocal_curvature(h, out, rho)
     # above, below are 0/1 and exclusive: the same value as rho (above hi + below lo), rho hi and rho lo
     # formed once for equal bounds
     tgt = (h * target + above * (rho * hi) + below * (rho * lo)) * hinv
-    s = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
+    s = _schur(a, hinv, reg)
     lam = spd_solve(s, b - ca.mtimes(a, tgt), reorder=True)
     return tgt + hinv * ca.mtimes(a.T, lam), lam
 
@@ -445,9 +453,8 @@ def _pw_step(x, above, below, target, h, lo, hi, a, b, kinds, rho, reg, xh=None)
 
 def _pw_finish(x, above, below, h, a, b, rho, reg):
     """Final correction onto A x = b with the last pieces (removes the accumulated step rounding)."""
-    m = a.shape[0]
     hinv = _reciprocal_curvature(h, above + below, rho)
-    s_fin = ca.mtimes(a * ca.repmat(hinv.T, m, 1), a.T) + reg * ca.SX.eye(m)
+    s_fin = _schur(a, hinv, reg)
     x = x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x), reorder=True))
     return x + hinv * ca.mtimes(a.T, spd_solve(s_fin, b - ca.mtimes(a, x), reorder=True))
 

@@ -20,23 +20,21 @@ def finite(x):
     return ca.fabs(x) < ca.inf
 
 
+def _ranges(signals) -> tuple[np.ndarray, np.ndarray]:
+    """Per element of the flat vector of ``signals``: (min, max), -inf / inf where unbounded."""
+    lo = np.concatenate([np.full(s.size, -np.inf if s.min is None else s.min, dtype=float) for s in signals])
+    hi = np.concatenate([np.full(s.size, np.inf if s.max is None else s.max, dtype=float) for s in signals])
+    return lo, hi
+
+
 def _param_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    lo, hi, start = [], [], []
-    for s in itf.PARAMS:
-        lo += [-np.inf if s.min is None else s.min] * s.size
-        hi += [np.inf if s.max is None else s.max] * s.size
-        start += list(s.start_vector())
-    return np.array(lo, dtype=float), np.array(hi, dtype=float), np.array(start, dtype=float)
+    return (*_ranges(itf.PARAMS), itf.defaults(itf.PARAMS))
 
 
 def _input_tables(robot: RobotDescription) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     safe = np.concatenate([robot.nominal_q, np.zeros(24), np.ones(6), np.zeros(6),
                            robot.foot_positions(robot.nominal_q).ravel(), [0.0]])
-    lo, hi = [], []
-    for s in itf.INPUTS:
-        lo += [-np.inf if s.min is None else s.min] * s.size
-        hi += [np.inf if s.max is None else s.max] * s.size
-    return np.array(lo, dtype=float), np.array(hi, dtype=float), safe
+    return (*_ranges(itf.INPUTS), safe)
 
 
 def sanitize_params(p):

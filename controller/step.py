@@ -484,7 +484,7 @@ def _make_compact_step(robot, st, nu, npar, nm):
     sense_in = [ca.SX.sym(f"sensed_{leg.name}", f.nnz_out(0)) for leg, f in zip(robot.legs, sense_fn)]
     sensed = []
     for leg, v in zip(robot.legs, sense_in):
-        k = unpack_sensed(leg, v)
+        k = unpack_sensed(robot, leg, v)
         sensed.append((LegChain(foot=k["W"], jacobian=k["J"], axes=None, mass_moment=k["mass_moment"],
                                 mass_jacobian=k["mass_jacobian"]), k["arms"], k["foot_rot"], k["J_c"]))
     ctx = st.stage_a(u, p, m, sanitized=True, sensed=sensed)

@@ -128,7 +128,7 @@ def compile_library(gen_dir: Path, out_dir: Path) -> tuple[Path, Path]:
     """Compile the generated C and the hand-written API into libr3pn.so and libr3pn.a."""
     objs = []
     inc = ["-I", str(C_DIR), "-I", str(gen_dir)]
-    hidden = ["-fPIC", "-fvisibility=hidden", "-DCASADI_SYMBOL_EXPORT=", "-DR3PN_BUILD_SHARED"]
+    hidden = ["-fPIC", "-fvisibility=hidden", "-DR3PN_BUILD_SHARED"]  # CASADI_SYMBOL_EXPORT: INTERNAL_ENTRY_POINTS
     for src, extra in ((gen_dir / "r3pn_gen.c", GENERATED_EXTRA), (C_DIR / "pneumatic_actuators.c", [])):
         obj = out_dir / (src.stem + ".o")
         _run([CC, *STRICT, *extra, *hidden, *inc, "-c", str(src), "-o", str(obj)])

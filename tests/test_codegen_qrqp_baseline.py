@@ -16,10 +16,8 @@ import numpy as np
 import pytest
 
 from controller import interface as itf
-from _codegen_support import LAY_IN, InputGenerator, built
+from _codegen_support import LAY_IN, LAY_OUT, N_OUT, InputGenerator, built
 
-LAY_OUT = itf.layout(itf.OUTPUTS)
-N_OUT = itf.total_size(itf.OUTPUTS)
 S = itf.Status
 
 

@@ -132,7 +132,7 @@ def test_leg_type_kernel_equals_the_legs_own_kinematics(leg_name):
         np.testing.assert_allclose(got[6].ravel(), rot, atol=1e-15)
         jc = got[1] + np.cross(got[2].T, -leg.foot_radius * normal).T  # contact point = centre - r n
         np.testing.assert_allclose(got[7], jc, atol=1e-15)
-        packed = unpack_sensed(leg, ca.DM(packed_f(ql, sign, normal)))
+        packed = unpack_sensed(r, leg, ca.DM(packed_f(ql, sign, normal)))
         for k, name in enumerate(kern.name_out()):
             if name in packed:
                 np.testing.assert_array_equal(np.array(packed[name]), got[k], err_msg=f"packed {name}")
