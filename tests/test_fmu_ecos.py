@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from controller.description import load_robot
+from cosim.ecos_runtime import import_ecospy
 
 from _fmu_support import Instance, fmu_file
 
@@ -30,7 +31,8 @@ def _start_values() -> dict[str, float]:
 
 
 def run_ecos(version: int) -> dict[str, np.ndarray]:
-    from ecospy import EcosSimulation, EcosSimulationStructure
+    ecospy = import_ecospy()
+    EcosSimulation, EcosSimulationStructure = ecospy.EcosSimulation, ecospy.EcosSimulationStructure
 
     ss = EcosSimulationStructure()
     ss.add_model("ctrl", str(fmu_file("PostureController", version)))
