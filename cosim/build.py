@@ -27,12 +27,20 @@ def _fmus(force: bool) -> None:
         print(f"  FMI {version} {name}: {path}", flush=True)
 
 
+def _plant_fmu(force: bool) -> None:
+    from fmus.python_fmu import build
+
+    for version, path in build(force=force).items():
+        print(f"  FMI {version} RobotPlant: {path}", flush=True)
+
+
 # Ordered: the pneumatics export checks the committed actuator curve the controller reads (a stale curve stops
 # the build before any controller C is generated from it); the FMUs wrap both C APIs.
 STEPS: list[tuple[str, Callable[[bool], None]]] = [
     ("pneumatics", _pneumatics),  # before controller: checks controller/data/actuator_curve.json
     ("controller", _controller),
-    ("fmus", _fmus),  # last: wraps the controller and pneumatics C APIs
+    ("fmus", _fmus),  # wraps the controller and pneumatics C APIs
+    ("plant_fmu", _plant_fmu),  # the Exudyn plant as a Python FMU (pythonfmu3 / pythonfmu)
 ]
 
 

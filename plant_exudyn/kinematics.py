@@ -175,15 +175,19 @@ class TreeKinematics:
         j[:, 3:N_BASE] = np.cross(base_axes(rpy).T[::-1], r).T
         return j
 
-    def body_point_force(self, x: np.ndarray, local: np.ndarray, f: np.ndarray) -> np.ndarray:
+    def body_point_force(self, x: np.ndarray, local: np.ndarray, f: np.ndarray,
+                         moment: np.ndarray | None = None) -> np.ndarray:
         """The generalized force J_v^T f (n) of the world force ``f`` (3) at the body-fixed point ``local`` (body
         frame) at tree coordinates ``x`` (base only), without forming J_v: f on x, y, z and on yaw, pitch, roll
         the moment m = r x f about the body reference point (r = R_NB local) along their axes, E^T m (E the
-        ``base_axes``); equal to ``body_point_jacobian(x, local).T @ f`` up to round-off."""
+        ``base_axes``); equal to ``body_point_jacobian(x, local).T @ f`` up to round-off.  ``moment`` (3, N m,
+        world frame, optional) is a pure couple on the body added to m (J_omega^T moment)."""
         rpy = np.array([x[5], x[4], x[3]])
         rx, ry, rz = (self.rotation(rpy) @ local).tolist()
         fx, fy, fz = (float(v) for v in f)
         m = np.array([ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx])  # r x f, written out
+        if moment is not None:
+            m = m + moment
         out = np.zeros(self.n)
         out[:3] = fx, fy, fz
         out[3:N_BASE] = (m @ base_axes(rpy))[::-1]  # (roll, pitch, yaw) -> tree order yaw, pitch, roll

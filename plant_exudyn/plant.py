@@ -67,6 +67,7 @@ class Robot3Plant:
         self._tau = np.zeros(self.n_joints)
         self._shove_force = np.zeros(3)
         self._shove_point = np.zeros(3)
+        self._shove_moment = np.zeros(3)
         self._shove_q = None  # the shove's generalized force at _x0 (None: not computed for this state)
         self._stops = np.zeros(self.n_joints, dtype=np.int8)  # -1 lower engaged, +1 upper, 0 none
         self._servo_kp = np.zeros(self.n_joints)
@@ -174,6 +175,7 @@ class Robot3Plant:
         self._tau[:] = 0.0
         self._shove_force[:] = 0.0
         self._shove_point[:] = 0.0
+        self._shove_moment[:] = 0.0
         self._stops[:] = 0
         self._any_stop = False
         self._servo_kp[:] = 0.0
@@ -214,14 +216,19 @@ class Robot3Plant:
         self._servo_kp, self._servo_kd, self._servo_ref = kp_v, kd_v, ref
         self._servo_changed = True
 
-    def set_shove(self, force_xyz_world: Sequence[float], point_body: Optional[Sequence[float]] = None) -> None:
+    def set_shove(self, force_xyz_world: Sequence[float], point_body: Optional[Sequence[float]] = None,
+                  moment_world: Optional[Sequence[float]] = None) -> None:
         """A force (N, world frame) on the body at ``point_body`` (m, body frame; default the body reference
-        point), held until changed; zeros end it."""
+        point) and a couple ``moment_world`` (N m, world frame; default none), held until changed; zeros end
+        them."""
         f = np.asarray(force_xyz_world, dtype=float)
         p = np.zeros(3) if point_body is None else np.asarray(point_body, dtype=float)
-        if f.shape != (3,) or p.shape != (3,) or not (np.all(np.isfinite(f)) and np.all(np.isfinite(p))):
-            raise PlantConfigError("set_shove: force_xyz_world and point_body must be 3 finite values each")
-        self._shove_force[:], self._shove_point[:] = f, p
+        m = np.zeros(3) if moment_world is None else np.asarray(moment_world, dtype=float)
+        if (f.shape != (3,) or p.shape != (3,) or m.shape != (3,)
+                or not (np.all(np.isfinite(f)) and np.all(np.isfinite(p)) and np.all(np.isfinite(m)))):
+            raise PlantConfigError("set_shove: force_xyz_world, point_body and moment_world must be 3 finite values "
+                                   "each")
+        self._shove_force[:], self._shove_point[:], self._shove_moment[:] = f, p, m
         self._shove_q = None
 
     # ------------------------------------------------------------------ per step
@@ -243,9 +250,10 @@ class Robot3Plant:
             shove_changed = True
         else:
             shove_changed = self._shove_on
-        if np.any(self._shove_force):
+        if np.any(self._shove_force) or np.any(self._shove_moment):
             if self._shove_q is None:  # once per state (a changed contact set rewrites it at the same state)
-                self._shove_q = self.kin.body_point_force(self._x0, self._shove_point, self._shove_force)
+                mom = self._shove_moment if np.any(self._shove_moment) else None
+                self._shove_q = self.kin.body_point_force(self._x0, self._shove_point, self._shove_force, mom)
             mbs.SetObjectParameter(self._linear, "forceVector", self._f_contact + self._shove_q)
             self._shove_on = True
         elif shove_changed:
