@@ -7,7 +7,8 @@ buffers: a view of the target FMU's input buffer (one raw ``Set`` per FMU and st
 
 * a plant sensor field (``Sensors.<output>``, read each step),
 * a scenario command (row k of the schedule's array; the scenario's commands that feed one FMU in a
-  contiguous block are merged into one (n_steps, width) array, one copy per step), or
+  contiguous block are merged into one (n_steps, width) array, one copy per step) or the disturbance's
+  wrench (row k of :meth:`cosim.scenario.Schedule.disturbance`), or
 * an earlier FMU's output buffer (a view of its ``Get`` buffer).
 
 Connections into the plant become the plant inputs, handed over after the last FMU has stepped (an FMU
@@ -22,7 +23,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from cosim.connections import Connection, check_table
+from cosim.connections import WRENCH, Connection, check_table
 from cosim.fmu import ConnectionTableError, Fmu, Port, element_names
 
 #: source kinds of a copy
@@ -135,6 +136,9 @@ def compile_plan(connections: Sequence[Connection], fmus: Mapping[str, Fmu], sch
         elif c.source == "scenario" and not hasattr(schedule, c.output):
             raise ConnectionTableError(f"connection {c}: the scenario schedule has no command {c.output!r}",
                                        "scenario", "resolve")
+        elif c.source == "disturbance" and c.output not in WRENCH:
+            raise ConnectionTableError(f"connection {c}: the disturbance has outputs {', '.join(WRENCH)}",
+                                       "disturbance", "resolve")
     stages = []
     for role, fmu in fmus.items():  # insertion order = Gauss-Seidel order (check_table verified the table)
         feeds = [c for c in connections if c.target == role]
@@ -168,8 +172,9 @@ def _copy(c: Connection, fmus: Mapping[str, Fmu], outputs: Outputs, schedule: ob
     dst = None
     if c.source == "plant":
         return Copy((c,), dst, PLANT, c.output)
-    if c.source == "scenario":
-        rows = np.ascontiguousarray(getattr(schedule, c.output), dtype=float)
+    if c.source in ("scenario", "disturbance"):
+        arr = getattr(schedule, c.output) if c.source == "scenario" else schedule.disturbance(c.output)
+        rows = np.ascontiguousarray(arr, dtype=float)
         if rows.ndim != 2 or rows.shape[1] != c.size:
             raise ConnectionTableError(f"connection {c}: the schedule's {c.output} has shape {rows.shape}, "
                                        f"expected (n_steps, {c.size})", "scenario", "resolve")

@@ -27,8 +27,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from controller.description import RobotDescription
-from cosim.connections import CONNECTIONS, Connection
-from cosim.exchange import FMU, PLANT, ExchangePlan, compile_plan, non_finite
+from cosim.connections import CONNECTIONS, PLANT_INPUTS, TOPIC_OF, WRENCH, Connection, Logged, logged_signals
+from cosim.exchange import FMU, PLANT, SCENARIO, ExchangePlan, compile_plan, non_finite
 from cosim.fmu import ConnectionTableError, CosimError, Fmu, Port
 from cosim.mcap_log import RunLogger
 from cosim.scenario import Schedule
@@ -95,7 +95,8 @@ class CoSimulation:
         ctrl = controller_fmu if isinstance(controller_fmu, Fmu) else Fmu("controller", controller_fmu)
         self.fmus = {"controller": ctrl, "actuators": Fmu("actuators", actuators_fmu)}
         self.parameters = {k: dict(v) for k, v in (parameters or {}).items()}
-        self.plan: ExchangePlan = compile_plan(connections, self.fmus, schedule, {"tau": robot.n_joints})
+        self.connections = tuple(connections)
+        self.plan: ExchangePlan = compile_plan(connections, self.fmus, schedule, PLANT_INPUTS)
         self.param_ports = {role: self._parameter_ports(role, fmu) for role, fmu in self.fmus.items()}
         self._rates = (tf_rate, scene_rate)
         self.timing = Timing()
@@ -140,15 +141,29 @@ class CoSimulation:
                     "generation_tool": f.md.generationTool or "", "model_name": f.md.modelName}
                 for r, f in self.fmus.items()}
 
+    def _received(self, r: Logged) -> np.ndarray | str:
+        """The buffer a logged signal is read from: the plant's Sensors attribute, or the view of what the
+        connection's target received (its input port, or the plant's input array)."""
+        if r.source == "plant" and r.topic == TOPIC_OF["plant"]:
+            return r.signal
+        c = next(c for c in self.connections if (c.source, c.output) == (r.source, r.signal)
+                 and TOPIC_OF[c.target] == r.topic)
+        if c.target == "plant":
+            return dict(self.plan.plant_inputs)[c.input].dst
+        st = next(st for st in self.plan.stages if st.role == c.target)
+        return st.in_port.view[st.in_slices[c.input]]
+
     def _step_logger(self) -> StepLogger | None:
         if self.log is None:
             return None
-        act = self.plan.stages[[s.role for s in self.plan.stages].index("actuators")]
-        tau = dict(self.plan.plant_inputs)["tau"].dst
+        topics: dict[str, list[tuple[str, int, Any]]] = {TOPIC_OF["plant"]: []}
+        for role in self.fmus:  # every FMU output on the FMU's topic
+            topics[TOPIC_OF[role]] = [(b, v.size, v) for b, v in self.outputs(role).items()]
+        for r in logged_signals(self.connections):
+            topics[r.topic].append((r.field, r.size, self._received(r)))
         tf_rate, scene_rate = self._rates
-        return StepLogger(self.log, self.robot, self.schedule, self.h, self.outputs("controller"),
-                          self.outputs("actuators"), act.in_port.view[act.in_slices["duty"]], tau, tf_rate,
-                          scene_rate, batch=self.log_batch)
+        return StepLogger(self.log, self.robot, self.schedule, self.h, topics, tf_rate, scene_rate,
+                          batch=self.log_batch)
 
     # ------------------------------------------------------------------ exchange
     def _exchange(self, step_log: StepLogger | None, progress: Callable[[int, float], None] | None,
@@ -159,11 +174,20 @@ class CoSimulation:
         # everything the step needs is resolved here, once: buffer views, bound calls, copy lists
         stages = [(st.role, st.copies, st.in_port, st.out_ports, st.fmu.set, st.fmu.do_step, st.fmu.get,
                    self.fault.get(st.role, np.inf), [0.0]) for st in plan.stages]
-        setters = [(name, cp, getattr(self.plant, f"set_{'torques' if name == 'tau' else name}"))
-                   for name, cp in plan.plant_inputs]
+        plant_copies = [cp for _, cp in plan.plant_inputs]
+        plant_in = dict(plan.plant_inputs)
+        set_torques, tau = self.plant.set_torques, plant_in["tau"].dst
         set_shove = self.plant.set_shove
-        shove = self.schedule.shove
-        shove_changes = np.r_[True, np.any(np.diff(shove, axis=0) != 0, axis=1)].tolist()
+        # the wrench (a table without it: none); the plant holds it, so it is handed over when it changes
+        n = self.schedule.n_steps
+        wrench = [plant_in.get(name) for name in WRENCH]  # force, moment
+        if any(cp is not None and cp.kind is not SCENARIO for cp in wrench):
+            raise ConnectionTableError("the plant's force and moment must come from per-step rows (the disturbance "
+                                       "or the scenario): the plant holds the wrench between changes", "plant",
+                                       "resolve")
+        f_dst, m_dst = (np.zeros(3) if cp is None else cp.dst for cp in wrench)
+        wrench_rows = np.hstack([np.zeros((n, 3)) if cp is None else cp.src for cp in wrench])
+        wrench_changes = np.r_[True, np.any(np.diff(wrench_rows, axis=0) != 0, axis=1)].tolist()
         write_log = step_log.write if step_log is not None else None
         pace = self.pace
         self._stage_time = {role: acc for role, *_, acc in stages}
@@ -196,15 +220,15 @@ class CoSimulation:
                 dt = pc() - ta
                 acc[0] += dt
                 fmu_wall += dt
-            for name, cp, setter in setters:
+            for cp in plant_copies:
                 if cp.kind is not FMU:
                     cp.dst[:] = getattr(s, cp.src) if cp.kind is PLANT else cp.src[k]
                 if not isfinite(cp.dst.sum()):
                     src, call, what = non_finite((cp,))
                     raise SignalError(f"signal into the plant not finite at t = {t:.6f} s: {what}", src, call, t)
-                setter(cp.dst)
-            if shove_changes[k]:  # the plant holds the shove until it is changed
-                set_shove(shove[k])
+            set_torques(tau)
+            if wrench_changes[k]:  # the plant holds the wrench until it is changed
+                set_shove(f_dst, None, m_dst if m_dst.any() else None)
             t5 = pc()
             if write_log is not None:
                 write_log(k, s)

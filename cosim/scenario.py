@@ -68,6 +68,15 @@ class Schedule:
         """Sample times (s)."""
         return np.arange(self.n_steps) * self.h
 
+    def disturbance(self, name: str) -> np.ndarray:
+        """The external wrench on the body per step, as the ``disturbance`` source of the connection table:
+        ``force`` (n, 3) N (the shove) and ``moment`` (n, 3) N m (none in the scenarios: zeros), world frame."""
+        if name == "force":
+            return self.shove
+        if name == "moment":
+            return np.zeros((self.n_steps, 3))
+        raise KeyError(f"the disturbance has outputs force and moment, not {name!r}")
+
 
 @dataclass
 class Scenario:

@@ -10,8 +10,10 @@ the batch's messages with numpy (:meth:`cosim.log_schemas.SignalLayout.encode_ro
 work in bursts keeps it out of the plant solver's way: run between two solver steps, the same Python code
 runs about four times slower (its caches are cold; measured in docs/logging.md).
 
-Topics (one message per macro step): ``/plant`` (sensors, applied torque, shove), ``/controller`` (every
-controller output and its commands), ``/actuators`` (every actuator output and the duty it received);
+Topics (one message per macro step), as :func:`cosim.connections.logged_signals` declares them: ``/plant``
+(sensors, the actuators' torque, the disturbance's wrench), ``/controller`` (every controller output and
+every input it received but q, qd: the commands and the IMU), ``/actuators`` (every actuator output and the
+duty it received);
 ``/tf`` at ``tf_rate``; ``/scene`` and the /log events (shove onsets and ends, controller status changes)
 at ``scene_rate``. A killed run loses at most the batch in progress and what came after the logger's last
 flush.
@@ -19,33 +21,23 @@ flush.
 from __future__ import annotations
 
 import operator
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from controller.description import RobotDescription
-from controller.interface import INPUTS, Status
+from controller.interface import Status
 from cosim.foxglove import TfTree, quat_from_rpy, scene_update
 from cosim.log_schemas import timestamp_field
 from cosim.mcap_log import RunLogger
 
-#: the scenario's commands logged on /controller (sizes from controller/interface.py)
-COMMAND_SIGNALS = {s.name: s.size for s in INPUTS if s.name in ("pose_cmd", "stance_weight", "swing_target")}
 #: macro steps per batch (0.2 s of simulated time at h = 1 ms): each batch's encoding and writing starts cold
 #: (measured in the shove: logging 23 % of the plant's time with batches of 20 steps, 18 % with 50, 11 % with
 #: 200, no better with 500 or 1000); a live run uses small batches instead (cosim.run.LIVE_BATCH_STEPS)
 BATCH_STEPS = 200
-#: /plant fields taken from the plant's Sensors object (the rest: tau from the exchange, shove from the schedule)
-SENSOR_FIELDS = ("body_pos", "body_rpy", "body_vel", "body_omega", "q", "qd", "foot_pos", "contact_point",
-                 "contact_force", "in_contact", "payload_pos")
-
-
-def plant_signals(robot: RobotDescription) -> dict[str, int]:
-    """Fields of the /plant topic and their sizes, for ``robot``'s joints and legs."""
-    nj, nl = robot.n_joints, len(robot.legs)
-    return {"body_pos": 3, "body_rpy": 3, "body_vel": 3, "body_omega": 3, "q": nj, "qd": nj,
-            "foot_pos": 3 * nl, "contact_point": 3 * nl, "contact_force": 3 * nl, "in_contact": nl,
-            "payload_pos": 3, "tau": nj, "shove": 3}
+#: a topic's fields: (field, size, source) with source a buffer view copied every step or the name of a
+#: ``Sensors`` attribute of the plant (the master derives them from cosim.connections.logged_signals)
+Topics = Mapping[str, Sequence[tuple[str, int, "np.ndarray | str"]]]
 
 
 _QUIET_BITS = int(Status.NEW_SAMPLE)
@@ -70,14 +62,13 @@ def _owner(view: np.ndarray) -> tuple[np.ndarray, int]:
 class StepLogger:
     """Per-step logging of one run into ``log``.
 
-    ``controller``/``actuators``: the FMUs' output views; ``duty_in``: the actuators' received duty;
-    ``tau``: the torque handed to the plant; ``schedule``: the scenario's per-step commands and shove.
+    ``topics``: every signal topic's fields and their sources (:data:`Topics`); /plant must hold the
+    sensors the /tf tree and /scene read (body_pos, body_rpy, q, contact_point, contact_force, in_contact);
+    ``schedule``: the scenario's shove (for the /log events).
     """
 
-    def __init__(self, log: RunLogger, robot: RobotDescription, schedule: Any, h: float,
-                 controller: Mapping[str, np.ndarray], actuators: Mapping[str, np.ndarray],
-                 duty_in: np.ndarray, tau: np.ndarray, tf_rate: float, scene_rate: float,
-                 batch: int = BATCH_STEPS):
+    def __init__(self, log: RunLogger, robot: RobotDescription, schedule: Any, h: float, topics: Topics,
+                 tf_rate: float, scene_rate: float, batch: int = BATCH_STEPS):
         if batch < 1:
             raise ValueError(f"batch = {batch} steps must be >= 1")
         self.log, self.schedule = log, schedule
@@ -86,42 +77,43 @@ class StepLogger:
         self.scene_every = max(1, int(round(1.0 / (scene_rate * h))))
         self._last_k = schedule.n_steps - 1
         self._tf = TfTree.from_robot(robot)
-        # every buffered source: FMU outputs, received duty, applied torque; grouped by the buffer they view
-        sources = {("c", n): v for n, v in controller.items()}
-        sources.update({("a", n): v for n, v in actuators.items()})
-        sources[("a", "duty")], sources[("p", "tau")] = duty_in, tau
+        # every buffered source, grouped by the buffer it views (one copy per buffer and step), then the
+        # plant's sensors of the step (new arrays every step)
         owners: list[np.ndarray] = []
         col: dict[tuple[str, str], slice] = {}
         width = 0
         starts: dict[int, int] = {}
-        for key, v in sources.items():
-            owner, start = _owner(np.asarray(v))
-            if id(owner) not in starts:
-                starts[id(owner)] = width
-                owners.append(owner)
-                width += owner.size
-            a = starts[id(owner)] + start
-            col[key] = slice(a, a + v.size)
-        # then the plant's sensors of the step (new arrays every step, in the order of SENSOR_FIELDS)
-        plant = plant_signals(robot)
-        for f in SENSOR_FIELDS:
-            col[("s", f)] = slice(width, width + plant[f])
-            width += plant[f]
+        sensors: list[tuple[str, str, int]] = []
+        self._fields: dict[str, list[str]] = {}
+        for topic, fields in topics.items():
+            names = self._fields.setdefault(topic, [])
+            for name, size, src in fields:
+                if name in names:
+                    raise ValueError(f"{topic} field {name!r} declared twice (cosim.connections.logged_signals)")
+                names.append(name)
+                if isinstance(src, str):
+                    sensors.append((topic, name, size))
+                    continue
+                v = np.asarray(src)
+                owner, start = _owner(v)
+                if id(owner) not in starts:
+                    starts[id(owner)] = width
+                    owners.append(owner)
+                    width += owner.size
+                a = starts[id(owner)] + start
+                col[(topic, name)] = slice(a, a + v.size)
+        for topic, name, size in sensors:
+            col[(topic, name)] = slice(width, width + size)
+            width += size
         self._owners, self._col = tuple(owners), col
-        self._sensors = operator.attrgetter(*SENSOR_FIELDS)
+        attrs = [src for fields in topics.values() for _, _, src in fields if isinstance(src, str)]
+        self._sensors = operator.attrgetter(*attrs) if len(attrs) > 1 else (lambda s: (getattr(s, attrs[0]),))
         self._rows = np.empty((batch, width))
         self._ks: list[int] = []
-        self._ctrl_names, self._act_names = list(controller), [*actuators, "duty"]
         self._n_legs = len(robot.legs)
         self._state = {"status": 0, "shove_on": False, "status_next": 0}
-        log.add_signal_topic("/plant", plant)
-        self._plant_names = list(plant)
-        cf = {b: v.size for b, v in controller.items()}
-        cf.update(COMMAND_SIGNALS)
-        log.add_signal_topic("/controller", cf)
-        af = {b: v.size for b, v in actuators.items()}
-        af["duty"] = duty_in.size
-        log.add_signal_topic("/actuators", af)
+        for topic, fields in topics.items():
+            log.add_signal_topic(topic, {name: size for name, size, _ in fields})
 
     def write(self, k: int, s: Any) -> None:
         """Log macro step ``k`` (time k h) with the plant's sensors ``s``: one copy of the exchanged buffers
@@ -138,22 +130,17 @@ class StepLogger:
         n = len(self._ks)
         if n == 0 or self.log.finished:
             return
-        ks, rows, col, sch, log = np.array(self._ks), self._rows[:n], self._col, self.schedule, self.log
+        ks, rows, col, log = np.array(self._ks), self._rows[:n], self._col, self.log
         t_ns = (ks * self.h_ns).tolist()
         stamps = [timestamp_field(t) for t in t_ns]
-        plant = {f: rows[:, col[("s", f)]] for f in SENSOR_FIELDS}
-        plant["tau"], plant["shove"] = rows[:, col[("p", "tau")]], sch.shove[ks]
-        log.signal_batch("/plant", t_ns, [plant[f] for f in self._plant_names], stamps)  # the declared order
-        ctrl = [rows[:, col[("c", f)]] for f in self._ctrl_names]
-        ctrl += [getattr(sch, name)[ks] for name in COMMAND_SIGNALS]  # in the topic's declared order
-        log.signal_batch("/controller", t_ns, ctrl, stamps)
-        log.signal_batch("/actuators", t_ns, [rows[:, col[("a", f)]] for f in self._act_names], stamps)
+        for topic, names in self._fields.items():  # in each topic's declared order
+            log.signal_batch(topic, t_ns, [rows[:, col[(topic, f)]] for f in names], stamps)
         tf = np.flatnonzero(ks % self.tf_every == 0)
-        if tf.size:
-            rpy = plant["body_rpy"][tf]
+        if tf.size:  # the TF tree from the plant's body pose and joint angles
+            pos, rpy = rows[tf, col[("/plant", "body_pos")]], rows[tf, col[("/plant", "body_rpy")]]
             t_tf = [t_ns[i] for i in tf]
-            log.encoded_batch("/tf", t_tf, self._tf.encoded_batch(t_tf, plant["body_pos"][tf],
-                                                                  quat_from_rpy(rpy.T).T, plant["q"][tf]))
+            log.encoded_batch("/tf", t_tf, self._tf.encoded_batch(t_tf, pos, quat_from_rpy(rpy.T).T,
+                                                                  rows[tf, col[("/plant", "q")]]))
         for i in np.flatnonzero(ks % self.scene_every == 0):
             self._scene(t_ns[i], rows[i])
             self._events(t_ns[i], int(ks[i]), rows[i])
@@ -171,15 +158,15 @@ class StepLogger:
             self.log.log(k * self.h_ns, "FATAL", message, name=f"robot3.{component or 'cosim'}")
 
     def _value(self, row: np.ndarray, name: str) -> np.ndarray | None:
-        sl = self._col.get(("c", name))
+        sl = self._col.get(("/controller", name))
         return None if sl is None else row[sl]
 
     def _scene(self, t_ns: int, row: np.ndarray) -> None:
         col = self._col
-        cp = row[col[("s", "contact_point")]].reshape(self._n_legs, 3)
-        cf = row[col[("s", "contact_force")]].reshape(self._n_legs, 3)
-        inc = row[col[("s", "in_contact")]] > 0.5
-        body_pos = row[col[("s", "body_pos")]]
+        cp = row[col[("/plant", "contact_point")]].reshape(self._n_legs, 3)
+        cf = row[col[("/plant", "contact_force")]].reshape(self._n_legs, 3)
+        inc = row[col[("/plant", "in_contact")]] > 0.5
+        body_pos = row[col[("/plant", "body_pos")]]
         cop = self._value(row, "cop")
         cop_world = None
         if cop is not None and np.any(inc):

@@ -249,16 +249,23 @@ def test_step_logger_batches_copy_every_step_and_write_every_topic(tmp_path):
     robot = load_robot()
     n, h = 123, 1e-3  # not a multiple of the batch
     sch = load_scenario("shove", {"settle": 0.02, "shove.duration": 0.03}).schedule(robot, h, duration=n * h)
+    from cosim.connections import PLANT_SENSORS
+
     real, ints, act, act_in = np.zeros(5), np.zeros(1, dtype=np.int32), np.zeros(30), np.zeros(72)
-    ctrl = {"cop": real[0:2], "n": real[2:5], "status": ints}
-    acts = {"tau": act[:24], "x": act[24:]}
+    cmd, shove = np.zeros(30), np.zeros(3)  # the controller's command inputs as received, the plant's force
+    topics = {
+        "/plant": [(f, size, f) for f, size in PLANT_SENSORS] + [("tau", 24, act[:24]), ("shove", 3, shove)],
+        "/controller": [("cop", 2, real[0:2]), ("n", 3, real[2:5]), ("status", 1, ints), ("stance_weight", 6, cmd[:6]),
+                        ("pose_cmd", 6, cmd[6:12]), ("swing_target", 18, cmd[12:])],
+        "/actuators": [("tau", 24, act[:24]), ("x", 6, act[24:]), ("duty", 24, act_in[:24])],
+    }
     rng = np.random.default_rng(8)
     with RunLogger(tmp_path / "s.mcap") as log:
-        slog = StepLogger(log, robot, sch, h, ctrl, acts, act_in[:24], act[:24], tf_rate=100.0, scene_rate=50.0,
-                          batch=50)
+        slog = StepLogger(log, robot, sch, h, topics, tf_rate=100.0, scene_rate=50.0, batch=50)
         ref = []
         for k in range(n):
             real[:], ints[:], act[:], act_in[:] = rng.normal(size=5), k % 7, rng.normal(size=30), rng.normal(size=72)
+            cmd[:], shove[:] = np.r_[sch.stance_weight[k], sch.pose_cmd[k], sch.swing_target[k]], sch.shove[k]
             s = types.SimpleNamespace(body_pos=rng.normal(size=3), body_rpy=0.1 * rng.normal(size=3),
                                       body_vel=rng.normal(size=3), body_omega=rng.normal(size=3),
                                       q=robot.nominal_q + 0.01 * rng.normal(size=24), qd=rng.normal(size=24),

@@ -253,7 +253,9 @@ def test_connection_table_compiles_into_the_copies_the_exchange_runs(fmus3):
     robot = load_robot()
     sched = load_scenario("stand").schedule(robot, 1e-3, 0.01)
     fmus = {"controller": Fmu("controller", fmus3["controller"]), "actuators": Fmu("actuators", fmus3["actuators"])}
-    plan = compile_plan(CONNECTIONS, fmus, sched, {"tau": robot.n_joints})
+    from cosim.connections import PLANT_INPUTS
+
+    plan = compile_plan(CONNECTIONS, fmus, sched, PLANT_INPUTS)
     covered = [c for st in plan.stages for cp in st.copies for c in cp.connections]
     covered += [c for _, cp in plan.plant_inputs for c in cp.connections]
     assert sorted(map(str, covered)) == sorted(map(str, CONNECTIONS))
@@ -274,6 +276,9 @@ def test_connection_table_compiles_into_the_copies_the_exchange_runs(fmus3):
     assert np.shares_memory(duty.src, plan.outputs.view("controller", "duty"))
     name, tau = plan.plant_inputs[0]
     assert name == "tau" and tau.kind == FMU and tau.dst is tau.src  # handed over without a copy
+    wrench = dict(plan.plant_inputs)  # the disturbance: the schedule's shove rows and zero moment rows
+    np.testing.assert_array_equal(wrench["force"].src, sched.shove)
+    assert wrench["moment"].src.shape == (sched.n_steps, 3) and not wrench["moment"].src.any()
     bad = CONNECTIONS + (Connection("controller", "nonexistent", "actuators", "extra", 2),)
     with pytest.raises(ConnectionTableError, match="nonexistent"):
-        compile_plan(bad, fmus, sched, {"tau": robot.n_joints})
+        compile_plan(bad, fmus, sched, PLANT_INPUTS)

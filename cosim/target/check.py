@@ -73,22 +73,39 @@ def params_from_overrides(overrides: Mapping[str, object]) -> np.ndarray:
     return p
 
 
-def mcap_case(path: Path, max_steps: int | None = None) -> Case:
-    """The controller inputs of a co-simulation run (plant q, qd and the scenario's commands per macro step,
-    dt = the macro step) with the run's controller parameters."""
+def mcap_case(path: Path, max_steps: int | None = None, connections: tuple | None = None) -> Case:
+    """The controller inputs of a co-simulation run, per macro step, with the run's controller parameters:
+    every input the connection table feeds the controller, read where the run log records it
+    (:func:`cosim.connections.recorded`: q, qd on /plant; the commands and the IMU on /controller), and
+    ``dt`` = the macro step (the master's, not a connection)."""
+    from cosim.connections import CONNECTIONS, recorded
     from cosim.mcap_read import read_run
 
+    table = CONNECTIONS if connections is None else connections
     run = read_run(path)
-    plant, ctrl = run.signal("/plant"), run.signal("/controller")
     pars = run.meta("parameters")
     h = float(pars["master"]["h"])
-    n = min(len(plant["t"]), len(ctrl["t"]))
+    feeds = [c for c in table if c.target == "controller"]
+    fed = {c.input for c in feeds} | {"dt"}
+    unfed = [s.name for s in itf.INPUTS if s.name not in fed]
+    if unfed:
+        raise TargetError(f"controller inputs {unfed} are fed by no connection of cosim/connections.py", "target",
+                          "mcap")
+    topics: dict[str, dict[str, np.ndarray]] = {}
+    cols = {}
+    for c in feeds:
+        r = recorded(c.source, c.output, table)
+        sig = topics.setdefault(r.topic, run.signal(r.topic))
+        if r.field not in sig:
+            raise TargetError(f"{path}: {r.topic} has no field {r.field!r} ({c}); the log predates it: record it "
+                              "again with `robot3 run`", "target", "mcap")
+        cols[c.input] = sig[r.field]
+    n = min(len(v) for v in cols.values())
     if max_steps is not None:
         n = min(n, max_steps)
     u = np.zeros((n, itf.total_size(itf.INPUTS)))
-    for name, src in (("q", plant), ("qd", plant), ("stance_weight", ctrl), ("pose_cmd", ctrl),
-                      ("swing_target", ctrl)):
-        u[:, LAY_IN[name]] = src[name][:n]
+    for name, values in cols.items():
+        u[:, LAY_IN[name]] = values[:n]
     u[:, LAY_IN["dt"]] = h
     return Case(f"mcap:{path.parent.name}", params_from_overrides(pars.get("controller", {})), u)
 
