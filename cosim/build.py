@@ -30,8 +30,8 @@ def _fmus(force: bool) -> None:
 def _plant_fmu(force: bool) -> None:
     from fmus.python_fmu import build
 
-    for version, path in build(force=force).items():
-        print(f"  FMI {version} RobotPlant: {path}", flush=True)
+    for (name, version), path in build(force=force).items():
+        print(f"  FMI {version} {name}: {path}", flush=True)
 
 
 # Ordered: the pneumatics export checks the committed actuator curve the controller reads (a stale curve stops
@@ -40,7 +40,7 @@ STEPS: list[tuple[str, Callable[[bool], None]]] = [
     ("pneumatics", _pneumatics),  # before controller: checks controller/data/actuator_curve.json
     ("controller", _controller),
     ("fmus", _fmus),  # wraps the controller and pneumatics C APIs
-    ("plant_fmu", _plant_fmu),  # the Exudyn plant as a Python FMU (pythonfmu3 / pythonfmu)
+    ("plant_fmu", _plant_fmu),  # the Exudyn plant and the wrench schedule as Python FMUs (pythonfmu3 / pythonfmu)
 ]
 
 

@@ -3,7 +3,8 @@
 This file is copied into the FMU's ``resources/`` with ``robotplant_table.json`` (the variable table of
 :mod:`fmus.RobotPlant`), a copy of ``plant_exudyn`` and of the robot description; it imports nothing of the
 project but those copies. The generated script of each FMI version (``RobotPlant.py``, written by
-:mod:`fmus.python_fmu`) subclasses its library's slave class and calls :func:`bind` and the hooks below.
+:mod:`fmus.python_fmu`) subclasses its library's slave class and delegates to :class:`PlantSlave`. The
+WrenchSchedule FMU (an external wrench as a time table) is built from this file too (:class:`WrenchSlave`).
 
 Stepping: the plant runs ONE Exudyn solver call (``Robot3Plant.run``) in a worker thread, exactly as under
 the project's own master; its pre-step exchange hands the sensors at t_k to the FMU (the outputs) and waits
@@ -142,13 +143,16 @@ class _Runner:
             self._thread.join(timeout=60.0)
 
 
-class PlantSlave:
-    """The version-independent state and behaviour of the plant FMU (held by the library's slave object)."""
+class TableSlave:
+    """The variables of a Python FMU from its JSON table, registered with the FMI library's classes (held by
+    the library's slave object); subclasses add the behaviour."""
+
+    table_file = TABLE_FILE
 
     def __init__(self, owner: Any, resources: str | None, variable_kinds: dict[str, Any], fmi: int):
         self.owner, self.fmi = owner, fmi
         self.resources = Path(resources) if resources else Path(__file__).resolve().parent
-        rows = json.loads((self.resources / TABLE_FILE).read_text())
+        rows = json.loads((self.resources / self.table_file).read_text())
         self.rows = rows
         self.values: dict[str, list[float]] = {}
         for r in rows:
@@ -191,7 +195,7 @@ class PlantSlave:
         self.owner.register_variable(cls(r["name"], **kw), nested=False)
 
     def _time(self) -> float:
-        return 0.0 if self.runner is None else self.runner.k * self.h
+        return 0.0
 
     def fmi2_initial_unknowns(self, root: Any) -> Any:
         """FMI 2: ModelStructure/InitialUnknowns lists every output (initial="calculated"); pythonfmu omits it."""
@@ -207,6 +211,19 @@ class PlantSlave:
 
     def units(self) -> list[str]:
         return sorted({r["unit"] for r in self.rows if r["unit"] not in ("", "1") and r["type"] == "Real"})
+
+    def setup(self, stop_time: float | None) -> None:
+        self.stop_time = stop_time
+
+    def stop(self) -> None:
+        pass
+
+
+class PlantSlave(TableSlave):
+    """The version-independent state and behaviour of the plant FMU."""
+
+    def _time(self) -> float:
+        return 0.0 if self.runner is None else self.runner.k * self.h
 
     # ------------------------------------------------------------------ life cycle
     def config(self, plant_exudyn: Any) -> Any:
@@ -245,9 +262,6 @@ class PlantSlave:
             return dataclasses.replace(cfg, **over).validate()
         except plant_exudyn.PlantConfigError as exc:
             raise PlantFmuError(f"RobotPlant FMU parameters: {exc}") from None
-
-    def setup(self, stop_time: float | None) -> None:
-        self.stop_time = stop_time
 
     def start(self) -> None:
         """exitInitializationMode: build the plant, start its solver run, publish the outputs at t = 0."""
@@ -305,3 +319,59 @@ class PlantSlave:
         if self.runner is not None:
             self.runner.stop()
             self.runner = None
+
+
+WRENCH_TABLE_FILE = "wrenchschedule_table.json"
+TIME_TOLERANCE = 1e-9  # s: a row starts at the communication point within this of its time
+
+
+class WrenchSlave(TableSlave):
+    """The WrenchSchedule FMU: a piecewise-constant time table of an external wrench (force, moment).
+
+    Row i (1 <= i <= n_rows, times increasing) holds from ``row_time[i]`` on; before the first row the
+    wrench is zero. The outputs at a communication point t are the row holding at t (exitInitialization: t =
+    the start time; after doStep(t, h): t + h), so a master that hands outputs over after each step (Jacobi)
+    gives its partner over [t_k, t_k + h] the row holding at t_k, as the project's master does."""
+
+    table_file = WRENCH_TABLE_FILE
+
+    def __init__(self, *args: Any, **kw: Any):
+        super().__init__(*args, **kw)
+        self.t = 0.0
+
+    def _time(self) -> float:
+        return self.t
+
+    def _rows(self) -> tuple[list[float], list[list[float]]]:
+        v = self.values
+        n = int(v["n_rows"][0])
+        cap = len(v["row_time"])
+        if not 0 <= n <= cap:
+            raise PlantFmuError(f"WrenchSchedule FMU: n_rows = {n} must be in 0..{cap}")
+        times = [float(x) for x in v["row_time"][:n]]
+        if any(b <= a for a, b in zip(times, times[1:])) or not all(math.isfinite(x) for x in times):
+            raise PlantFmuError("WrenchSchedule FMU: row_time[1..n_rows] must be finite and increasing")
+        rows = [[float(x) for x in v["row_force"][3 * i:3 * i + 3] + v["row_moment"][3 * i:3 * i + 3]]
+                for i in range(n)]
+        return times, rows
+
+    def _publish(self) -> None:
+        w = [0.0] * 6
+        for ti, row in zip(self._times, self._table):
+            if ti <= self.t + TIME_TOLERANCE:
+                w = row
+            else:
+                break
+        self.values["force"][:] = w[:3]
+        self.values["moment"][:] = w[3:]
+
+    def start(self, start_time: float = 0.0) -> None:
+        self._times, self._table = self._rows()
+        self.t = start_time
+        self._publish()
+
+    def do_step(self, t: float, h: float) -> None:
+        if not h > 0:
+            raise PlantFmuError(f"WrenchSchedule FMU: communication step {h} s must be > 0")
+        self.t = t + h
+        self._publish()
