@@ -1,4 +1,5 @@
-"""The ``robot3`` command line: build, example, run, list, plot, info, target check, export-c (and sweep, envelope)."""
+"""The ``robot3`` command line: build, example, run, list, plot, info, target check, export-c, export-ssp (and
+sweep, envelope)."""
 from __future__ import annotations
 
 import argparse
@@ -153,6 +154,27 @@ def _cmd_export_c(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export_ssp(args: argparse.Namespace) -> int:
+    from cosim.fmu import CosimError
+    from cosim.run import parse_sets
+    from cosim.scenario import ScenarioError
+    from cosim.ssp import SspExportError, export_ssp, validate_ssd
+
+    try:
+        res = export_ssp(args.scenario, args.out, fmi=int(args.fmi), sets=parse_sets(args.set or []),
+                         duration=args.duration, build=not args.no_build)
+    except (SspExportError, ScenarioError, CosimError) as exc:
+        print(f"robot3 export-ssp: {exc}", file=sys.stderr)
+        return 2
+    problems = validate_ssd(res.path)
+    if problems:
+        print(f"robot3 export-ssp: {res.path} does not validate against SSP 1.0: {problems[0]}", file=sys.stderr)
+        return 2
+    print(f"wrote {res.path}: SSP 1.0, FMI {res.fmi}, components controller, actuators, plant, disturbance, "
+          f"{len(res.connections)} connections, step {res.h:g} s, {res.n_steps} steps (docs/whole-system.md)")
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The argument parser of ``robot3`` (one sub-parser per subcommand)."""
     p = argparse.ArgumentParser(prog="robot3", description="Robot III posture control: build, run, inspect")
@@ -213,6 +235,16 @@ def make_parser() -> argparse.ArgumentParser:
     ex.add_argument("--no-measure", action="store_true",
                     help="do not run the target check for the README's cost figures")
     ex.set_defaults(func=_cmd_export_c)
+    sp = sub.add_parser("export-ssp", help="write the whole robot (controller, actuators, plant, the scenario's "
+                        "disturbance) as an SSP 1.0 archive for ecos, libcosim, OMSimulator or fmpy")
+    sp.add_argument("scenario", help="scenario name (see `robot3 list`) or path to a scenario .toml")
+    sp.add_argument("out", help="the .ssp file to write")
+    sp.add_argument("--fmi", choices=("2", "3"), default="3",
+                    help="FMI version of the FMUs (default 3; libcosim and fmpy.ssp need 2)")
+    sp.add_argument("--duration", type=float, help="simulated time (s); default the scenario's length")
+    sp.add_argument("--set", action="append", metavar="NAME=VALUE", help="parameter override, as for `robot3 run`")
+    sp.add_argument("--no-build", action="store_true", help="use the FMUs as built (skip `robot3 build`)")
+    sp.set_defaults(func=_cmd_export_ssp)
     from cosim.sweep.cli import add_parser as _add_sweep_parser  # robot3 sweep (docs/cosimulation.md)
 
     _add_sweep_parser(sub)

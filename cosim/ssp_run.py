@@ -187,6 +187,34 @@ def run_ecos(ssp: str | Path, n_steps: int | None = None) -> Trajectory:
     return _trajectory(np.array(rows), h, wall)
 
 
+def run_libcosim(ssp: str | Path, n_steps: int | None = None) -> Trajectory:
+    """libcosim (PyPI libcosimpy, FMI 2 only) loads the SSP with its fixed-step algorithm; Jacobi."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    sysd = read_system(ssp)
+    h = sysd.h
+    n = int(round(sysd.stop_time / h)) if n_steps is None else n_steps
+    ex = CosimExecution.from_ssp_file(str(ssp), step_size=int(round(h * 1e9)))
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    idx = ex.slave_index_from_instance_name("plant")
+    refs = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
+    vr = [refs[nm] for nm in RECORD]
+    rows = []
+    wall0 = time.perf_counter()
+    for _ in range(n):
+        ex.step(1)
+        rows.append(obs.last_real_values(idx, vr))
+    wall = time.perf_counter() - wall0
+    ex.stop()
+    # the observer's values after step k are those at t_{k+1} (libcosim initialises on the first step)
+    rows = np.array(rows)
+    return Trajectory((np.arange(len(rows)) + 1) * h, rows[:, :6], rows[:, 6:30], wall)
+
+
 def run_fmpy(ssp: str | Path, n_steps: int | None = None) -> Trajectory:
     """``fmpy.ssp.simulate_ssp`` (FMI 2 components only) with the SSVs as one prefixed parameter set."""
     from fmpy.ssp.simulation import simulate_ssp
@@ -218,8 +246,10 @@ def main(argv: list[str]) -> int:
         tr = run_ecos(ssp, n)
     elif tool == "fmpy":
         tr = run_fmpy(ssp, n)
+    elif tool == "libcosim":
+        tr = run_libcosim(ssp, n)
     else:
-        print(f"tool must be own, ecos or fmpy, got {tool!r}", file=sys.stderr)
+        print(f"tool must be own, ecos, fmpy or libcosim, got {tool!r}", file=sys.stderr)
         return 2
     tr.save(out)
     return 0
