@@ -38,6 +38,7 @@ nav:
   - Pneumatics: pneumatics.md
   - Co-simulation: cosimulation.md
   - FMUs: fmus.md
+  - Whole system in other tools: whole-system.md
   - C API: c-api.md
   - Plant: plant.md
   - Logging: logging.md
