@@ -170,6 +170,10 @@ def case_errors(version: int, path: str, args: dict) -> dict:
         attempt("init", lambda: _init(fmu, version, {}, {"ground": 4}), log)
     elif kind == "missing_dependency":
         attempt("init", lambda: _init(fmu, version, {}), log)
+    elif kind == "fixed_parameter":
+        _init(fmu, version, {"stop_time": 0.01}, stop=0.01)
+        attempt("set_mu", lambda: _set(fmu, version, vr, {"mu": 0.5}), log)
+        return out  # a fatal status: no further call
     else:
         _init(fmu, version, {"stop_time": 0.01}, stop=0.01)
         attempt("nan_input", lambda: (_set(fmu, version, vr, {"tau[3]": float("nan")}),
@@ -181,7 +185,7 @@ def case_errors(version: int, path: str, args: dict) -> dict:
         for k in range(1, 10):
             fmu.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
         attempt("past_stop_time", lambda: fmu.doStep(currentCommunicationPoint=10 * H, communicationStepSize=H), log)
-    if kind not in ("bad_parameter", "file_ground", "missing_dependency"):  # after a fatal status FMI allows no further call
+    if kind not in ("bad_parameter", "file_ground", "missing_dependency"):  # after a fatal status: no further call
         fmu.terminate()
         fmu.freeInstance()
     return out
@@ -198,13 +202,25 @@ def case_reload(version: int, path: str, args: dict) -> dict:
 
 
 def case_two(version: int, path: str, args: dict) -> dict:
-    """Two instances alive at once in one process."""
+    """Two instances alive at once in one process, stepped in turn: ``a`` with :func:`_inputs`, ``b`` with
+    none and another friction; returns a's rows (to compare with a lone instance's)."""
+    n = int(args.get("n", 40))
     a, vra, _ = _open(version, path, "a")
     b, vrb, _ = _open(version, path, "b")
     a._vr, b._vr = vra, vrb
-    _init(a, version, {"stop_time": 0.01}, stop=0.01)
-    _init(b, version, {"stop_time": 0.01}, stop=0.01)
-    return {"ok": True}
+    _init(a, version, {"stop_time": n * H}, stop=n * H)
+    _init(b, version, {"stop_time": n * H, "mu": 0.3}, stop=n * H)
+    rows = [_get(a, version, vra, OUT)]
+    for k in range(n):
+        _set(a, version, vra, _inputs(k))
+        a.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        b.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        rows.append(_get(a, version, vra, OUT))
+    zb = _get(b, version, vrb, ["body_pose[3]"])[0]
+    for f in (a, b):
+        f.terminate()
+        f.freeInstance()
+    return {"rows": rows, "zb": zb}
 
 
 CASES = {"run": case_run, "reference": case_reference, "errors": case_errors, "reload": case_reload,

@@ -118,12 +118,54 @@ def test_missing_exudyn_is_a_clear_error_not_a_crash(version, tmp_path):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+def test_fixed_parameters_cannot_change_after_initialisation(version):
+    rc, out, err = _worker("errors", version, {"kind": "fixed_parameter"})
+    assert rc == 0, err[-2000:]
+    assert out["set_mu"]["raised"] and any("mu is a fixed parameter" in m for m in out["set_mu"]["errors"]), out
+
+
+@pytest.mark.parametrize("version", VERSIONS)
 def test_reload_and_two_instances_in_a_python_host(version):
     """In a Python host (fmpy, ecospy) the FMU uses the host's interpreter: freeing and loading it again, and
     two instances at once, work (the crashes of the known problem are those of hosts where the FMU starts and
-    finalises its own interpreter; see docs/whole-system.md). Each in a fresh process."""
+    finalises its own interpreter; see docs/whole-system.md). Each case in a fresh process."""
     rc, out, err = _worker("reload", version, {"times": 2})
     assert rc == 0, err[-2000:]
     assert out["z"][0] == out["z"][1]  # the reloaded FMU starts from the same state and computes the same
-    rc, out, err = _worker("two", version)
-    assert rc == 0 and out == {"ok": True}, err[-2000:]
+    rc, two, err = _worker("two", version, {"n": 40})
+    assert rc == 0, err[-2000:]
+    rc, alone, err = _worker("run", version, {"n": 40})
+    assert rc == 0, err[-2000:]
+    np.testing.assert_array_equal(two["rows"], alone["rows"])  # the other instance does not disturb it
+    assert two["zb"] != alone["rows"][-1][2]  # and is a plant of its own (no shove, another friction)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_binary_exports_every_fmi_function(version):
+    import re
+    import zipfile
+
+    import fmpy
+
+    text = (Path(fmpy.__file__).parent / "c-code" / f"fmi{version}Functions.h").read_text()
+    declared = set(re.findall(rf"#define (fmi{version}\w+) +fmi{version}FullName", text))
+    lib = {2: "binaries/linux64/RobotPlant.so", 3: "binaries/x86_64-linux/RobotPlant.so"}[version]
+    with zipfile.ZipFile(_fmu(version)) as z:
+        names = set(z.namelist())
+        assert {"modelDescription.xml", lib, "resources/RobotPlant.py", "resources/robotplant_slave.py",
+                "resources/robotplant_table.json", "resources/plant_exudyn/plant.py",
+                "resources/robotplant_description/robot3.urdf"} <= names
+        data = z.read(lib)
+    import ctypes
+    import tempfile
+
+    with tempfile.NamedTemporaryFile(suffix=".so") as f:
+        f.write(data)
+        f.flush()
+        so = ctypes.CDLL(f.name)  # the export library resolves the Python C API from this (Python) process
+        missing = sorted(fn for fn in declared if not hasattr(so, fn))
+    # a Co-Simulation-only FMU 2.0 needs no Model Exchange function (FMI 2.0, 2.1: the ME interface)
+    me_only = {"fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode",
+               "fmi2CompletedIntegratorStep", "fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives",
+               "fmi2GetEventIndicators", "fmi2GetContinuousStates", "fmi2GetNominalsOfContinuousStates"}
+    assert declared and missing == (sorted(me_only) if version == 2 else [])

@@ -160,6 +160,7 @@ class TableSlave:
         self.runner: _Runner | None = None
         self.stop_time: float | None = None
         self.h = 0.0
+        self.initialized = False  # exitInitializationMode done: fixed parameters are frozen
         # value reference 0: the independent variable (FMI 3, as in the project's C FMUs), then the table's scalars
         if variable_kinds["independent"] is not None:
             owner.register_variable(variable_kinds["Real"]("time", causality=variable_kinds["independent"],
@@ -178,7 +179,12 @@ class TableSlave:
             v = vals[base][i]
             return int(v) if r["type"] == "Integer" else float(v)
 
+        fixed = r["causality"] == "parameter"
+
         def put(v: float) -> None:
+            if fixed and self.initialized:
+                raise PlantFmuError(f"{r['name']} is a fixed parameter: it cannot change after initialisation "
+                                    "(set it before exitInitializationMode)")
             vals[base][i] = v
 
         cls = kinds["Integer" if r["type"] == "Integer" else "Real"]
@@ -284,6 +290,7 @@ class PlantSlave(TableSlave):
         self.runner = _Runner(plant, np, damping, n * cfg.step_size, inputs, self._publish)
         self._read_inputs()
         self.runner.start()
+        self.initialized = True
 
     def _read_inputs(self) -> None:
         for name, arr in self._inputs.items():
@@ -369,6 +376,7 @@ class WrenchSlave(TableSlave):
         self._times, self._table = self._rows()
         self.t = start_time
         self._publish()
+        self.initialized = True
 
     def do_step(self, t: float, h: float) -> None:
         if not h > 0:
