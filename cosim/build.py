@@ -21,10 +21,13 @@ def _controller(force: bool) -> None:
 
 
 def _fmus(force: bool) -> None:
-    from fmus.build import build
+    from fmus.build import build, platforms_note
 
     for (name, version), path in build(force=force).items():
         print(f"  FMI {version} {name}: {path}", flush=True)
+    note = platforms_note()
+    if note:
+        print(f"  {note}", flush=True)
 
 
 # Ordered: the pneumatics export checks the committed actuator curve the controller reads (a stale curve stops

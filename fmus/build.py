@@ -200,6 +200,14 @@ def build_fmu(name: str, version: int, force: bool = False, build_dir: Path = BU
         return fmu
 
 
+def platforms_note() -> str:
+    """One line when this machine builds Linux-only FMUs (no mingw-w64 cross compiler), else ''."""
+    if tc.have_tool(tc.MINGW_CC):
+        return ""
+    return (f"{tc.MINGW_CC} not found: the FMUs are Linux-only (no win64 / x86_64-windows binaries); "
+            "`apt-get install gcc-mingw-w64-x86-64` adds them")
+
+
 def build(force: bool = False, names: Sequence[str] = FMU_NAMES, versions: Sequence[int] = VERSIONS,
           build_dir: Path = BUILD_DIR) -> dict[tuple[str, int], Path]:
     """Build every FMU in both FMI versions; returns {(name, version): path}."""

@@ -34,19 +34,23 @@ def _get_real(inst: Instance):
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("name", FMU_NAMES)
 def test_bad_values_are_rejected_with_the_variable_named(name, version):
+    """Parameters: NaN/inf and out-of-range values are Errors. Inputs: far out of range is an Error (the
+    edge of the range and non-finite inputs are the degraded modes of tests/test_fmu_input_edges.py)."""
     inp, par, par2 = SAMPLE[name]
     inst = Instance(name, version)
     vr_in, vr_par, vr_par2 = inst.vr[inp], inst.vr[par], inst.vr[par2]
     sr = _set_real(inst)
     for bad in (math.nan, math.inf, -math.inf):
-        _expect_error(inst, sr, [vr_in], [bad], match=inp)
         _expect_error(inst, sr, [vr_par], [bad], match=par)
     var = inst.var[par2]
     too_big = float(var.max) * 2 + 1 if var.max is not None else None
     too_small = float(var.min) - 1 - abs(float(var.min)) if var.min is not None else None
-    for v in (too_big, too_small):
-        if v is not None:
-            _expect_error(inst, sr, [vr_par2], [v], match=par2)
+    bounded = [v for v in (too_big, too_small) if v is not None]
+    assert bounded, f"{par2} has no range: pick a ranged parameter for this test"
+    for v in bounded:
+        _expect_error(inst, sr, [vr_par2], [v], match=par2)
+    ranged_in = next(v for v in inst.md.modelVariables if v.causality == "input" and v.max is not None)
+    _expect_error(inst, sr, [ranged_in.valueReference], [float(ranged_in.max) + 10.0], match=ranged_in.name)
     # a rejected multi-value call changes nothing, even the valid entries before the bad one
     inst.init()
     before = np.array(_get_real(inst)([vr_in, vr_par]))

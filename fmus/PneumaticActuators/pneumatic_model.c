@@ -16,6 +16,7 @@ typedef char r3fmu_pn_duty_size[(R3FMU_SIZE_duty == R3PN_N_JOINTS) ? 1 : -1];
 #define R3FMU_PN_PUT_OUTPUT(f) memcpy(v + R3FMU_SLOT_##f, out->f, sizeof out->f);
 
 static void r3fmu_pn_params(const double *v, r3pn_params *p) {
+    memset(p, 0, sizeof *p); /* defined padding: r3pn_init copies p into the state, whose bytes are checksummed */
     r3pn_params_default(p);
     R3PN_PARAMS_DOUBLE(R3FMU_PN_SET_DOUBLE)
     R3PN_PARAMS_INT(R3FMU_PN_SET_INT)

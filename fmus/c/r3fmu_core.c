@@ -17,6 +17,7 @@ static const char *const r3fmu_cat_names[R3FMU_NCAT] = {"logStatusWarning", "log
 typedef struct {
     uint32_t magic;
     uint32_t size;
+    uint32_t checksum; /* FNV-1a of the r3fmu_data that follows: a corrupted blob is refused */
     char token[48];
 } r3fmu_state_header;
 
@@ -309,40 +310,75 @@ r3fmu_status r3fmu_get(r3fmu_instance *inst, const char *fn, int type, const uin
     return R3FMU_OK;
 }
 
-static r3fmu_status r3fmu_check_value(r3fmu_instance *inst, const char *fn, const r3fmu_var *var, double x) {
+/* An input set just outside its range (by at most R3FMU_INPUT_TOL of the range's span, or of max(1, |bound|)
+ * with one bound) is accepted with a Warning and passed on unchanged: the model clamps it and raises its own
+ * flag (PneumaticActuators: flags bit "duty clamped"; PostureController: its sanitiser clamps ranged inputs).
+ * A master that extrapolates, or a round-off in a connector, then gets a warning, not an error. Further out
+ * it is an Error (a unit or wiring mistake that a clamp would hide). A non-finite input is accepted with a
+ * Warning into the model's documented degraded mode (PneumaticActuators: last valid value, flag "input
+ * NaN/Inf, replaced"; PostureController: status INPUT_INVALID, last safe output held). Parameters are
+ * always strict: non-finite or out of range is an Error. */
+#define R3FMU_INPUT_TOL 0.01
+
+static double r3fmu_input_tol(const r3fmu_var *var) {
+    if (var->has_min && var->has_max) return R3FMU_INPUT_TOL * (var->max - var->min);
+    return R3FMU_INPUT_TOL * fmax(1.0, fabs(var->has_min ? var->min : var->max));
+}
+
+static r3fmu_status r3fmu_check_value(r3fmu_instance *inst, const char *fn, const r3fmu_var *var, double x,
+                                      int report) {
+    double lo = var->has_min ? var->min : -HUGE_VAL, hi = var->has_max ? var->max : HUGE_VAL;
     if (var->causality == R3FMU_OUTPUT)
         return r3fmu_log(inst, R3FMU_ERROR, "%s: %s is an output and cannot be set", fn, var->name);
     if (inst->d.mode == R3FMU_S_STEP && var->causality == R3FMU_PARAMETER && var->variability != R3FMU_TUNABLE)
         return r3fmu_log(inst, R3FMU_ERROR, "%s: %s is a fixed parameter: set it before exitInitializationMode",
                          fn, var->name);
+    if (var->causality == R3FMU_INPUT) {
+        double tol = r3fmu_input_tol(var);
+        if (!isfinite(x))
+            return report ? r3fmu_log(inst, R3FMU_WARNING, "%s: input %s = %g is not finite: the model's degraded "
+                                      "mode replaces it and flags it", fn, var->name, x) : R3FMU_WARNING;
+        if (x >= lo && x <= hi) return R3FMU_OK;
+        if (x >= lo - tol && x <= hi + tol)
+            return report ? r3fmu_log(inst, R3FMU_WARNING, "%s: input %s = %.17g just outside its range [%g, %g] "
+                                      "(within %g): clamped by the model and flagged", fn, var->name, x, lo, hi, tol)
+                          : R3FMU_WARNING;
+        return r3fmu_log(inst, R3FMU_ERROR, "%s: input %s = %.17g outside its range [%g, %g] by more than %g; "
+                         "value rejected", fn, var->name, x, lo, hi, tol);
+    }
     if (!isfinite(x))
         return r3fmu_log(inst, R3FMU_ERROR, "%s: %s = %g is not finite; value rejected", fn, var->name, x);
-    if ((var->has_min && x < var->min) || (var->has_max && x > var->max))
+    if (x < lo || x > hi)
         return r3fmu_log(inst, R3FMU_ERROR, "%s: %s = %.17g outside its range [%g, %g]; value rejected", fn,
-                         var->name, x, var->has_min ? var->min : -HUGE_VAL, var->has_max ? var->max : HUGE_VAL);
+                         var->name, x, lo, hi);
     return R3FMU_OK;
 }
 
 r3fmu_status r3fmu_set(r3fmu_instance *inst, const char *fn, int type, const uint32_t vr[], size_t nvr,
                        const double *in_real, const int32_t *in_int) {
     size_t i;
+    r3fmu_status worst = R3FMU_OK;
     if (r3fmu_not_allowed(inst, fn, R3FMU_S_INSTANTIATED | R3FMU_S_INIT | R3FMU_S_STEP)) return R3FMU_ERROR;
     if (nvr == 0) return R3FMU_OK;
     if (vr == NULL || (type == R3FMU_REAL ? (const void *)in_real : (const void *)in_int) == NULL)
         return r3fmu_log(inst, R3FMU_ERROR, "%s: vr or value array is NULL with nvr = %lu", fn, (unsigned long)nvr);
-    /* validate everything first: a rejected call changes nothing */
+    /* validate everything first: a rejected call changes nothing (warnings are reported after that) */
     for (i = 0; i < nvr; i++) {
+        r3fmu_status st;
         if (r3fmu_lookup(inst, fn, type, vr[i], 0) != R3FMU_OK) return R3FMU_ERROR;
-        if (r3fmu_check_value(inst, fn, &r3fmu_vars[vr[i] - 1u],
-                              type == R3FMU_REAL ? in_real[i] : (double)in_int[i]) != R3FMU_OK)
-            return R3FMU_ERROR;
+        st = r3fmu_check_value(inst, fn, &r3fmu_vars[vr[i] - 1u],
+                               type == R3FMU_REAL ? in_real[i] : (double)in_int[i], 0);
+        if (st == R3FMU_ERROR) return R3FMU_ERROR;
+        if (st > worst) worst = st;
     }
     for (i = 0; i < nvr; i++) {
         const r3fmu_var *var = &r3fmu_vars[vr[i] - 1u];
-        inst->d.v[vr[i] - 1u] = type == R3FMU_REAL ? in_real[i] : (double)in_int[i];
+        double x = type == R3FMU_REAL ? in_real[i] : (double)in_int[i];
+        if (worst != R3FMU_OK) (void)r3fmu_check_value(inst, fn, var, x, 1);
+        inst->d.v[vr[i] - 1u] = x;
         if (var->causality == R3FMU_PARAMETER && inst->d.mode == R3FMU_S_STEP) inst->d.params_dirty = 1;
     }
-    return R3FMU_OK;
+    return worst;
 }
 
 r3fmu_status r3fmu_no_such_type(r3fmu_instance *inst, const char *fn, const uint32_t vr[], size_t nvr) {
@@ -353,18 +389,30 @@ r3fmu_status r3fmu_no_such_type(r3fmu_instance *inst, const char *fn, const uint
 }
 
 /* ------------------------------------------------------------------ FMU state */
-static void r3fmu_fill_header(r3fmu_state_header *h) {
+/* FNV-1a (32 bit) of the state's data: the serialised bytes are checked before they are taken. */
+static uint32_t r3fmu_checksum(const void *data) {
+    const unsigned char *p = (const unsigned char *)data;
+    uint32_t h = 2166136261u;
+    size_t k;
+    for (k = 0; k < sizeof(r3fmu_data); k++) h = (h ^ p[k]) * 16777619u;
+    return h;
+}
+
+static void r3fmu_fill_header(r3fmu_state_header *h, const r3fmu_data *d) {
     memset(h, 0, sizeof *h);
     h->magic = R3FMU_STATE_MAGIC;
     h->size = (uint32_t)sizeof(r3fmu_state);
+    h->checksum = d != NULL ? r3fmu_checksum(d) : 0u;
     strncpy(h->token, r3fmu_token, sizeof h->token - 1);
 }
 
 static int r3fmu_header_ok(const r3fmu_state_header *h) {
     r3fmu_state_header ref;
-    r3fmu_fill_header(&ref);
+    r3fmu_fill_header(&ref, NULL);
     return h->magic == ref.magic && h->size == ref.size && memcmp(h->token, ref.token, sizeof ref.token) == 0;
 }
+
+static int r3fmu_data_ok(const r3fmu_state *s) { return s->h.checksum == r3fmu_checksum(&s->d); }
 
 r3fmu_status r3fmu_get_state(r3fmu_instance *inst, const char *fn, void **state) {
     r3fmu_state *s;
@@ -377,8 +425,8 @@ r3fmu_status r3fmu_get_state(r3fmu_instance *inst, const char *fn, void **state)
     } else if (!r3fmu_header_ok(&s->h)) {
         return r3fmu_log(inst, R3FMU_ERROR, "%s: *FMUstate is not a state of this FMU (pass NULL for a new one)", fn);
     }
-    r3fmu_fill_header(&s->h);
     memcpy(&s->d, &inst->d, sizeof inst->d);
+    r3fmu_fill_header(&s->h, &s->d);
     *state = s;
     return R3FMU_OK;
 }
@@ -388,6 +436,9 @@ r3fmu_status r3fmu_set_state(r3fmu_instance *inst, const char *fn, const void *s
     if (r3fmu_not_allowed(inst, fn, R3FMU_S_ANY)) return R3FMU_ERROR;
     if (s == NULL || !r3fmu_header_ok(&s->h))
         return r3fmu_log(inst, R3FMU_ERROR, "%s: FMUstate is NULL or not a state of this FMU", fn);
+    if (!r3fmu_data_ok(s))
+        return r3fmu_log(inst, R3FMU_ERROR, "%s: FMUstate's checksum does not match its data (corrupted); "
+                         "state not taken", fn);
     memcpy(&inst->d, &s->d, sizeof inst->d);
     return R3FMU_OK;
 }
@@ -439,6 +490,9 @@ r3fmu_status r3fmu_deserialize(r3fmu_instance *inst, const char *fn, const char 
     memcpy(&h, buf, sizeof h);
     if (!r3fmu_header_ok(&h))
         return r3fmu_log(inst, R3FMU_ERROR, "%s: serialised state is from another FMU or build (token mismatch)", fn);
+    if (h.checksum != r3fmu_checksum(buf + offsetof(r3fmu_state, d)))
+        return r3fmu_log(inst, R3FMU_ERROR, "%s: serialised state's checksum does not match its data (corrupted "
+                         "or truncated bytes); state not taken", fn);
     s = (r3fmu_state *)*state;
     if (s == NULL) {
         s = (r3fmu_state *)inst->alloc(1, sizeof *s);
