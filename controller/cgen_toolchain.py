@@ -159,12 +159,6 @@ def finish_objects(jobs: list[tuple[list[str], Path, subprocess.Popen]]) -> tupl
     return [o for _, o, _ in jobs], log
 
 
-def compile_objects(cc: str, base_flags: Sequence[str], src: CSources, out_dir: Path,
-                    extra: Sequence[str] = ()) -> list[Path]:
-    """Compile every source to an object file in out_dir; returns the object paths."""
-    return finish_objects(start_objects(cc, base_flags, src, out_dir, extra))[0]
-
-
 def archive(ar: str, lib: Path, objs: Sequence[Path]) -> Path:
     """Static library from objects (replacing an old one)."""
     if lib.exists():

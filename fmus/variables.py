@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Sequence
 
 from controller.interface import Signal
 
@@ -123,11 +123,6 @@ def expand(table: Sequence[FmuVariable]) -> list[Scalar]:
             out.append(Scalar(scalar_name(sig, i), len(out) + 1, len(out), var, i, element_unit(sig, i), st,
                               sig.min, sig.max))
     return out
-
-
-def by_causality(scalars: Iterable[Scalar], causality: str) -> list[Scalar]:
-    """The scalars of one causality, in value-reference order."""
-    return [s for s in scalars if s.var.causality == causality]
 
 
 def signal(signals: Sequence[Signal], name: str) -> Signal:

@@ -139,16 +139,6 @@ def compile_library(gen_dir: Path, out_dir: Path) -> tuple[Path, Path]:
     return so, a
 
 
-def c_sources(res: ExportResult) -> dict[str, list[Path]]:
-    """The C sources and include folders of the library, for wrappers (e.g. the PneumaticActuators FMU):
-    compile ``generated`` with ``cgen_toolchain.GENERATED_EXTRA`` added; define CASADI_SYMBOL_EXPORT empty in shared libraries."""
-    return {"generated": [res.gen_dir / "r3pn_gen.c", res.gen_dir / cgi.SOURCE],
-            "handwritten": [C_DIR / "pneumatic_actuators.c"],
-            "include_dirs": [C_DIR, res.gen_dir],
-            "headers": [C_DIR / "pneumatic_actuators.h", res.gen_dir / "r3pn_gen.h", res.gen_dir / "r3pn_gen_model.h",
-                        res.gen_dir / cgi.HEADER]}
-
-
 def export(force: bool = False) -> ExportResult:
     """Run the pipeline (cached by input hash) and return the artefact paths."""
     key = input_hash()
