@@ -6,6 +6,8 @@ d = d0 - ln((F_hi - F_lo) / (F - F_lo) - 1) / k, with F clamped to [F(0), F(1)] 
 """
 from __future__ import annotations
 
+from typing import Mapping
+
 import casadi as ca
 import numpy as np
 
@@ -89,6 +91,28 @@ def torque_limits(robot: RobotDescription, q, f_lo, f_hi, k, d0, arms=None):
     fmax = force_limit(f_lo, f_hi, k, d0)
     arms = moment_arms(robot, q) if arms is None else arms
     return ca.vertcat(*[joint_torque_limit(j.actuator.n_cylinders, fmax, arms[j.index]) for j in robot.joints])
+
+
+def torque_ranges(robot: RobotDescription, q, f_lo, f_hi, k, d0, arms=None):
+    """Torque range per joint (N m, q order): n_cyl * (F(1) - F(0)) * |r(q)|, the span of torques the joint's
+    cylinders give over the duty range [0, 1] (F: the mean-force curve, :func:`curve_range`; r: the moment
+    arm). ``arms``: the moment arms at q if already computed (:func:`moment_arms`)."""
+    f0, f1 = curve_range(f_lo, f_hi, k, d0)
+    arms = moment_arms(robot, q) if arms is None else arms
+    return ca.vertcat(*[j.actuator.n_cylinders * (f1 - f0) * ca.fabs(arms[j.index]) for j in robot.joints])
+
+
+def nominal_torque_ranges(robot: RobotDescription | None = None, curve: Mapping[str, float] | None = None) -> np.ndarray:
+    """:func:`torque_ranges` (N m) at the description's nominal pose, for the actuator curve's parameters
+    ``curve`` (act_F_lo, act_F_hi, act_k, act_d0; a missing one takes its default of interface.PARAMS)."""
+    from .description import load_robot
+    from .interface import PARAMS
+
+    robot = load_robot() if robot is None else robot
+    given = {} if curve is None else dict(curve)
+    defaults = {s.name: float(s.start_vector()[0]) for s in PARAMS}
+    args = [float(given.get(n, defaults[n])) for n in ("act_F_lo", "act_F_hi", "act_k", "act_d0")]
+    return np.array(ca.evalf(torque_ranges(robot, ca.DM(robot.nominal_q), *args))).ravel()
 
 
 def make_torque_to_duty(robot: RobotDescription) -> ca.Function:

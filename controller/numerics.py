@@ -73,23 +73,7 @@ FLOAT_LOOSE_FACTOR = 20.0
 #: rad: an estimated roll or pitch beyond this (the robot would lie on its side) makes the support-plane fit
 #: and everything after it ill-conditioned (atan2 and asin near +-90 deg): outputs are not compared there
 FLOAT_TILT_LIMIT = 1.0
-#: joint torques: this fraction of each joint's torque range (2 x the actuator torque limit at the nominal
-#: pose), or of |tau| where a command exceeds the range
+#: joint torques: this fraction of each joint's torque range at the nominal pose
+#: (:func:`controller.actuator.nominal_torque_ranges`), or of |tau| where a command exceeds the range
 FLOAT_TORQUE_TOL = 2e-3
 
-
-def torque_range() -> "np.ndarray":
-    """Each joint's torque range [N m] at the nominal pose with the default actuator curve (the scale of
-    FLOAT_TORQUE_TOL)."""
-    import casadi as ca
-    import numpy as np
-
-    from controller import interface as itf
-    from controller.actuator import torque_limits
-    from controller.description import load_robot
-
-    r = load_robot()
-    p = itf.defaults(itf.PARAMS)
-    lay = itf.layout(itf.PARAMS)
-    args = [p[lay[k]][0] for k in ("act_F_lo", "act_F_hi", "act_k", "act_d0")]
-    return 2 * np.array(ca.evalf(torque_limits(r, ca.DM(r.nominal_q), *args))).ravel()

@@ -17,6 +17,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from controller.actuator import nominal_torque_ranges
 from controller.description import RobotDescription
 from controller.description.model import rpy_matrix
 from controller.interface import PARAMS
@@ -444,10 +445,9 @@ def eval_posture(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule,
 
 
 def torque_ranges(robot: RobotDescription, params: Mapping) -> np.ndarray:
-    """Torque range (N m) of each joint at the nominal pose: n_cyl (F_hi - F_lo) |r(q_nom)| (actuator curve)."""
-    f_lo, f_hi = param_value("act_F_lo", params), param_value("act_F_hi", params)
-    return np.array([j.actuator.n_cylinders * (f_hi - f_lo) * abs(float(j.actuator.moment_arm(robot.nominal_q[j.index])))
-                     for j in robot.joints])
+    """Torque range (N m) of each joint at the nominal pose for the run's actuator curve
+    (:func:`controller.actuator.nominal_torque_ranges`: n_cyl (F(1) - F(0)) |r(q_nom)|)."""
+    return nominal_torque_ranges(robot, {n: param_value(n, params) for n in ("act_F_lo", "act_F_hi", "act_k", "act_d0")})
 
 
 def eval_leg_lift(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, params: Mapping) -> list[Metric]:

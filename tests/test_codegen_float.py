@@ -25,7 +25,8 @@ import numpy as np
 import pytest
 
 from controller import interface as itf
-from controller.numerics import FLOAT_LOOSE_FACTOR, FLOAT_OUTPUT_TOL as TOLS, FLOAT_TILT_LIMIT, FLOAT_TORQUE_TOL, torque_range
+from controller.numerics import FLOAT_LOOSE_FACTOR, FLOAT_OUTPUT_TOL as TOLS, FLOAT_TILT_LIMIT, FLOAT_TORQUE_TOL
+from controller.actuator import nominal_torque_ranges
 from controller.step import FRICTION_TOL
 from _codegen_support import LAY_IN, LAY_OUT, InputGenerator, Lib, casadi_trajectory, codegen_build  # noqa: F401
 
@@ -55,7 +56,7 @@ def test_float_variant_is_single_precision(codegen_build):
 def test_float_c_agrees_with_double_casadi(float_lib, float_step_fn):
     gen = InputGenerator(seed=20261214)
     lib = float_lib
-    tau_tol = FLOAT_TORQUE_TOL * torque_range()
+    tau_tol = FLOAT_TORQUE_TOL * nominal_torque_ranges()
     n_seq, n_steps = 25, 44
     worst = {k: 0.0 for k in (*TOLS, "tau_cmd")}
     seen = 0

@@ -187,8 +187,11 @@ def test_torque_ranges_from_actuator_curve(robot):
     j = robot.joints[0]
     from controller.interface import PARAMS
     p = {s.name: s.start_vector()[0] for s in PARAMS}
-    expected = j.actuator.n_cylinders * (p["act_F_hi"] - p["act_F_lo"]) * abs(j.actuator.moment_arm(robot.nominal_q[0]))
-    assert rng[0] == pytest.approx(expected) and np.all(rng > 0)
+    f_lo, f_hi, k, d0 = (p[n] for n in ("act_F_lo", "act_F_hi", "act_k", "act_d0"))
+    force = [f_lo + (f_hi - f_lo) / (1 + np.exp(-k * (d - d0))) for d in (0.0, 1.0)]  # the curve at duty 0, 1
+    expected = j.actuator.n_cylinders * (force[1] - force[0]) * abs(j.actuator.moment_arm(robot.nominal_q[0]))
+    assert rng[0] == pytest.approx(expected, rel=1e-12) and np.all(rng > 0)
+    assert rng[0] < j.actuator.n_cylinders * (f_hi - f_lo) * abs(j.actuator.moment_arm(robot.nominal_q[0]))
 
 
 def test_support_plane_of_the_terrain_criteria_is_the_least_squares_plane():

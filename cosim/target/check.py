@@ -37,7 +37,8 @@ from typing import Mapping
 import numpy as np
 
 from controller import interface as itf
-from controller.numerics import FLOAT_LOOSE_FACTOR, FLOAT_OUTPUT_TOL, FLOAT_TILT_LIMIT, FLOAT_TORQUE_TOL, torque_range
+from controller.numerics import FLOAT_LOOSE_FACTOR, FLOAT_OUTPUT_TOL, FLOAT_TILT_LIMIT, FLOAT_TORQUE_TOL
+from controller.actuator import nominal_torque_ranges
 from controller.step import FRICTION_TOL
 from controller.target_build import FLASH_BUDGET, RAM_BUDGET
 from controller.sample_inputs import Case, sequences
@@ -237,7 +238,7 @@ def run_check(n: int = 2000, seed: int = 1, mcap: Path | None = DEFAULT_MCAP, mc
     overhead = diffs[0].copy()  # the EMPTY measurement: the marker calls themselves
     lib = CLib(bd / "host_f32" / "libr3pc_f32.so")
     lib_d = CLib(bd / "host" / "libr3pc.so")  # the double build: bitwise CasADi, the accuracy reference
-    tau_tol = FLOAT_TORQUE_TOL * torque_range()
+    tau_tol = FLOAT_TORQUE_TOL * nominal_torque_ranges()
     failures: list[str] = []
     max_diff = {name: 0.0 for name in LAY_OUT}
     worst = {k: 0.0 for k in (*FLOAT_OUTPUT_TOL, "tau_cmd")}
