@@ -37,10 +37,8 @@ from controller import cgen_interface as cgi
 from controller.build_lock import build_lock
 from controller import cgen_toolchain as tc
 
-PKG_DIR = Path(__file__).resolve().parent
-C_DIR = PKG_DIR / "c"
-BUILD_DIR = PKG_DIR / "build"
-FUNCTION_NAME = "r3pc_posture_step"
+from controller.cgen_layout import BUILD_DIR, C_DIR, FLOAT_GEN, FUNCTION_NAME, PKG_DIR, sources  # noqa: F401 (API)
+
 CASADI_INT = "int"
 #: the backends, and the one of the library the FMU, the example and embedders use
 from controller.step import DEFAULT_BACKEND, QP_BACKENDS  # noqa: E402
@@ -48,8 +46,6 @@ _ALLOC_RE = re.compile(r"\b(malloc|calloc|realloc|free|alloca)\s*\(")
 #: C99 <math.h> double functions the CasADi C may call; the float variant calls their float versions
 _MATH_RE = re.compile(r"\b(sin|cos|tan|asin|acos|atan|atan2|sinh|cosh|tanh|asinh|acosh|atanh|exp|expm1|log|log1p|"
                       r"log10|sqrt|cbrt|pow|fabs|fmin|fmax|floor|ceil|fmod|round|trunc|copysign|erf|hypot)\(")
-#: the single-precision target variant (Cortex-M4F) is generated into this sub-folder of a build folder
-FLOAT_GEN = "gen_f32"
 
 
 class CodegenError(RuntimeError):
@@ -152,15 +148,6 @@ def generate(f: ca.Function, gen_dir: Path, real: str = "double") -> dict:
                "function": str(f), "c_lines": c_text.count("\n")}
     (gen_dir / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary
-
-
-def sources(build_dir: Path = BUILD_DIR, real: str = "double") -> tc.CSources:
-    """The controller library's C sources (after ``build()``): for the FMU and other embedders.
-    ``real`` "float": the single-precision variant (built with the Cortex-M4F products)."""
-    gen = build_dir / ("gen" if real == "double" else FLOAT_GEN)
-    return tc.CSources(generated=(gen / f"{FUNCTION_NAME}.c",),
-                       handwritten=(gen / "r3pc_interface.c", C_DIR / "posture_controller.c"),
-                       include_dirs=(gen, C_DIR))
 
 
 def _have_callgrind_h() -> bool:

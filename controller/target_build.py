@@ -12,9 +12,9 @@ import re
 from pathlib import Path
 
 from controller import cgen_toolchain as tc
-from controller import codegen
+from controller import cgen_layout as layout
 
-TARGET_C_DIR = codegen.C_DIR / "target"
+TARGET_C_DIR = layout.C_DIR / "target"
 LINKER_SCRIPT = TARGET_C_DIR / "an386.ld"
 SOURCES = tuple(TARGET_C_DIR / n for n in ("startup.c", "semihost.c", "main.c"))
 ELF_NAME = "r3pc_target.elf"
@@ -58,7 +58,7 @@ def build(build_dir: Path) -> dict:
         raise tc.ToolchainError(f"{lib} is missing: build the Cortex-M4F library first (controller.codegen)")
     out = build_dir / "target"
     out.mkdir(parents=True, exist_ok=True)
-    incs = [f"-I{d}" for d in (*codegen.sources(build_dir, "float").include_dirs, TARGET_C_DIR)]
+    incs = [f"-I{d}" for d in (*layout.sources(build_dir, "float").include_dirs, TARGET_C_DIR)]
     elf = out / ELF_NAME
     tc.run([tc.ARM_CC, *tc.M4_COMPILE, *incs, *SOURCES, "-o", elf, f"-L{lib.parent}", "-l:libr3pc_m4.a", *tc.M4_LINK,
             *tc.M4_BARE_METAL_LINK, "-T", LINKER_SCRIPT, "-Wl,-Map=" + str(out / "r3pc_target.map"), *tc.LIBM], cwd=out)
