@@ -40,9 +40,16 @@ CSTAR_REG = 1e-9  # regularisation of the 2x2 c* least squares
 CSTAR_MARGIN = 0.5  # c* is clamped to this fraction of the friction-pyramid half-width mu/sqrt(2)
 QP_REG = 1e-12  # Tikhonov term of the QP Schur complements (double; numerics.tol("qp_reg") when building)
 
-VERTICAL_KINDS = (HARD,) * 6 + (FREE,) * 2
-VERTICAL_HARD_KINDS = (HARD,) * 6
-HORIZONTAL_KINDS = (SOFT,) * 12 + (FREE,) * 2
+N_LEGS = 6  # legs of Robot III (the distribution's variables are per leg)
+#: variable counts of the three QPs: the soft vertical QP (load shares n[6], COP[2]), the hard vertical QP
+#: (load shares n[6], COP fixed) and the horizontal QP (directions c_x, c_y per leg [12], Appendix slacks [2])
+VERTICAL_N = N_LEGS + 2
+VERTICAL_HARD_N = N_LEGS
+HORIZONTAL_DIRECTIONS = 2 * N_LEGS
+HORIZONTAL_N = HORIZONTAL_DIRECTIONS + 2
+VERTICAL_KINDS = (HARD,) * VERTICAL_HARD_N + (FREE,) * (VERTICAL_N - VERTICAL_HARD_N)
+VERTICAL_HARD_KINDS = (HARD,) * VERTICAL_HARD_N
+HORIZONTAL_KINDS = (SOFT,) * HORIZONTAL_DIRECTIONS + (FREE,) * (HORIZONTAL_N - HORIZONTAL_DIRECTIONS)
 
 
 def cop_from_wrench(force, moment, zbar):

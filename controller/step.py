@@ -1,16 +1,20 @@
-"""The posture controller's step: docs/controller.md, steps 1-11, as one CasADi Function.
+"""The posture controller's step: docs/controller.md, steps 1-11 (the control law), as one CasADi Function.
 
-``make_posture_step(robot=None, qp_backend="unrolled")`` returns ``posture_step(u, p, m) -> (y, m_next)``
+``make_posture_step(robot=None, qp_backend=DEFAULT_BACKEND)`` returns ``posture_step(u, p, m) -> (y, m_next)``
 with flat vectors in the order of ``interface.INPUTS``, ``interface.PARAMS``, ``interface.MEMORY`` and
-``interface.OUTPUTS`` / ``interface.MEMORY``. With the default backend everything is one SX Function
-(self-contained generated C, data-independent work); ``qp_backend="qrqp"`` solves the same QPs with
-CasADi's ``qrqp`` (MX) for comparison and benchmarking.
+``interface.OUTPUTS`` / ``interface.MEMORY``. This module holds the control law as expression-level stages
+(:class:`_Stages`: up to the vertical QP, between the QPs, after the horizontal QP); how the stages and the
+QP solvers are composed into one Function is the backend's (:mod:`controller.step_backends`: "compact", the
+default, "unrolled", "folded" and "qrqp", the last solving the same QPs with CasADi's ``qrqp`` for
+comparison and benchmarking).
 
 Sign convention: f_l is the force leg l applies on the body (equal to the ground reaction on the foot,
 massless leg), in N orientation; joint torques tau (generalized forces of the actuators on the child
 links) that hold a static foot force are tau_l = -J_l^T C_BN f_l (virtual work: tau . dq = -f_B . J dq).
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -21,16 +25,15 @@ from . import sanitize
 from .actuator import curve_range, force_limit, neutral_duty
 from .description import RobotDescription, load_robot
 from .distribution import (
-    COP_FEASIBLE_TOL, HORIZONTAL_ITER, HORIZONTAL_KINDS, HORIZONTAL_NEWTON, RHO_FRICTION, VERTICAL_HARD_KINDS,
-    VERTICAL_ITER, VERTICAL_KINDS, cop_from_wrench, friction_box, friction_slack, horizontal_qp_data, leg_forces,
-    load_bounds, select_vertical, solve_horizontal, solve_vertical, vertical_hard_qp_data, vertical_qp_data,
-    vertical_start, wrench_of,
+    HORIZONTAL_DIRECTIONS, cop_from_wrench, friction_box, friction_slack, horizontal_qp_data, leg_forces,
+    load_bounds, select_vertical, solve_vertical, vertical_hard_qp_data, vertical_qp_data, vertical_start, wrench_of,
 )
 from .kinematics import LegChain, robot_com
-from .legs import act_kernel, cstar_kernel, prototype, sense_kernel, sense_packed, unpack_sensed
+from .legs import act_kernel, cstar_kernel, prototype, sense_kernel
 from .pose import ground_normal_in_body, pose_estimate
-from .qp import make_compact_qp, make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve, specialise
-from .sanitize import finite as _finite, sanitize_inputs_vec, sanitize_params_vec
+from .qp import spd_solve
+from .sanitize import finite as _finite
+from .step_backends import DEFAULT_BACKEND, QP_BACKENDS, make_step
 
 S = itf.Status
 FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
@@ -39,11 +42,7 @@ FZ_ABS_MIN = 1e-3  # N: Fz is never below this, whatever Fz_min (the distributio
 M_EST_MIN = 1e-3  # kg: below this m_est the springs are not scaled by the online mass
 MASS_SCALE = (1.0, 4.0)  # bounds of m_online / m_est in the spring and damper scaling (a supported mass below
 #   m_est, e.g. the body partly lifted, never softens the springs below their defaults)
-#: "compact" (default): MX composition of common-subexpression-eliminated SX stages around the QP
-#: iterations as ``fold`` loops (small C, fast from cache); "unrolled": one straight-line SX Function;
-#: "folded": as compact without the CSE of the stages; "qrqp": CasADi qrqp for the QPs (comparison)
-QP_BACKENDS = ("compact", "unrolled", "folded", "qrqp")
-DEFAULT_BACKEND = "compact"
+__all__ = ["DEFAULT_BACKEND", "QP_BACKENDS", "StageOut", "VerticalQpArgs", "make_posture_step"]
 
 
 def _split(vec, signals):
@@ -84,8 +83,60 @@ def _wrap(a):
     return a - 2 * np.pi * ca.floor((a + np.pi) / (2 * np.pi))
 
 
+@dataclass(frozen=True)
+class VerticalQpArgs:
+    """What the vertical QPs (eq. 17) are built from: the contact points ``pts`` (3 x 6, N orientation, m,
+    relative to the body), the target load shares ``n_star`` (6), their bounds ``lo``, ``hi`` (6) and the
+    requested COP ``cop_req`` (2, m)."""
+
+    pts: ca.SX
+    n_star: ca.SX
+    lo: ca.SX
+    hi: ca.SX
+    cop_req: ca.SX
+
+    def qp_data(self) -> tuple:
+        """The soft-COP QP's data (:func:`controller.distribution.vertical_qp_data`)."""
+        return vertical_qp_data(self.pts, self.n_star, self.lo, self.hi, self.cop_req)
+
+    def hard_qp_data(self) -> tuple:
+        """The hard QP's data, COP as requested (:func:`controller.distribution.vertical_hard_qp_data`)."""
+        return vertical_hard_qp_data(self.pts, self.n_star, self.lo, self.hi, self.cop_req)
+
+    def start(self) -> ca.SX:
+        """A feasible start of the soft QP (:func:`controller.distribution.vertical_start`)."""
+        return vertical_start(self.lo, self.hi, self.pts)
+
+    def solve_unrolled(self) -> tuple:
+        """(x_soft, n_hard, hard_ok) by the unrolled solvers (:func:`controller.distribution.solve_vertical`)."""
+        return solve_vertical(self.pts, self.n_star, self.lo, self.hi, self.cop_req)
+
+
+@dataclass(frozen=True)
+class StageOut:
+    """What a stage hands on: ``ctx``, the named expressions the later stages read (keys: the stages'
+    choice; the backends pack them as a whole and name only :attr:`_Stages.KERNEL_KEYS`,
+    :attr:`_Stages.INPUT_KEYS` and :attr:`_Stages.FLAG_KEYS`), ``qp``, the data (target, h, lo, hi, A, b)
+    of the QP solved after the stage, and, after :meth:`_Stages.to_vertical_qp`, ``vertical``, the
+    vertical QPs' arguments."""
+
+    ctx: dict
+    qp: tuple
+    vertical: VerticalQpArgs | None = None
+
+
 class _Stages:
-    """Expression-level stages of the step (shared by both QP backends)."""
+    """Expression-level stages of the step (shared by all backends of :mod:`controller.step_backends`):
+    :meth:`to_vertical_qp` (steps 1-4 and 9, 11's clock), :meth:`to_horizontal_qp` (steps 5-6) and
+    :meth:`to_outputs` (steps 7-11)."""
+
+    #: context keys of the leg kernels' results (contact and foot Jacobians, mass Jacobians, moment arms,
+    #: foot centres in B): the compact backend passes them from the kernels' buffers instead of the context
+    KERNEL_KEYS = ("jc", "jw", "jm", "arms", "feet_b")
+    #: context keys of the stage inputs (memory m, sanitised u and p), in this order
+    INPUT_KEYS = ("m", "us", "ps")
+    #: context keys of the invalid-input flags (u non-finite or out of range, p invalid), in this order
+    FLAG_KEYS = ("u_bad", "p_bad")
 
     def __init__(self, robot: RobotDescription, calls: bool = False):
         """``calls``: the per-leg-type kernels (:mod:`controller.legs`) stay calls in the SX stages
@@ -104,7 +155,7 @@ class _Stages:
             out.append((LegChain(foot=w, jacobian=j, axes=ax, mass_moment=mm, mass_jacobian=jm), arms, rot, jc))
         return out
 
-    def stage_a(self, u, p, m, sanitized=False, sensed=None, imu_bad=None):
+    def to_vertical_qp(self, u, p, m, sanitized=False, sensed=None, imu_bad=None) -> StageOut:
         """Up to the vertical QP: sanitising, clock, kinematics, pose, virtual model, COP (steps 1-4).
         ``sanitized``: u and p are already sanitised (the context then has no u_bad, p_bad; ``imu_bad``
         says whether the attitude sensor's inputs were non-finite); ``sensed``: :meth:`sense`'s result if
@@ -231,10 +282,10 @@ class _Stages:
                         jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
                         jm=ca.horzcat(*[ch.mass_jacobian for ch in chains]),
                         arms=ca.vertcat(*[a for _, a, _, _ in sensed])))  # the kernels share sin(q), cos(q)
-        ctx["qp1"] = vertical_qp_data(pts, n_star, lo, hi, cop_req)
-        return ctx
+        vertical = VerticalQpArgs(pts, n_star, lo, hi, cop_req)
+        return StageOut(ctx, vertical.qp_data(), vertical)
 
-    def stage_b(self, ctx, x1, x1h, hard_ok=1):
+    def to_horizontal_qp(self, ctx, x1, x1h, hard_ok=1) -> StageOut:
         """Vertical QP result -> n, COP; horizontal QP data with c* (steps 5-6)."""
         robot = self.robot
         P = _split(ctx["ps"], itf.PARAMS)
@@ -250,18 +301,19 @@ class _Stages:
                                                                    ctx["arms"][leg.q_slice], f_max, c_mid, c_half)
                              for leg in robot.legs])
         ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=clamped, c_lo=c_lo, c_hi=c_hi, cstar=cstar))
-        ctx["qp2"] = horizontal_qp_data(ctx["pts"], n, ctx["zbar"], cstar, c_lo, c_hi, ctx["force"], ctx["moment"],
-                                        ctx["force"][2])
-        return ctx
+        qp2 = horizontal_qp_data(ctx["pts"], n, ctx["zbar"], cstar, c_lo, c_hi, ctx["force"], ctx["moment"],
+                                 ctx["force"][2])
+        return StageOut(ctx, qp2)
 
-    def stage_c(self, ctx, x2, parts=False):
+    def to_outputs(self, ctx, x2, parts=False):
         """Forces, torques, duties, status, sample-and-hold (steps 7-11). ``parts``: instead of
-        (y, m_next) return what :func:`_hold` selects them from (the selection done by the caller)."""
+        (y, m_next) return what :func:`controller.step_backends._hold` selects them from (the selection
+        done by the caller)."""
         robot = self.robot
         U = _split(ctx["us"], itf.INPUTS)
         P = _split(ctx["ps"], itf.PARAMS)
         M = _split(ctx["m"], itf.MEMORY)
-        c = x2[:12] * (ctx["wsum"] > 1e-9) + ctx["cstar"] * (ctx["wsum"] <= 1e-9)
+        c = x2[:HORIZONTAL_DIRECTIONS] * (ctx["wsum"] > 1e-9) + ctx["cstar"] * (ctx["wsum"] <= 1e-9)
         n = ctx["n"]
         slack = friction_slack(c, ctx["c_lo"], ctx["c_hi"])
         fz = ctx["force"][2]
@@ -357,226 +409,4 @@ def _make_posture_step(robot: RobotDescription | None, qp_backend: str) -> ca.Fu
     robot = load_robot() if robot is None else robot
     if qp_backend not in QP_BACKENDS:
         raise ValueError(f"qp_backend must be one of {QP_BACKENDS}, got {qp_backend!r}")
-    nu, npar, nm = (itf.total_size(s) for s in (itf.INPUTS, itf.PARAMS, itf.MEMORY))
-    st = _Stages(robot, calls=qp_backend == "compact")
-    names_in, names_out = ["u", "p", "m"], ["y", "m_next"]
-    if qp_backend == "unrolled":
-        u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
-        ctx = st.stage_a(u, p, m)
-        x1, x1h, ok = solve_vertical(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
-        ctx = st.stage_b(ctx, x1, x1h, ok)
-        y, m_next = st.stage_c(ctx, solve_horizontal(ctx["qp2"]))
-        y, m_next = ca.cse([y, m_next])  # common subexpressions of the inlined stages (about -10 %)
-        return ca.Function("posture_step", [u, p, m], [y, m_next], names_in, names_out)
-    return _make_staged_step(robot, st, nu, npar, nm, qp_backend)
-
-
-def _selector(n: int) -> ca.Function:
-    """``select_n(c, a[n], b[n]) -> c ? a : b`` as a CasADi Switch: only the chosen vector is copied."""
-    a, b = ca.MX.sym("a", n), ca.MX.sym("b", n)
-    return ca.Function.if_else(f"select_{n}", ca.Function(f"take_a_{n}", [a, b], [a]),
-                               ca.Function(f"take_b_{n}", [a, b], [b]))
-
-
-def _hold(parts: dict, m):
-    """Step 11's sample-and-hold in the MX composition from :meth:`_Stages.stage_c`'s ``parts``: the new
-    output and memory if ``use_new``, else the held output (or the neutral one before the first sample)
-    with its status and the held memory with the advanced clock; whole vectors are selected (CasADi
-    Switch) instead of every element (the values of the element-wise ``if_else`` of the SX form). Written
-    so that the composition needs no work of its own beyond the two results: the held output and memory
-    are read from the step's input m."""
-    lay = itf.layout(itf.OUTPUTS)
-    mem = itf.layout(itf.MEMORY)
-    st = lay["status"].start
-    assert mem["clock"] == slice(0, 1), "layout changed"
-    y = _selector(parts["y_sel"].shape[0])(parts["take_sel"], parts["y_sel"], m[mem["y_held"]])
-    y[st] = ca.if_else(parts["use_new"], parts["y_sel"][st], parts["status_held"])
-    m_next = _selector(m.shape[0])(parts["use_new"], parts["m_new"], m)
-    m_next[0] = parts["m_new"][0]  # the advanced clock in either case
-    return y, m_next
-
-
-def _pack(d):
-    keys = sorted(d)
-    return keys, ca.densify(ca.vertcat(*[ca.vec(d[k]) for k in keys])), [d[k].shape for k in keys]
-
-
-def _unpack(keys, shapes, vec):
-    out, k = {}, 0
-    for key, sh in zip(keys, shapes):
-        n = sh[0] * sh[1]
-        out[key] = ca.reshape(vec[k:k + n], sh[0], sh[1])
-        k += n
-    return out
-
-
-def _make_staged_step(robot, st, nu, npar, nm, backend):
-    """MX composition of the SX stages around the QP solvers: ``backend`` 'qrqp' (CasADi qpsol),
-    'folded' (the unrolled methods as loops: identical arithmetic, the iteration body generated once) or
-    'compact' (as folded, each stage's common subexpressions eliminated: the same values, fewer operations)."""
-    if backend == "compact":
-        return _make_compact_step(robot, st, nu, npar, nm)
-    u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
-    ctx = st.stage_a(u, p, m)
-    qp1 = ctx.pop("qp1")
-    hard = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
-    x0v = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
-    ctx = {k: ca.SX(v) for k, v in ctx.items()}
-    keys_a, vec_a, shapes_a = _pack(ctx)
-    fa = ca.Function("stage_a", [u, p, m], [vec_a, *qp1, *hard, x0v])
-    za = ca.SX.sym("za", vec_a.shape[0])
-    x1 = ca.SX.sym("x1", 8)
-    x1h = ca.SX.sym("x1h", 6)
-    ok = ca.SX.sym("ok")
-    ctx_b = st.stage_b(_unpack(keys_a, shapes_a, za), x1, x1h, ok)
-    qp2 = ctx_b.pop("qp2")
-    ctx_b = {k: ca.SX(v) for k, v in ctx_b.items()}
-    keys_b, vec_b, shapes_b = _pack(ctx_b)
-    fb = ca.Function("stage_b", [za, x1, x1h, ok], [vec_b, *qp2])
-    zb = ca.SX.sym("zb", vec_b.shape[0])
-    x2 = ca.SX.sym("x2", 14)
-    y, m_next = st.stage_c(_unpack(keys_b, shapes_b, zb), x2)
-    fc = ca.Function("stage_c", [zb, x2], [y, m_next])
-    U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
-    ra = fa(U, Pm, Mm)
-    if backend == "qrqp":
-        xv = make_qrqp_solver("vertical", VERTICAL_KINDS, 3)(*ra[1:7])
-        xvh, okv = _qrqp_hard_vertical(hard, xv, ra[7:13])
-        rb = fb(ra[0], xv, xvh, okv)
-        xh = _qrqp_horizontal(rb[1:7])
-    else:
-        fv = make_folded_qp("vertical", "active_set", VERTICAL_KINDS, 3, VERTICAL_ITER, reg=num.tol("qp_reg"))
-        xv, at_lo, at_hi = fv(*ra[1:7], ra[13])
-        th, hh, lh, uh, ah, bh = (ca.SX.sym(k, *v.shape) for k, v in zip("thluab", hard))
-        al, au = ca.SX.sym("al", 6), ca.SX.sym("au", 6)
-        pol = ca.Function("vertical_polish", [th, hh, lh, uh, ah, bh, al, au],
-                          list(polish_fixed_set(th, hh, lh, uh, ah, bh, al, au, reg=num.tol("qp_reg"))))
-        xvh, okv = pol(*ra[7:13], at_lo[:6], at_hi[:6])
-        rb = fb(ra[0], xv, xvh, okv)
-        fh = make_folded_qp("horizontal", "piecewise", HORIZONTAL_KINDS, 5, HORIZONTAL_ITER, rho=RHO_FRICTION,
-                            reg=num.tol("qp_reg"), n_newton=HORIZONTAL_NEWTON)
-        xh = fh(*rb[1:7], ca.MX.zeros(14, 1))[0]
-    y, mn = fc(rb[0], xh)
-    return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])
-
-
-def _qrqp_hard_vertical(hard, x_soft, data):
-    """qrqp backend: the hard vertical QP (COP as requested, eq. 17) only where it can exist.
-
-    qrqp reports an infeasible problem as a failed solve, and CasADi's generated C returns a failed
-    solve as an error of the whole step (R3PC_ERR_EVAL), so the hard problem is solved only when the
-    soft solution reached the requested COP (as in ``select_vertical``: within COP_FEASIBLE_TOL);
-    otherwise it is skipped (a ``Function.conditional``: no qrqp call) and reported not certified, and
-    the step uses the soft solution, exactly as the compact backend does after its KKT certificate fails.
-    Returns (n_hard[6], ok)."""
-    args = [ca.MX.sym(k, *v.shape) for k, v in zip("thluab", hard)]
-    xs = ca.MX.sym("x_soft", 8)
-    solve = make_qrqp_solver("vertical_hard", VERTICAL_HARD_KINDS, 3)
-    f_solve = ca.Function("vertical_hard_solve", [*args, xs], [solve(*args), ca.MX(1)])
-    f_skip = ca.Function("vertical_hard_skip", [*args, xs], [xs[:6], ca.MX(0)])
-    cond = ca.Function.conditional("vertical_hard", [f_skip], f_solve)
-    reached = ca.norm_2(x_soft[6:8] - data[5][1:3]) < COP_FEASIBLE_TOL
-    xvh, ok = cond(reached, *data, x_soft)
-    return xvh, ok
-
-
-def _qrqp_horizontal(data):
-    """qrqp backend: the horizontal QP (eq. 18) where its rows can be met, else c = c*.
-
-    With a single loaded leg the rows Fx, Fy, Mz act on that leg's two directions only and cannot all
-    hold; qrqp then fails and the generated step would return R3PC_ERR_EVAL (12 % of the benchmark's
-    steps). The baseline therefore solves only with two or more loaded legs (n_l > 0, read from row 0 of
-    A) and otherwise returns the targets c*, its defined answer in that FEW_STANCE_LEGS mode (the default
-    backend returns its regularised least-squares directions there)."""
-    args = [ca.MX.sym(k, *v.shape) for k, v in zip("thluab", data)]
-    solve = make_qrqp_solver("horizontal", HORIZONTAL_KINDS, 5, rho=RHO_FRICTION)
-    f_solve = ca.Function("horizontal_solve", args, [solve(*args)])
-    f_skip = ca.Function("horizontal_skip", args, [args[0]])
-    cond = ca.Function.conditional("horizontal", [f_skip], f_solve)
-    loaded = ca.sum2(data[4][0, 0:12:2] > 1e-9)
-    return cond(loaded >= 2, *data)
-
-
-def _make_compact_step(robot, st, nu, npar, nm):
-    """The 'compact' backend: the folded step with each QP specialised to its constant structure
-    (:func:`controller.qp.make_compact_qp`: unit weights, structural zeros of A and fixed bounds stay
-    constants, so the loop bodies have the unrolled solvers' simplified arithmetic) and each SX stage's
-    common subexpressions eliminated. Values equal the unrolled step's to rounding."""
-    # sanitising as vector operations of the MX composition (loops over constant tables in the C); the
-    # sanitised u and p go to the stages as inputs instead of through the stages' contexts
-    # each leg's kinematics by its leg-type kernel in the composition, one buffer per leg that the stages
-    # read where they use it (in the SX stages the call results would all be live from the call on)
-    # u in two parts (each sanitised by its own MX Function, small enough for the shared work area)
-    u_split = itf.layout(itf.INPUTS)["qd"].stop
-    assert itf.layout(itf.INPUTS)["q"].stop <= u_split <= itf.layout(itf.INPUTS)["imu_rpy"].start
-    u_parts = [ca.SX.sym("u_a", u_split), ca.SX.sym("u_b", nu - u_split)]
-    u, p, m = ca.vertcat(*u_parts), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
-    sense_fn = [sense_packed(robot, leg) for leg in robot.legs]
-    sense_in = [ca.SX.sym(f"sensed_{leg.name}", f.nnz_out(0)) for leg, f in zip(robot.legs, sense_fn)]
-    sensed = []
-    for leg, v in zip(robot.legs, sense_in):
-        k = unpack_sensed(robot, leg, v)
-        sensed.append((LegChain(foot=k["W"], jacobian=k["J"], axes=None, mass_moment=k["mass_moment"],
-                                mass_jacobian=k["mass_jacobian"]), k["arms"], k["foot_rot"], k["J_c"]))
-    imu_bad = ca.SX.sym("imu_bad")
-    ctx = st.stage_a(u, p, m, sanitized=True, sensed=sensed, imu_bad=imu_bad)
-    qp1 = ctx.pop("qp1")
-    hard = vertical_hard_qp_data(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
-    x0v = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
-    fv, var1 = make_compact_qp("vertical", "active_set", VERTICAL_KINDS, qp1, VERTICAL_ITER)
-    varh, rebuild_h = specialise(hard)
-    # the stages pass on only what later stages use (found by dependency): stage_a's context (without the
-    # inputs, which the later stages read from the composition), stage_b only what it adds
-    kernel_parts = ("jc", "jw", "jm", "arms", "feet_b")  # parts of the kernels' buffers
-    inputs = {"m", "us", "ps", *kernel_parts}
-    from_kernels = {k: ctx[k] for k in kernel_parts}
-    ctx = {k: ca.SX(v) for k, v in ctx.items() if k not in inputs}
-    sym_a = {k: ca.SX.sym(k, *v.shape) for k, v in ctx.items()}
-    x1, x1h, ok = ca.SX.sym("x1", 8), ca.SX.sym("x1h", 6), ca.SX.sym("ok")
-    ctx_b = st.stage_b({**sym_a, **from_kernels, "ps": p}, x1, x1h, ok)
-    qp2 = ctx_b.pop("qp2")
-    fh, var2 = make_compact_qp("horizontal", "piecewise", HORIZONTAL_KINDS, qp2, HORIZONTAL_ITER, rho=RHO_FRICTION,
-                               n_newton=HORIZONTAL_NEWTON)
-    new_b = {k: ca.SX(v) for k, v in ctx_b.items() if k not in sym_a and k not in from_kernels and k != "ps"}
-    sym_b = {k: ca.SX.sym(k, *v.shape) for k, v in new_b.items()}
-    x2 = ca.SX.sym("x2", 14)
-    bad = ca.SX.sym("bad", 2)  # u_bad, p_bad
-    parts = st.stage_c({**sym_a, **sym_b, **from_kernels, "m": m, "us": u, "ps": p, "u_bad": bad[0],
-                        "p_bad": bad[1]}, x2, parts=True)
-    keys_c = sorted(parts)
-    out_c = ca.veccat(*[parts[k] for k in keys_c])
-    keys_b = [k for k in sorted(sym_b) if ca.depends_on(out_c, ca.vec(sym_b[k]))]
-    vec_b = ca.veccat(*[new_b[k] for k in keys_b])
-    later = ca.veccat(out_c, vec_b, var2)
-    keys_a = [k for k in sorted(sym_a) if ca.depends_on(later, ca.vec(sym_a[k]))]
-    za = ca.veccat(*[sym_a[k] for k in keys_a])
-    zb = ca.veccat(*[sym_b[k] for k in keys_b])
-    fa = ca.Function("stage_a", [*u_parts, p, m, imu_bad, *sense_in],
-                     ca.cse([ca.veccat(*[ctx[k] for k in keys_a]), var1, varh, x0v]))
-    fb = ca.Function("stage_b", [za, p, x1, x1h, ok, *sense_in], ca.cse([vec_b, var2]))
-    fc = ca.Function("stage_c", [za, zb, *u_parts, p, m, bad, x2, *sense_in], ca.cse([ca.SX(parts[k]) for k in keys_c]))
-    vh = ca.SX.sym("vh", varh.shape[0])
-    al, au = ca.SX.sym("al", 8), ca.SX.sym("au", 8)  # the vertical QP's active bounds; the loads' are the first 6
-    pol = ca.Function("vertical_polish", [vh, al, au],
-                      list(polish_fixed_set(*rebuild_h(vh), al[:6], au[:6], reg=num.tol("qp_reg"))))
-    # sanitising as MX Functions of their own: its temporaries then share the work area of the called
-    # Functions instead of each taking its own part of the work vector
-    U, Pm, Mm = ca.MX.sym("u", nu), ca.MX.sym("p", npar), ca.MX.sym("m", nm)
-    never = {"never_inline": True}
-    fsu = [ca.Function(f"sanitize_u{k}", [U], list(sanitize_inputs_vec(robot, U, rows)), never)
-           for k, rows in enumerate((slice(0, u_split), slice(u_split, nu)))]
-    fsp = ca.Function("sanitize_p", [Pm], list(sanitize_params_vec(Pm)), never)
-    (us_a, bad_a, _), (us_b, bad_b, imu_bad_mx) = (f(U) for f in fsu)  # the attitude sensor lies in part b
-    ps, p_bad = fsp(Pm)
-    bad_mx = ca.vertcat(ca.logic_or(bad_a, bad_b), p_bad)
-    att = Mm[itf.layout(itf.MEMORY)["att_prev"]]
-    normal = ground_normal_in_body(att[0], att[1])
-    sense_out = [f(us_a[leg.q_slice], prototype(robot, leg)[1], normal)  # q lies in the first part of u
-                 for leg, f in zip(robot.legs, sense_fn)]
-    ra = fa(us_a, us_b, ps, Mm, imu_bad_mx, *sense_out)
-    xv, at_lo, at_hi = fv(ra[1], ra[3])
-    xvh, okv = pol(ra[2], at_lo, at_hi)
-    rb = fb(ra[0], ps, xv, xvh, okv, *sense_out)
-    xh = fh(rb[1], ca.MX.zeros(14, 1))[0]
-    y, mn = _hold(dict(zip(keys_c, fc(ra[0], rb[0], us_a, us_b, ps, Mm, bad_mx, xh, *sense_out))), Mm)
-    return ca.Function("posture_step", [U, Pm, Mm], [y, mn], ["u", "p", "m"], ["y", "m_next"])
+    return make_step(robot, _Stages(robot, calls=qp_backend == "compact"), qp_backend)

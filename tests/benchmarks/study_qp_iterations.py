@@ -122,12 +122,11 @@ def step_instances(n, seed=1):
     nu, npar, nm = (itf.total_size(s) for s in (itf.INPUTS, itf.PARAMS, itf.MEMORY))
     u, p, m = ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("m", nm)
     st = _Stages(robot)
-    ctx = st.stage_a(u, p, m)
-    t, h, lo, hi, a, b = ctx["qp1"]
-    x0 = vertical_start(ctx["lo"], ctx["hi"], ctx["pts"])
-    x1, x1h, ok = solve_vertical(ctx["pts"], ctx["n_star"], ctx["lo"], ctx["hi"], ctx["cop_req"])
-    ctx = st.stage_b(ctx, x1, x1h, ok)
-    t2, h2, lo2, hi2, a2, b2 = ctx["qp2"]
+    out_a = st.to_vertical_qp(u, p, m)
+    t, h, lo, hi, a, b = out_a.qp
+    x0 = out_a.vertical.start()
+    x1, x1h, ok = out_a.vertical.solve_unrolled()
+    t2, h2, lo2, hi2, a2, b2 = st.to_horizontal_qp(out_a.ctx, x1, x1h, ok).qp
     f = ca.Function("qps", [u, p, m], [t, h, lo, hi, ca.vec(a), b, x0, t2, h2, lo2, hi2, ca.vec(a2), b2]).map(n)
     gen = InputGenerator(seed=seed)
     kinds = [k for k in gen.KINDS if k != "short_dt"]
