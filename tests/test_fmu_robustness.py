@@ -44,6 +44,7 @@ def test_bad_values_are_rejected_with_the_variable_named(name, version):
     var = inst.var[par2]
     too_big = float(var.max) * 2 + 1 if var.max is not None else None
     too_small = float(var.min) - 1 - abs(float(var.min)) if var.min is not None else None
+    assert (too_big, too_small) != (None, None), f"{par2} has no range to check"
     for v in (too_big, too_small):
         if v is not None:
             _expect_error(inst, sr, [vr_par2], [v], match=par2)
@@ -64,23 +65,58 @@ def test_bad_values_are_rejected_with_the_variable_named(name, version):
     inst.free()
 
 
+#: the FMUs whose parameters are fixed (the plant's physical constants) and those whose parameters are
+#: tunable (the controller's gains); each test below checks that its FMUs have such parameters
+FIXED_PARAMETER_FMUS = ("PneumaticActuators",)
+TUNABLE_PARAMETER_FMUS = ("PostureController",)
+
+
+def _parameters(inst: Instance, variability: str) -> list:
+    return [v for v in inst.md.modelVariables if v.causality == "parameter" and v.variability == variability]
+
+
+def test_every_fmu_has_its_parameters_checked():
+    assert sorted((*FIXED_PARAMETER_FMUS, *TUNABLE_PARAMETER_FMUS)) == sorted(FMU_NAMES)
+
+
 @pytest.mark.parametrize("version", [2, 3])
-@pytest.mark.parametrize("name", FMU_NAMES)
+@pytest.mark.parametrize("name", FIXED_PARAMETER_FMUS)
 def test_fixed_parameters_cannot_change_after_initialisation(name, version):
     inst = Instance(name, version)
     inst.init()
-    fixed = [v for v in inst.md.modelVariables if v.causality == "parameter" and v.variability == "fixed"]
-    tunable = [v for v in inst.md.modelVariables if v.causality == "parameter" and v.variability == "tunable"]
+    fixed = _parameters(inst, "fixed")
+    assert len(fixed) >= 2, f"{name} has no fixed parameters to check"
+    assert not _parameters(inst, "tunable"), f"{name}: add it to TUNABLE_PARAMETER_FMUS too"
     for v in fixed[:2]:
         setter = inst.fmu.setReal if inst.version == 2 else inst.fmu.setFloat64
+        getter = _get_real(inst)
         if v.type in ("Integer", "Int32"):
             setter = inst.fmu.setInteger if inst.version == 2 else inst.fmu.setInt32
+            getter = inst.fmu.getInteger if inst.version == 2 else inst.fmu.getInt32
             _expect_error(inst, setter, [v.valueReference], [int(float(v.start))], match=v.name)
         else:
-            _expect_error(inst, setter, [v.valueReference], [float(v.start)], match=v.name)
-    for v in tunable[:2]:  # tunable ones can
-        _set_real(inst)([v.valueReference], [float(v.start)])
+            _expect_error(inst, setter, [v.valueReference], [float(v.start) * 0.5], match=v.name)
+        assert float(getter([v.valueReference])[0]) == float(v.start)  # the rejected call changed nothing
     inst.step(1e-3)
+    inst.free()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("name", TUNABLE_PARAMETER_FMUS)
+def test_tunable_parameters_change_after_initialisation(name, version):
+    inst = Instance(name, version)
+    inst.init()
+    tunable = [v for v in _parameters(inst, "tunable") if v.type in ("Real", "Float64")]
+    assert len(tunable) >= 2, f"{name} has no tunable parameters to check"
+    assert not _parameters(inst, "fixed"), f"{name}: add it to FIXED_PARAMETER_FMUS too"
+    for v in tunable[:2]:
+        start = float(v.start)
+        new = 0.5 * start
+        assert new != start and (v.min is None or new >= float(v.min)) and (v.max is None or new <= float(v.max))
+        _set_real(inst)([v.valueReference], [new])
+        assert float(_get_real(inst)([v.valueReference])[0]) == new
+    inst.step(1e-3)
+    assert [float(_get_real(inst)([v.valueReference])[0]) for v in tunable[:2]] == [0.5 * float(v.start) for v in tunable[:2]]
     inst.free()
 
 
