@@ -3,7 +3,7 @@
 CasADi's generated qrqp returns a failed solve as an error of the whole step (R3PC_ERR_EVAL). Two of the
 baseline's problems have no solution in defined degraded modes: the hard vertical QP (COP fixed, eq. 17)
 when the requested COP cannot be carried, and the horizontal QP (eq. 18) with a single loaded leg. The
-baseline skips them there (controller.step._qrqp_hard_vertical, _qrqp_horizontal); before that 16 % of
+baseline skips them there (controller.step_backends._qrqp_hard_vertical, _qrqp_horizontal); before that 16 % of
 the benchmark's 10^5 steps failed and were timed as early exits. qrqp still fails on a few extreme or
 degenerate instances (a COP request metres away, a COP on the edge of the support polygon); the
 benchmark counts those, and this file bounds their rate."""
