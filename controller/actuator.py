@@ -102,7 +102,8 @@ def torque_ranges(robot: RobotDescription, q, f_lo, f_hi, k, d0, arms=None):
     return ca.vertcat(*[j.actuator.n_cylinders * (f1 - f0) * ca.fabs(arms[j.index]) for j in robot.joints])
 
 
-def nominal_torque_ranges(robot: RobotDescription | None = None, curve: Mapping[str, float] | None = None) -> np.ndarray:
+def nominal_torque_ranges(robot: RobotDescription | None = None,
+                          curve: Mapping[str, float] | None = None) -> np.ndarray:
     """:func:`torque_ranges` (N m) at the description's nominal pose, for the actuator curve's parameters
     ``curve`` (act_F_lo, act_F_hi, act_k, act_d0; a missing one takes its default of interface.PARAMS)."""
     from .description import load_robot

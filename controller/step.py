@@ -33,7 +33,7 @@ from .legs import act_kernel, cstar_kernel, prototype, sense_kernel
 from .pose import ground_normal_in_body, pose_estimate
 from .qp import spd_solve
 from .sanitize import finite as _finite
-from .step_backends import DEFAULT_BACKEND, QP_BACKENDS, make_step
+from .step_backends import DEFAULT_BACKEND, QP_BACKENDS, make_step  # noqa: F401 (the backends' names, re-exported)
 
 S = itf.Status
 FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
@@ -42,7 +42,6 @@ FZ_ABS_MIN = 1e-3  # N: Fz is never below this, whatever Fz_min (the distributio
 M_EST_MIN = 1e-3  # kg: below this m_est the springs are not scaled by the online mass
 MASS_SCALE = (1.0, 4.0)  # bounds of m_online / m_est in the spring and damper scaling (a supported mass below
 #   m_est, e.g. the body partly lifted, never softens the springs below their defaults)
-__all__ = ["DEFAULT_BACKEND", "QP_BACKENDS", "StageOut", "VerticalQpArgs", "make_posture_step"]
 
 
 def _split(vec, signals):

@@ -71,9 +71,10 @@ def _selector(n: int) -> ca.Function:
 
 
 def _hold(parts: dict, m):
-    """Step 11's sample-and-hold in the MX composition from :meth:`controller.step._Stages.to_outputs`'s ``parts``: the new
-    output and memory if ``use_new``, else the held output (or the neutral one before the first sample)
-    with its status and the held memory with the advanced clock; whole vectors are selected (CasADi
+    """Step 11's sample-and-hold in the MX composition from the ``parts`` of
+    :meth:`controller.step._Stages.to_outputs`: the new output and memory if ``use_new``, else the held
+    output (or the neutral one before the first sample) with its status and the held memory with the
+    advanced clock; whole vectors are selected (CasADi
     Switch) instead of every element (the values of the element-wise ``if_else`` of the SX form). Written
     so that the composition needs no work of its own beyond the two results: the held output and memory
     are read from the step's input m."""

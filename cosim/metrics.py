@@ -447,7 +447,8 @@ def eval_posture(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule,
 def torque_ranges(robot: RobotDescription, params: Mapping) -> np.ndarray:
     """Torque range (N m) of each joint at the nominal pose for the run's actuator curve
     (:func:`controller.actuator.nominal_torque_ranges`: n_cyl (F(1) - F(0)) |r(q_nom)|)."""
-    return nominal_torque_ranges(robot, {n: param_value(n, params) for n in ("act_F_lo", "act_F_hi", "act_k", "act_d0")})
+    curve = {n: param_value(n, params) for n in ("act_F_lo", "act_F_hi", "act_k", "act_d0")}
+    return nominal_torque_ranges(robot, curve)
 
 
 def eval_leg_lift(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, params: Mapping) -> list[Metric]:

@@ -7,9 +7,9 @@ and compared with the double CasADi evaluation of the same Function (``make_post
 whose rounding-level thresholds are the float profile of controller.numerics).
 
 Tolerances (float has eps = 1.2e-7; the QPs' soft rows have weights up to 1e6): duty within 1e-3 (its
-range is [0, 1]); joint torques within 2e-3 of each joint's torque range (2 x the actuator torque limit at
-the nominal pose), or 2e-3 relative where a (random-parameter) command exceeds that range; load shares n
-within 1e-3 (range [0, 1]); directions c within 1e-2 (range about +-0.5); COP and pose within 1e-3 m / rad,
+range is [0, 1]); joint torques within 2e-3 of each joint's torque range at the nominal pose
+(n_cyl (F(1) - F(0)) |r|, controller.actuator.nominal_torque_ranges), or 2e-3 relative where a
+(random-parameter) command exceeds that range; load shares n within 1e-3 (range [0, 1]); directions c within 1e-2 (range about +-0.5); COP and pose within 1e-3 m / rad,
 feet p_l within 1e-4 m; every status bit equal.
 
 One sequence ramps three legs off (all stance feet on one side, collinear): while the lifted legs' weights

@@ -116,7 +116,8 @@ def test_tunable_parameters_change_after_initialisation(name, version):
         _set_real(inst)([v.valueReference], [new])
         assert float(_get_real(inst)([v.valueReference])[0]) == new
     inst.step(1e-3)
-    assert [float(_get_real(inst)([v.valueReference])[0]) for v in tunable[:2]] == [0.5 * float(v.start) for v in tunable[:2]]
+    after = [float(_get_real(inst)([v.valueReference])[0]) for v in tunable[:2]]
+    assert after == [0.5 * float(v.start) for v in tunable[:2]]  # a step keeps the tuned values
     inst.free()
 
 
