@@ -7,9 +7,9 @@ and compared with the double CasADi evaluation of the same Function (``make_post
 whose rounding-level thresholds are the float profile of controller.numerics).
 
 Tolerances (float has eps = 1.2e-7; the QPs' soft rows have weights up to 1e6): duty within 1e-3 (its
-range is [0, 1]); joint torques within 2e-3 of each joint's torque range (2 x the actuator torque limit at
-the nominal pose), or 2e-3 relative where a (random-parameter) command exceeds that range; load shares n
-within 1e-3 (range [0, 1]); directions c within 1e-2 (range about +-0.5); COP and pose within 1e-3 m / rad,
+range is [0, 1]); joint torques within 2e-3 of each joint's torque range at the nominal pose
+(n_cyl (F(1) - F(0)) |r|, controller.actuator.nominal_torque_ranges), or 2e-3 relative where a
+(random-parameter) command exceeds that range; load shares n within 1e-3 (range [0, 1]); directions c within 1e-2 (range about +-0.5); COP and pose within 1e-3 m / rad,
 feet p_l within 1e-4 m; every status bit equal.
 
 One sequence ramps three legs off (all stance feet on one side, collinear): while the lifted legs' weights
@@ -25,7 +25,8 @@ import numpy as np
 import pytest
 
 from controller import interface as itf
-from controller.numerics import FLOAT_LOOSE_FACTOR, FLOAT_OUTPUT_TOL as TOLS, FLOAT_TILT_LIMIT, FLOAT_TORQUE_TOL, torque_range
+from controller.numerics import FLOAT_LOOSE_FACTOR, FLOAT_OUTPUT_TOL as TOLS, FLOAT_TILT_LIMIT, FLOAT_TORQUE_TOL
+from controller.actuator import nominal_torque_ranges
 from controller.step import FRICTION_TOL
 from _codegen_support import LAY_IN, LAY_OUT, InputGenerator, Lib, casadi_trajectory, codegen_build  # noqa: F401
 
@@ -55,7 +56,7 @@ def test_float_variant_is_single_precision(codegen_build):
 def test_float_c_agrees_with_double_casadi(float_lib, float_step_fn):
     gen = InputGenerator(seed=20261214)
     lib = float_lib
-    tau_tol = FLOAT_TORQUE_TOL * torque_range()
+    tau_tol = FLOAT_TORQUE_TOL * nominal_torque_ranges()
     n_seq, n_steps = 25, 44
     worst = {k: 0.0 for k in (*TOLS, "tau_cmd")}
     seen = 0
