@@ -513,16 +513,19 @@ def eval_leg_lift(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule
     return out
 
 
-def _plane_frames(contacts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _plane_frames(contacts: np.ndarray, weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares plane z = a x + b y + d through each sample's contact points (N, legs, 3), world frame:
     (unit upward normals (N, 3), centroids (N, 3)) -- the support plane the feet estimate of the controller
-    fits (docs/controller.md, step 2), here from the plant's true contact points."""
+    fits (docs/controller.md, step 2), here from the plant's true contact points. ``weights`` (N, legs) weigh
+    each point (0 leaves a foot out, e.g. a swing foot; each sample needs three non-collinear weighted points)."""
     n = contacts.shape[0]
+    w = np.ones(contacts.shape[:2]) if weights is None else np.asarray(weights, dtype=float)
     phi = np.concatenate([contacts[:, :, :2], np.ones(contacts.shape[:2] + (1,))], axis=2)
-    abd = np.linalg.solve(np.einsum("nli,nlj->nij", phi, phi),
-                          np.einsum("nli,nl->ni", phi, contacts[:, :, 2])[:, :, None])[:, :, 0]
+    abd = np.linalg.solve(np.einsum("nl,nli,nlj->nij", w, phi, phi),
+                          np.einsum("nl,nli,nl->ni", w, phi, contacts[:, :, 2])[:, :, None])[:, :, 0]
     normal = np.stack([-abd[:, 0], -abd[:, 1], np.ones(n)], axis=1)
-    return normal / np.linalg.norm(normal, axis=1, keepdims=True), contacts.mean(axis=1)
+    centroid = np.einsum("nl,nli->ni", w, contacts) / np.sum(w, axis=1, keepdims=True)
+    return normal / np.linalg.norm(normal, axis=1, keepdims=True), centroid
 
 
 def eval_terrain(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, params: Mapping) -> list[Metric]:
