@@ -296,9 +296,18 @@ _WORLD_POSE = Pose(position=_ORIGIN, orientation=_IDENTITY)
 _FOREVER = Duration(sec=0, nsec=0)
 
 
+_TARGET_COLOR = Color(r=0.2, g=0.4, b=1.0, a=0.9)
+_FOOTHOLD_COLOR = Color(r=0.1, g=0.75, b=0.2, a=0.9)
+_TARGET_SIZE = Vector3(x=0.018, y=0.018, z=0.018)
+_FOOTHOLD_SIZE = Vector3(x=0.014, y=0.014, z=0.014)
+
+
 def scene_update(t_ns: int, contact_point: np.ndarray, contact_force: np.ndarray, in_contact: np.ndarray,
-                 cop_world: np.ndarray | None) -> SceneUpdate:
-    """SceneUpdate: one arrow per loaded foot (ground force on the foot), the COP sphere, the support polygon."""
+                 cop_world: np.ndarray | None, targets: np.ndarray | None = None,
+                 footholds: np.ndarray | None = None) -> SceneUpdate:
+    """SceneUpdate: one arrow per loaded foot (ground force on the foot), the COP sphere, the support polygon;
+    when walking also the swing feet's targets (blue spheres) and the recent touch-down points (green), both
+    world-frame points (k, 3)."""
     cp = np.asarray(contact_point, dtype=float).tolist()
     cf = np.asarray(contact_force, dtype=float).tolist()
     loaded = [bool(c) for c in in_contact]
@@ -323,6 +332,11 @@ def scene_update(t_ns: int, contact_point: np.ndarray, contact_force: np.ndarray
     if cop_world is not None and all(math.isfinite(float(v)) for v in cop_world):
         spheres.append(SpherePrimitive(pose=Pose(position=_vec(cop_world), orientation=_IDENTITY), size=_COP_SIZE,
                                        color=_COP_COLOR))
+    for pts, size, colour in ((targets, _TARGET_SIZE, _TARGET_COLOR), (footholds, _FOOTHOLD_SIZE, _FOOTHOLD_COLOR)):
+        for pt in ([] if pts is None else np.asarray(pts, dtype=float).tolist()):
+            if all(math.isfinite(v) for v in pt):
+                spheres.append(SpherePrimitive(pose=Pose(position=_vec(pt), orientation=_IDENTITY), size=size,
+                                               color=colour))
     entity = SceneEntity(timestamp=stamp(t_ns), frame_id=WORLD_FRAME, id="support", lifetime=_FOREVER,
                          frame_locked=False, arrows=arrows, spheres=spheres, lines=lines)
     return SceneUpdate(entities=[entity])

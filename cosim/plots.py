@@ -4,6 +4,7 @@
 - Fig. 5: summed vertical load shares n (eq. 17) of the left and of the right legs.
 - Fig. 6: body height during the payload push-ups with the command.
 - summary: body pose, load shares, duty cycles and foot normal forces, with the pass/fail table in the title.
+- walking runs: the gait diagram and the body's travel against the command (:mod:`cosim.walk_plots`).
 """
 from __future__ import annotations
 
@@ -143,4 +144,8 @@ def plot_run(run: Run, robot: RobotDescription, kind: str, out_dir: Path, title:
         paths += [fig4(run, out_dir / "fig4_shove_y_cop.png"), fig5(run, robot, out_dir / "fig5_load_shares.png")]
     if kind == "payload":
         paths.append(fig6(run, robot, out_dir / "fig6_payload_pushups.png"))
+    if kind == "walk":
+        from cosim.walk_plots import walk_figures
+
+        paths += walk_figures(run, robot, out_dir, title.split(":")[0])
     return paths

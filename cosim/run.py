@@ -28,6 +28,7 @@ from cosim.live import LiveOptions
 from cosim.mcap_read import Run, read_run
 from cosim.step_log import BATCH_STEPS
 from cosim.metrics import evaluate
+from cosim.walk_metrics import eval_walk, walk_notes
 from cosim.outcome import evaluate_outcome
 from cosim.run_setup import NAMESPACES, check_fmu_parameters, prepare_run
 from cosim.scenario import Scenario, ScenarioError, Schedule
@@ -222,7 +223,8 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
     metrics: list[dict] = []
     if outcome.steps > 1:
         try:
-            metrics = [m.as_dict() for m in evaluate(sc, robot, run, schedule, params["controller"])]
+            evaluator = eval_walk if sc.kind == "walk" else evaluate
+            metrics = [m.as_dict() for m in evaluator(sc, robot, run, schedule, params["controller"])]
         except (KeyError, IndexError, ValueError) as exc:
             metrics = [{"name": "evaluation", "value": float("nan"), "limit": 0.0, "op": "==", "unit": "",
                         "passed": False, "error": f"{type(exc).__name__}: {exc}"}]
@@ -247,6 +249,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
         "not_evaluated": [m["name"] for m in unevaluated],
         "duration_needed": max((m["needs"] for m in unevaluated), default=None),
         "outcome": physical,
+        "notes": walk_notes(run) if sc.kind == "walk" and outcome.steps > 1 else [],
         "parameters": {"controller": params["controller"], "actuators": params["actuators"], "plant": plant_over,
                        "scenario": setup.sets["scenario"], "master": master},
         "mcap": str(mcap_path),
@@ -297,5 +300,7 @@ def format_summary(summary: Mapping[str, Any]) -> str:
             continue
         lines.append(f"  {'pass' if m['passed'] else 'FAIL'}  {m['name']:<36} {m['value']:>12.5g} {m['op']} "
                      f"{m['limit']:.5g} {m['unit']}")
+    for note in summary.get("notes") or []:
+        lines.append(f"  note: {note}")
     lines.append(f"  log: {summary['mcap']}")
     return "\n".join(lines)

@@ -24,13 +24,16 @@ from typing import Any, Mapping
 import numpy as np
 
 from controller.description import RobotDescription
-from controller.interface import INPUTS, Status
+from controller.description.model import rpy_matrix
+from controller.interface import Status
+from cosim.connections import CONNECTIONS
 from cosim.foxglove import TfTree, quat_from_rpy, scene_update
 from cosim.log_schemas import timestamp_field
 from cosim.mcap_log import RunLogger
+from cosim.walk_metrics import STANCE, TOUCH_DOWN
 
-#: the scenario's commands logged on /controller (sizes from controller/interface.py)
-COMMAND_SIGNALS = {s.name: s.size for s in INPUTS if s.name in ("pose_cmd", "stance_weight", "swing_target")}
+#: the scenario's commands logged on /controller: every scenario -> controller connection of the table
+COMMAND_SIGNALS = {c.input: c.size for c in CONNECTIONS if c.source == "scenario" and c.target == "controller"}
 #: macro steps per batch (0.2 s of simulated time at h = 1 ms): each batch's encoding and writing starts cold
 #: (measured in the shove: logging 23 % of the plant's time with batches of 20 steps, 18 % with 50, 11 % with
 #: 200, no better with 500 or 1000); a live run uses small batches instead (cosim.run.LIVE_BATCH_STEPS)
@@ -49,6 +52,8 @@ def plant_signals(robot: RobotDescription) -> dict[str, int]:
 
 
 _QUIET_BITS = int(Status.NEW_SAMPLE)
+FOOTHOLDS_PER_LEG = 3  # touch-down points of each leg kept on /scene
+FOOTHOLD_SEPARATION = 0.01  # m: a touch-down point this close to the leg's last one is the same foothold
 STATUS_LOG_PERIOD = 0.25  # s, shortest interval between two /log entries about the controller status
 
 
@@ -114,6 +119,8 @@ class StepLogger:
         self._ctrl_names, self._act_names = list(controller), [*actuators, "duty"]
         self._n_legs = len(robot.legs)
         self._state = {"status": 0, "shove_on": False, "status_next": 0}
+        #: the last FOOTHOLDS_PER_LEG touch-down points of each leg (world frame), for /scene
+        self._footholds: list[list[np.ndarray]] = [[] for _ in range(self._n_legs)]
         log.add_signal_topic("/plant", plant)
         self._plant_names = list(plant)
         cf = {b: v.size for b, v in controller.items()}
@@ -185,7 +192,28 @@ class StepLogger:
         if cop is not None and np.any(inc):
             ground_z = float(np.mean(cp[inc, 2]))
             cop_world = np.array([body_pos[0] + cop[0], body_pos[1] + cop[1], ground_z])
-        self.log.foxglove("/scene", t_ns, scene_update(t_ns, cp, cf, inc, cop_world))
+        targets, footholds = self._walk_points(row, cp, inc, body_pos)
+        self.log.foxglove("/scene", t_ns, scene_update(t_ns, cp, cf, inc, cop_world, targets, footholds))
+
+    def _walk_points(self, row: np.ndarray, cp: np.ndarray, inc: np.ndarray, body_pos: np.ndarray
+                     ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The swing feet's targets (the controller's foot_target of the legs in lift-off, swing or touch-down,
+        body frame, placed in the world with the plant's true body pose) and the recent touch-down points (the
+        true contact point of a leg in touch-down once its foot touches), or None without the gait's outputs."""
+        state, target = self._value(row, "leg_state"), self._value(row, "foot_target")
+        if state is None or target is None:
+            return None, None
+        s = np.rint(state).astype(int)
+        rot = rpy_matrix(row[self._col[("s", "body_rpy")]])
+        world = body_pos + target.reshape(self._n_legs, 3) @ rot.T
+        swinging = s != STANCE
+        for k in np.flatnonzero((s == TOUCH_DOWN) & inc):
+            held = self._footholds[k]
+            if not held or np.linalg.norm(held[-1][:2] - cp[k, :2]) > FOOTHOLD_SEPARATION:
+                held.append(cp[k].copy())
+                del held[:-FOOTHOLDS_PER_LEG]
+        pts = [p for held in self._footholds for p in held]
+        return world[swinging], (np.array(pts) if pts else None)
 
     def _events(self, t_ns: int, k: int, row: np.ndarray) -> None:
         """/log entries for shove onsets/ends and changes of the controller's status bits (degraded modes)."""

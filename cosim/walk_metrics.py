@@ -138,6 +138,13 @@ def travel_metrics(t: np.ndarray, pos_xy: np.ndarray, yaw: np.ndarray, vel_cmd: 
             "lateral_drift": distance_to_polyline(pos_xy[-1], _extended(path))}
 
 
+def path_deviation(t: np.ndarray, pos_xy: np.ndarray, yaw: np.ndarray, vel_cmd: np.ndarray, every: int = 10) -> float:
+    """The largest distance (m) of the body from the path commanded from its pose at ``t[0]`` (continued
+    straight beyond its ends), over every ``every``-th sample."""
+    path = _extended(commanded_path(t, vel_cmd, pos_xy[0], float(np.unwrap(yaw)[0]))[0])
+    return max(distance_to_polyline(q, path) for q in pos_xy[::every])
+
+
 def _extended(path: np.ndarray) -> np.ndarray:
     """The path continued straight beyond both ends along its end tangents (by 10 times its length and 1 m),
     so that a body ahead of or behind the commanded position is measured across the path, not to its end."""
@@ -378,6 +385,15 @@ def eval_walk(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, pa
     out += [Metric("heading_drift", tr["heading_drift"], *crit("heading_drift_max", "<="), "rad"),
             Metric("lateral_drift", tr["lateral_drift"], *crit("lateral_drift_max", "<="), "m")]
 
+    # shoves during the walk: how far the body was pushed off its commanded path (informational)
+    for i, (ts, _, _) in enumerate(sch.events.get("shoves", [])):
+        sw = np.flatnonzero((t >= ts - 1e-9) & (t < min(ts + float(sch.events["shove_period"]), t_end) - 1e-9))
+        if len(sw) < 2:
+            continue
+        out.append(Metric(f"shove{i + 1}.peak_path_deviation",
+                          path_deviation(t[sw], p["body_pos"][sw, :2], p["body_rpy"][sw, 2], sch.vel_cmd[sw]),
+                          *INFO, "m"))
+
     # posture against the support plane (or gravity)
     contacts = p["contact_point"].reshape(-1, n_legs, 3)
     z_cmd = robot.nominal_body_height + sch.pose_cmd[: len(t), 2]
@@ -424,6 +440,20 @@ def eval_walk(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, pa
                                         f"measured once the walk has stopped after the stop command at {t_stop:g} s",
                                         t_end, t_stop + float(c.get("stop_time_max", 2.0)) + h))
     return out
+
+
+def walk_notes(run: Run) -> list[str]:
+    """What the walking evaluation does not measure, said in every walking run's summary.json (``notes``): the
+    air used per metre walked needs the actuators' supply mass flow, which the PneumaticActuators FMU does not
+    output (the log's /actuators topic holds every output it has)."""
+    outputs = sorted(k for k in run.signal("/actuators") if k not in ("t", "duty"))
+    flows = [k for k in outputs if "mdot" in k or "flow" in k]
+    if flows:
+        return [f"air used per metre walked: not evaluated (the actuators output {', '.join(flows)}; the metric is "
+                "not implemented)"]
+    return [f"air used per metre walked: not evaluated: the actuators FMU has no air mass flow output (its outputs: "
+            f"{', '.join(outputs)}); the chambers' mass flows exist inside the exported Modelica model (mdot_a, "
+            "mdot_b) but are not FMU outputs"]
 
 
 EVALUATORS: dict[str, Callable[..., list[Metric]]] = {"walk": eval_walk}

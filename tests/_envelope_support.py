@@ -40,3 +40,19 @@ def threshold_run(case: Any, ctx: Any) -> dict:
     return {"passed": ok, "error": None, "reason": "" if ok else "criteria not met: shove1.slip_max",
             "metrics": {"shove1.slip_max": slip, "failed_criteria": "" if ok else "slip_max",
                         "limiting": "" if ok else "friction"}}
+
+
+#: top passing forward speed (m/s) of each gait in the synthetic walking runs
+WALK_THRESHOLD = {"tripod": 0.213, "ripple": 0.137, "wave": 0.061}
+
+
+def walk_threshold_run(case: Any, ctx: Any) -> dict:
+    """A walking run function for the walking envelope's bisection: the run passes exactly when the forward
+    speed command is at most the gait's WALK_THRESHOLD; above it the "speed error" grows linearly."""
+    gait = str(case.params["scenario.walk.gait"])
+    v = float(case.params["scenario.walk.velocity"][0])
+    ok = v <= WALK_THRESHOLD[gait]
+    err = 0.1 * v / WALK_THRESHOLD[gait]
+    return {"passed": ok, "error": None, "reason": "" if ok else "criteria not met: speed_error",
+            "metrics": {"speed_error": err, "failed_criteria": "" if ok else "speed_error",
+                        "limiting": "" if ok else "speed: the body does not reach the command"}}

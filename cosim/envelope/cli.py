@@ -10,20 +10,33 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> ar
     """Add the ``envelope`` sub-parser to the ``robot3`` sub-parsers ``sub``."""
     e = sub.add_parser(
         "envelope",
-        help="the largest shove withstood per direction, by bisection on Dask, beside the physical limits",
+        help="the largest shove withstood per direction (shove), or the top walking speed per gait (walk), by "
+             "bisection on Dask",
         description=(
             "For each of N horizontal directions, find by bisection the largest shove force the robot withstands "
             "(slip <= 2 mm, back within 5 mm along the push in 2 s, no foot below 1 N for more than 50 ms), "
             "between 0 and the direction's physical limit min(mu m g, tipping). The directions run in parallel "
             "on a local Dask cluster (or --scheduler); rerunning the same command continues an interrupted study. "
-            "Writes OUT/envelope.csv, envelope.json, envelope.png."
+            "Writes OUT/envelope.csv, envelope.json, envelope.png. "
+            "`robot3 envelope walk`: for each gait, the top forward speed that still passes every criterion of the "
+            "gait's walking scenario, by bisection over the forward velocity command between 0 and --max-speed; "
+            "writes OUT/walk_envelope.csv, walk_envelope.json, walk_envelope.png."
         ),
     )
-    e.add_argument("scenario", choices=("shove",), help="the experiment (shove: the shove scenario file)")
+    e.add_argument("scenario", choices=("shove", "walk"),
+                   help="the experiment (shove: the shove scenario file; walk: the walking scenario of each gait)")
     e.add_argument("--directions", type=int, default=8, help="directions evenly spaced from 0 deg = +x (default 8)")
     e.add_argument("--shove-duration", type=float, default=0.25, help="length of each shove (s, default 0.25)")
     e.add_argument("--resolution", type=float, default=2.0, help="stop when the bracket is this narrow (N, default 2)")
-    e.add_argument("--max-runs", type=int, default=10, help="at most this many runs per direction (default 10)")
+    e.add_argument("--max-runs", type=int, default=None,
+                   help="at most this many runs per direction or gait (default 10 for shove, 7 for walk)")
+    w = e.add_argument_group("walk", "options of `robot3 envelope walk`")
+    w.add_argument("--gait", action="append", choices=("tripod", "ripple", "wave"),
+                   help="gait to search (repeatable; default all three)")
+    w.add_argument("--max-speed", type=float, default=0.4, help="upper end of the speed bracket (m/s, default 0.4)")
+    w.add_argument("--speed-resolution", type=float, default=0.01,
+                   help="stop when the speed bracket is this narrow (m/s, default 0.01)")
+    w.add_argument("--walk-time", type=float, default=4.5, help="seconds of walking per run (default 4.5)")
     e.add_argument("--criterion", action="append", default=[], metavar="NAME=VALUE",
                    help="an envelope criterion's limit: slip_max (m), return_tolerance (m), return_time (s), "
                         "unloaded_force (N), unloaded_time_max (s)")
@@ -45,6 +58,8 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> ar
 
 def cmd_envelope(args: argparse.Namespace) -> int:
     """Run ``robot3 envelope``; 0 when the study completed (whatever it found), 2 on bad settings."""
+    if args.scenario == "walk":
+        return cmd_walk_envelope(args)
     from cosim.envelope.limits import LimitsError
     from cosim.envelope.study import (DEFAULT_CRITERIA, EnvelopeError, EnvelopeSpec, default_out_dir, format_table,
                                       run_envelope, study_limits)
@@ -55,7 +70,8 @@ def cmd_envelope(args: argparse.Namespace) -> int:
         sets = dict(parse_set(s) for s in args.set)
         crit = {**DEFAULT_CRITERIA, **dict(parse_set(s) for s in args.criterion)}
         spec = EnvelopeSpec(scenario=args.scenario, directions=args.directions, shove_duration=args.shove_duration,
-                            resolution=args.resolution, max_runs=args.max_runs, sets=sets, criteria=crit)
+                            resolution=args.resolution, max_runs=10 if args.max_runs is None else args.max_runs,
+                            sets=sets, criteria=crit)
         study_limits(spec)  # bad plant settings are reported before anything is built
     except (EnvelopeError, LimitsError, SweepSpecError, TypeError) as exc:
         print(f"robot3 envelope: {exc}", file=sys.stderr)
@@ -73,6 +89,48 @@ def cmd_envelope(args: argparse.Namespace) -> int:
         res = run_envelope(spec, out, fmus=fmus, serial=args.serial, scheduler=args.scheduler, n_workers=args.workers,
                            timeout_s=args.timeout, mcap=args.mcap, retry_errors=args.retry_errors,
                            progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"robot3 envelope: interrupted; finished runs are in {out}; run the same command again to continue",
+              file=sys.stderr)
+        return 130
+    print(res.report.summary())
+    print(format_table(res.rows()))
+    for f in res.files:
+        print(f"wrote {f}")
+    return 0
+
+
+def cmd_walk_envelope(args: argparse.Namespace) -> int:
+    """``robot3 envelope walk``: the top forward speed per gait (cosim.envelope.walk)."""
+    from cosim.envelope.walk import (GAIT_SCENARIOS, WalkEnvelopeError, WalkEnvelopeSpec, default_out_dir,
+                                     format_table, run_walk_envelope)
+    from cosim.sweep.adapter import SweepParameterError, check_cases, default_fmus
+    from cosim.sweep.spec import Case, SweepSpecError, case_id, parse_set
+
+    try:
+        sets = dict(parse_set(s) for s in args.set)
+        sets.update({f"scenario.criteria.{k}": v for k, v in (parse_set(s) for s in args.criterion)})
+        max_runs = 7 if args.max_runs is None else args.max_runs
+        spec = WalkEnvelopeSpec(gaits=tuple(args.gait or GAIT_SCENARIOS), max_speed=args.max_speed,
+                                resolution=args.speed_resolution, max_runs=max_runs, walk_time=args.walk_time,
+                                sets=sets)
+    except (WalkEnvelopeError, SweepSpecError, TypeError) as exc:
+        print(f"robot3 envelope: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else default_out_dir(spec, args.fmi)
+    fmus = default_fmus(int(args.fmi), build=not args.no_build)
+    try:  # every override as a run checks it, once per gait at the top speed, before the first run
+        probes = [(GAIT_SCENARIOS[g], spec.params(g, spec.max_speed)) for g in spec.gaits]
+        check_cases([Case(case_id(sc, p), sc, p, k, 0) for k, (sc, p) in enumerate(probes)], fmus)
+    except SweepParameterError as exc:
+        print(f"robot3 envelope: {exc}", file=sys.stderr)
+        return 2
+    print(f"robot3 envelope: top walking speed of {', '.join(spec.gaits)} ({spec.walk_time:g} s walks) -> {out}",
+          flush=True)
+    try:
+        res = run_walk_envelope(spec, out, fmus=fmus, serial=args.serial, scheduler=args.scheduler,
+                                n_workers=args.workers, timeout_s=args.timeout, mcap=args.mcap,
+                                retry_errors=args.retry_errors, progress=not args.no_progress)
     except KeyboardInterrupt:
         print(f"robot3 envelope: interrupted; finished runs are in {out}; run the same command again to continue",
               file=sys.stderr)
