@@ -34,6 +34,7 @@ nav:
   - Home: index.md
   - Architecture: architecture.md
   - Controller: controller.md
+  - Walking: walking.md
   - Robot data: robot-data.md
   - Pneumatics: pneumatics.md
   - Co-simulation: cosimulation.md

@@ -162,6 +162,7 @@ typedef {real} r3pc_real;
 #define R3PC_N_LEGS {itf.N_LEGS}
 /** Index of the status entry in the flat output vector. */
 #define R3PC_OUTPUT_STATUS_INDEX {lay_out["status"].start}
+#define R3PC_INPUT_DT_INDEX {itf.layout(itf.INPUTS)["dt"].start}
 
 /* Work-array sizes of the generated r3pc_posture_step (at least 1 so the arrays are valid C99). */
 #define R3PC_SZ_ARG {max(1, work.sz_arg)}

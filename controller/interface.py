@@ -19,6 +19,7 @@ import numpy as np
 
 from .actuator_fit import load_curve
 from .description import RobotDescription, load_robot
+from .gait_table import N_GAITS
 
 # Actuator-curve start values come from controller/data/actuator_curve.json (one source; see actuator_fit);
 # the supported mass's start value is the robot's own mass, from the description.
@@ -61,6 +62,8 @@ class Status(IntFlag):
     WRENCH_RESIDUAL = 1 << 10  # |sum f - F| or |sum p x f - M| above tolerance (uneven feet, bounds active)
     POSE_ESTIMATE_DEGRADED = 1 << 11  # too few stance feet for the plane fit: previous attitude held
     IMU_INVALID = 1 << 12  # attitude sensor selected but its inputs are not finite: the feet's attitude is used
+    GAIT_LIMITED = 1 << 13  # step frequency or commanded speed clamped to what the gait and the legs' workspace allow
+    TOUCHDOWN_MISSED = 1 << 14  # a swing foot reached its deepest target without sensing contact and was loaded anyway
 
 
 N_JOINTS = 24
@@ -78,6 +81,17 @@ INPUTS: tuple[Signal, ...] = (
     Signal("imu_omega", 3, "rad/s", "optional attitude sensor: body angular velocity in the body frame (gyro)"),
     Signal("dt", 1, "s", "time elapsed since the previous call (the sample clock lives in memory)",
            0.001, 0.0, 1.0),
+    # walking (docs/walking.md): the gait generator is a stage of the step
+    Signal("walk", 1, "1", "1 walk, 0 stop (every leg finishes its step; the stop ends in the standing pose)",
+           0.0, 0.0, 1.0),
+    Signal("gait", 1, "1", "gait index in the gait table (controller/gait_table.py): 0 tripod, 1 ripple, 2 wave",
+           0.0, 0.0, float(N_GAITS - 1)),
+    Signal("vel_cmd", 3, "m/s|m/s|rad/s", "body velocity command while walking: forward (body x), sideways "
+           "(body y), yaw rate; clamped to the legs' workspace (max_stride)", 0.0, -1.0, 1.0),
+    Signal("step_freq", 1, "Hz", "gait cycles per second (reduced, flagged GAIT_LIMITED, where the gait's swing "
+           "window cannot hold the load ramps and the shortest swing)", 1.0, 0.001, 3.0),
+    Signal("swing_height", 1, "m", "swing clearance above the higher of the lift-off point and the expected "
+           "ground at the foothold", 0.03, 0.0, 0.1),
 )
 
 OUTPUTS: tuple[Signal, ...] = (
@@ -96,6 +110,13 @@ OUTPUTS: tuple[Signal, ...] = (
     Signal("m_est_online", 1, "kg", "online estimate of the supported mass: m_est plus the height integral force "
            "over g (docs/controller.md, step 3)"),
     Signal("status", 1, "1", "bit field of controller.interface.Status"),
+    Signal("leg_state", N_LEGS, "1", "per leg: 0 stance, 1 lift-off, 2 swing, 3 touch-down"),
+    Signal("gait_phase", 1, "1", "gait cycle phase in [0, 1)"),
+    Signal("foot_target", 3 * N_LEGS, "m", "the swing-foot target in use per leg, body frame (the input "
+           "swing_target where the gait does not own the leg)"),
+    Signal("travel_cmd", 3, "m|m|rad", "commanded travel x, y, yaw in the odometry (world) frame, added to "
+           "the posture command"),
+    Signal("walk_state", 1, "1", "0 stopped, 1 walking, 2 stopping"),
 )
 
 PARAMS: tuple[Signal, ...] = (
@@ -149,6 +170,24 @@ PARAMS: tuple[Signal, ...] = (
     Signal("act_F_hi", 1, "N", "actuator curve: upper asymptote of the mean cylinder force", _CURVE["F_hi"], 0.0, 1e4),
     Signal("act_k", 1, "1", "actuator curve: logistic steepness in duty", _CURVE["k"], 0.1, 100.0),
     Signal("act_d0", 1, "1", "actuator curve: logistic midpoint in duty", _CURVE["d0"], 0.0, 1.0),
+    # walking (docs/walking.md, the parameters)
+    Signal("gait_transition_time", 1, "s", "load ramp time of lift-off and touch-down while walking "
+           "(transition_time applies while stopped)", 0.08, 0.005, 1.0),
+    Signal("swing_time_min", 1, "s", "shortest swing; step_freq is reduced (GAIT_LIMITED) so that both load "
+           "ramps and this swing fit in the gait's swing window", 0.15, 0.02, 2.0),
+    Signal("swing_press_depth", 1, "m", "the swing ends this far below the expected ground, and a sensed "
+           "contact freezes the target this far below the foot: the swing spring presses the foot down",
+           0.005, 0.0, 0.05),
+    Signal("touchdown_sense_height", 1, "m", "touch-down is sensed when the descending swing foot is held more "
+           "than this above its target and has stopped descending", 0.004, 0.0005, 0.05),
+    Signal("touchdown_descent_rate", 1, "m/s", "after the swing time without contact the target keeps "
+           "descending at this rate (late touch-down)", 0.05, 0.001, 1.0),
+    Signal("touchdown_depth_max", 1, "m", "deepest target below the expected ground; reached without contact "
+           "the leg is loaded anyway (TOUCHDOWN_MISSED)", 0.04, 0.0, 0.2),
+    Signal("walk_accel", 2, "m/s2|rad/s2", "acceleration limits of the walking velocity command (linear, yaw)",
+           (0.2, 0.5), 0.001, 100.0),
+    Signal("max_stride", 1, "m", "largest stride |v + omega x neutral| beta / f of any foot (the legs' "
+           "workspace; docs/walking.md derives the default from the joint limits)", 0.09, 0.0, 0.5),
 )
 
 
@@ -165,6 +204,23 @@ MEMORY: tuple[Signal, ...] = (
     Signal("att_int", 3, "N.m", "attitude integral moments (roll pitch yaw, anti-windup limited)"),
     Signal("w_ramp", N_LEGS, "1", "ramped stance weight per leg (lift-off/touch-down load ramps)", 1.0),
     Signal("att_prev", 2, "rad", "previous roll, pitch estimate (held in degraded mode, rolling-foot normal)"),
+    # walking: gait stage (controller/gait.py) and leg odometry (controller/pose.py)
+    Signal("gait_Phi", 1, "1", "global gait phase in [0, 1)"),
+    Signal("walk_state", 1, "1", "0 stopped, 1 walking, 2 stopping"),
+    Signal("leg_state", N_LEGS, "1", "per leg: 0 stance, 1 lift-off, 2 swing, 3 touch-down"),
+    Signal("swing_clock", N_LEGS, "s", "time since the leg's swing began"),
+    Signal("foot_mem", 3 * N_LEGS, "m", "per leg: the lift-off foot position (swing) or the frozen target "
+           "(touch-down), body frame"),
+    Signal("td_count", N_LEGS, "1", "samples in a row with touch-down evidence"),
+    Signal("lift_pending", N_LEGS, "1", "1: the leg's swing window began and it has not lifted yet"),
+    Signal("stop_step", N_LEGS, "1", "1: the leg's current step is its last one of a stop (v = 0)"),
+    Signal("stop_done", N_LEGS, "1", "1: the leg has made its last step of a stop"),
+    Signal("td_missed", N_LEGS, "1", "1: the leg is touching down after a missed contact"),
+    Signal("vel_filt", 3, "m/s|m/s|rad/s", "acceleration-limited walking velocity command"),
+    Signal("travel", 3, "m|m|rad", "commanded travel x, y, yaw (odometry frame)"),
+    Signal("anchors", 2 * N_LEGS, "m", "per leg the foot's world anchor (x, y) of the leg odometry"),
+    Signal("odo_prev", 5, "m|m|rad|1|1", "previous odometry x, y, yaw, cos yaw, sin yaw", (0.0, 0.0, 0.0, 1.0, 0.0)),
+    Signal("plane_prev", 3, "1|1|m", "previous support plane z = a x + b y + d of the contact points in B"),
 )
 
 

@@ -2,8 +2,9 @@
 
 Least-squares plane z = a x + b y + d through the stance contact points in B (3x3 normal equations);
 its normal n_B = (-a, -b, 1)/|.| gives pitch = -asin(n_Bx), roll = atan2(n_By, n_Bz) (ZYX angles).
-Height = stance-weighted mean of -p_lz (p_l = R W_l, eq. 11). x, y and yaw: all feet, regardless of
-state, against their nominal footprint (a 2-D Procrustes fit, exact for a rigid planar displacement).
+Height = stance-weighted mean of -p_lz (p_l = R W_l, eq. 11). x, y and yaw: leg odometry, the
+stance-weighted 2-D Procrustes fit of the contact points to their world anchors (exact for a rigid planar
+displacement; the anchors start as the nominal footprint and follow unloaded feet; docs/walking.md).
 Rolling-foot compensation: the contact point is the foot centre minus r * ground normal (previous
 attitude), and x, y, yaw are fitted to the rolling anchors (contact point minus the distance the foot has
 rolled since the nominal stance, r phi x e_z). With fewer than three stance feet or a singular fit, the previous attitude is held
@@ -52,7 +53,7 @@ def nominal_footprint(robot: RobotDescription) -> np.ndarray:
 
 
 def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev, foot_rot_b=None, att_sensor=None,
-                  w_sensor=0.0):
+                  w_sensor=0.0, anchors=None, odo_prev=None, plane_prev=None):
     """Pose estimate expressions.
 
     feet_b: 3x6 foot-sphere centres W_l in B; weight: 6 stance weights; att_prev: (roll, pitch) held;
@@ -65,9 +66,14 @@ def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev, foot_rot_b=
     feet's (the support plane's) with weight ``w_sensor`` in [0, 1] (beyond the paper, which notes that a
     sensor could replace the estimate of C_1N; docs/controller.md, step 2). The feet's estimate is the
     attitude relative to the support plane; the blended one defines R and so the N frame.
+    anchors: optional 2x6 world anchors of the leg odometry (default: the nominal footprint), odo_prev:
+    optional previous (x, y, yaw, cos yaw, sin yaw) (default: the origin), see :func:`odometry`;
+    plane_prev: optional previous support plane (a, b, d), held when the fit is singular (default: level,
+    through the nominal contact points).
     Returns dict with pose (6), R (3x3, B->N including yaw), contacts_b (3x6), p (3x6 = R contacts_b),
     degraded (0/1), n_stance, att_feet (roll, pitch relative to the support plane), normal_b (the support
-    plane's normal in B) and terrain_normal (that normal in N).
+    plane's normal in B), terrain_normal (that normal in N), plane (a, b, d: the support plane in B, the
+    held one where the fit is singular), anchors (the next 2x6 anchors) and odo (the next odo_prev).
     """
     radius = ca.DM([leg.foot_radius for leg in robot.legs]).T
     n_prev = ground_normal_in_body(att_prev[0], att_prev[1])
@@ -106,31 +112,77 @@ def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev, foot_rot_b=
     p_rp = ca.mtimes(r_rp, contacts)
     wsum = ca.sum1(weight)
     height = -ca.sum2(p_rp[2, :] * weight.T) / ca.fmax(wsum, 1e-9)
-    # x, y, yaw from all feet vs the nominal footprint (2-D Procrustes)
-    f_nom = nominal_footprint(robot)[:, :2]
-    f_bar = f_nom.mean(axis=0)
-    dn = ca.DM((f_nom - f_bar).T)  # 2 x 6
+    # x, y, yaw: leg odometry, the stance-weighted 2-D Procrustes fit of the (rolling-compensated) contact
+    # points to their world anchors; without anchors the anchors are the nominal footprint
     ph = p_rp[:2, :]
     if foot_rot_b is not None:
         phi = ca.mtimes(r_rp, foot_rot_b) + ca.repmat(ca.vertcat(roll, pitch, 0), 1, 6)
         ph = ph - ca.vertcat(phi[1, :], -phi[0, :]) * ca.repmat(radius, 2, 1)  # A = p - r phi x e_z
-    p_bar = ca.sum2(ph) / 6
-    dp = ph - ca.repmat(p_bar, 1, 6)
-    cross = ca.sum2(dn[0, :] * dp[1, :] - dn[1, :] * dp[0, :])
-    dot = ca.sum2(dn[0, :] * dp[0, :] + dn[1, :] * dp[1, :])
-    yaw = -ca.atan2(cross, dot)
-    # cos, sin of yaw = -atan2(cross, dot) algebraically (atan2(0, 0) = 0: cos 1, sin 0)
-    r_cd = ca.sqrt(cross ** 2 + dot ** 2)
-    pos = r_cd > 0
-    r_safe = ca.if_else(pos, r_cd, 1)
-    rz = rot_z(yaw, (ca.if_else(pos, dot / r_safe, 1), ca.if_else(pos, -cross / r_safe, 0)))
-    t_xy = ca.DM(f_bar.reshape(2, 1)) - ca.mtimes(rz[:2, :2], p_bar)
+    odo = odometry(robot, ph, weight, anchors, odo_prev)
+    rz = rot_z(odo["yaw"], (odo["cos"], odo["sin"]))
+    t_xy = odo["xy"]
+    yaw = odo["yaw"]
     r_full = ca.mtimes(rz, r_rp)
     pose = ca.vertcat(t_xy, height, roll, pitch, yaw)
-    return {"pose": pose, "R": r_full, "contacts_b": contacts, "p": ca.mtimes(r_full, contacts),
+    if plane_prev is None:
+        plane_prev = ca.DM([0.0, 0.0, float(nominal_footprint(robot)[:, 2].mean())])
+    plane = ca.if_else(ok, abd, plane_prev)
+    return {"plane": plane, "anchors": odo["anchors"],
+            "odo": ca.vertcat(t_xy, yaw, odo["cos"], odo["sin"]),"pose": pose, "R": r_full, "contacts_b": contacts, "p": ca.mtimes(r_full, contacts),
             "degraded": ca.logic_not(ok), "n_stance": n_stance, "normal_prev_b": n_prev,
             "att_feet": ca.vertcat(roll_f, pitch_f), "normal_b": normal_b,
             "terrain_normal": ca.mtimes(r_full, normal_b)}
+
+
+YAW_FIT_MIN = 1e-8  # m^2 (weights 1): below this spread of the weighted points about their centroid the yaw is held
+WEIGHT_MIN = 1e-9  # 1: below this total stance weight x, y, yaw are held
+
+
+def _wrap(a):
+    return a - 2 * np.pi * ca.floor((a + np.pi) / (2 * np.pi))
+
+
+def odometry(robot: RobotDescription, points, weight, anchors=None, odo_prev=None) -> dict:
+    """Leg odometry (docs/walking.md): body x, y, yaw in the world frame fixed at the start.
+
+    ``points``: 2x6 rolling-compensated contact points in the levelled body frame (R_rp c_l, x y);
+    ``weight``: 6 stance weights; ``anchors``: 2x6 world anchors (None: the nominal footprint, i.e. the
+    first sample); ``odo_prev``: (x, y, yaw, cos yaw, sin yaw) of the previous sample (None: the origin).
+    The pose is the weighted 2-D Procrustes fit ``anchor_l = t + Rz(yaw) point_l``: with weighted
+    centroids a_bar, p_bar and centred da_l, dp_l,
+    ``yaw = -atan2(sum w (da x dp), sum w (da . dp))``, ``t = a_bar - Rz(yaw) p_bar``; the yaw is unwrapped
+    against the previous one (continuous through +-pi). With no stance weight x, y, yaw are held; with a
+    degenerate spread (one loaded foot) the yaw is held and t fitted with it. Each anchor then moves
+    towards the foot's estimated world point by (1 - w_l): a foot with weight 0 carries its anchor with
+    it (so it touches down consistent with the estimate), a loaded foot keeps it.
+    Returns dict with xy (2), yaw, cos, sin, anchors (the next 2x6)."""
+    if anchors is None:
+        anchors = ca.DM(nominal_footprint(robot)[:, :2].T)
+    if odo_prev is None:
+        odo_prev = ca.DM([0.0, 0.0, 0.0, 1.0, 0.0])
+    wt = weight.T  # 1 x 6
+    wsum = ca.sum2(wt)
+    has = wsum > WEIGHT_MIN
+    inv = 1 / ca.fmax(wsum, WEIGHT_MIN)
+    a_bar = ca.sum2(anchors * ca.repmat(wt, 2, 1)) * inv
+    p_bar = ca.sum2(points * ca.repmat(wt, 2, 1)) * inv
+    da = anchors - ca.repmat(a_bar, 1, 6)
+    dp = points - ca.repmat(p_bar, 1, 6)
+    cross = ca.sum2(wt * (da[0, :] * dp[1, :] - da[1, :] * dp[0, :]))
+    dot = ca.sum2(wt * (da[0, :] * dp[0, :] + da[1, :] * dp[1, :]))
+    r_cd = ca.sqrt(cross ** 2 + dot ** 2)
+    fit = ca.logic_and(has, r_cd > YAW_FIT_MIN)
+    r_safe = ca.if_else(fit, r_cd, 1)
+    # cos, sin of yaw = -atan2(cross, dot) algebraically; the held yaw's from memory
+    c = ca.if_else(fit, dot / r_safe, odo_prev[3])
+    s = ca.if_else(fit, -cross / r_safe, odo_prev[4])
+    yaw_fit = -ca.atan2(cross, dot)
+    yaw = ca.if_else(fit, odo_prev[2] + _wrap(yaw_fit - odo_prev[2]), odo_prev[2])
+    rz2 = ca.vertcat(ca.horzcat(c, -s), ca.horzcat(s, c))
+    xy = ca.if_else(has, a_bar - ca.mtimes(rz2, p_bar), odo_prev[:2])
+    world = ca.repmat(xy, 1, 6) + ca.mtimes(rz2, points)
+    anchors_next = anchors + (world - anchors) * ca.repmat(1 - wt, 2, 1)
+    return {"xy": xy, "yaw": yaw, "cos": c, "sin": s, "anchors": anchors_next}
 
 
 def make_pose_estimate(robot: RobotDescription) -> ca.Function:

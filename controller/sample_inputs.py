@@ -3,7 +3,8 @@ kind the controller must handle, including its degraded modes.
 
 Kinds (``InputGenerator.KINDS``): feasible, bound-active (large commands, joints anywhere in range), NaN and
 inf inputs, no stance leg, three stance legs (tripods), collinear stance feet (one side), an infeasible
-centre-of-pressure request, load ramps and a sub-sample ``dt``. :func:`sequences` strings them into
+centre-of-pressure request, load ramps, a sub-sample ``dt`` and walking (the gait stage owns the legs: random
+gait, velocity command, step frequency and swing height). :func:`sequences` strings them into
 stepped sequences with default and random parameters (the single-precision tests' scheme).
 """
 from __future__ import annotations
@@ -47,7 +48,7 @@ class InputGenerator:
 
     def random(self, kind: str = "feasible") -> np.ndarray:
         """One input of the given kind: feasible, bounds, nan, inf, zero_stance, three_stance, collinear,
-        infeasible_cop, ramp, short_dt."""
+        infeasible_cop, ramp, short_dt, walk."""
         r = self.rng
         u = self.u0.copy()
         q = self.robot.nominal_q + r.normal(0, 0.05, itf.N_JOINTS)
@@ -79,13 +80,19 @@ class InputGenerator:
             w = r.uniform(0, 1, itf.N_LEGS)
         elif kind == "short_dt":
             u[LAY_IN["dt"]] = r.uniform(0, 0.004)
+        elif kind == "walk":  # held over a sequence, the gait runs through its states
+            u[LAY_IN["walk"]] = 1.0
+            u[LAY_IN["gait"]] = float(r.integers(0, itf.N_GAITS))
+            u[LAY_IN["vel_cmd"]] = np.r_[r.uniform(-0.3, 0.3, 2), r.uniform(-0.5, 0.5)]
+            u[LAY_IN["step_freq"]] = r.uniform(0.3, 2.0)
+            u[LAY_IN["swing_height"]] = r.uniform(0.0, 0.06)
         elif kind != "feasible":
             raise ValueError(f"unknown input kind {kind!r}; kinds are {self.KINDS}")
         u[LAY_IN["stance_weight"]] = w
         return u
 
     KINDS = ("feasible", "bounds", "nan", "inf", "zero_stance", "three_stance", "collinear", "infeasible_cop",
-             "ramp", "short_dt")
+             "ramp", "short_dt", "walk")
 
     def random_params(self) -> np.ndarray:
         """Parameters drawn inside the interface ranges (log-uniform around the default)."""

@@ -26,13 +26,18 @@ from .distribution import (
     load_bounds, select_vertical, solve_horizontal, solve_vertical, vertical_hard_qp_data, vertical_qp_data,
     vertical_start, wrench_of,
 )
+from .gait import gait_stage
 from .kinematics import LegChain, robot_com
 from .legs import act_kernel, cstar_kernel, prototype, sense_kernel, sense_packed, unpack_sensed
-from .pose import ground_normal_in_body, pose_estimate
+from .pose import ground_normal_in_body, nominal_footprint, pose_estimate
 from .qp import make_compact_qp, make_folded_qp, make_qrqp_solver, polish_fixed_set, spd_solve, specialise
 from .sanitize import finite as _finite, sanitize_inputs_vec, sanitize_params_vec
 
 S = itf.Status
+#: the gait stage's memory signals, in MEMORY order (after att_prev), then the odometry's
+GAIT_MEMORY = ("gait_Phi", "walk_state", "leg_state", "swing_clock", "foot_mem", "td_count", "lift_pending",
+               "stop_step", "stop_done", "td_missed", "vel_filt", "travel")
+ODO_MEMORY = ("anchors", "odo_prev", "plane_prev")
 FRICTION_TOL = 1e-4  # 1: friction slack above this sets FRICTION_SLACK
 VEL_REG = 1e-6  # regularisation of the body-velocity least squares
 FZ_ABS_MIN = 1e-3  # N: Fz is never below this, whatever Fz_min (the distribution divides by Fz)
@@ -71,6 +76,22 @@ def _feet_near_ground(feet_b, w_prev, att_prev, h_td):
     wsum = ca.sum1(w_prev)
     ground = ca.dot(w_prev, z_lev) / ca.fmax(wsum, 1e-9)
     return ca.logic_or(z_lev - ground < h_td, wsum < 1e-9)
+
+
+def _gait_part(vec, name):
+    """The part ``name`` of the gait memory vector (GAIT_MEMORY order)."""
+    k = 0
+    sizes = {s.name: s.size for s in itf.MEMORY}
+    for key in GAIT_MEMORY:
+        if key == name:
+            return vec[k:k + sizes[key]]
+        k += sizes[key]
+    raise KeyError(name)
+
+
+def _gait_outputs(vec):
+    """(leg_state, gait_phase) of the gait memory vector."""
+    return _gait_part(vec, "leg_state"), _gait_part(vec, "gait_Phi")
 
 
 def _integral(prev, increment, limit, on):
@@ -135,11 +156,17 @@ class _Stages:
         sensed = self.sense(q, normal_b) if sensed is None else sensed
         chains = [c for c, _, _, _ in sensed]
         feet_b = ca.horzcat(*[ch.foot for ch in chains])
-        # --- step 9: stance weight ramps, touch-down by kinematics
-        rate = ts / ca.fmax(P["transition_time"], ts)
+        # --- gait stage (docs/walking.md): while walking it owns the stance weights and swing targets
         w_prev = ca.if_else(M["started"] < 0.5, U["stance_weight"], M["w_ramp"])
-        dw = ca.fmin(ca.fmax(U["stance_weight"] - w_prev, -rate), rate)
+        qd_l = [qd[leg.q_slice] for leg in robot.legs]
+        foot_vel = ca.horzcat(*[ca.mtimes(ch.jacobian, v) for ch, v in zip(chains, qd_l)])
+        gs = gait_stage(robot, U, P, M, feet_b, foot_vel, w_prev, ts, self.calls)
+        # --- step 9: stance weight ramps, touch-down by kinematics (the gait's own contact decision for the
+        # legs it owns)
+        rate = gs["rate"]
+        dw = ca.fmin(ca.fmax(gs["sw"] - w_prev, -rate), rate)
         near = _feet_near_ground(feet_b, w_prev, M["att_prev"], P["touchdown_height"])
+        near = ca.if_else(gs["active"], ca.DM.ones(6, 1), near)
         w = w_prev + ca.if_else(dw > 0, dw * near, dw)
         # --- step 2: pose estimate, with the optional attitude sensor (IMU) blended in by attitude_source
         # foot rotations in B relative to the nominal stance (small angles: joint axes x angle changes,
@@ -149,7 +176,13 @@ class _Stages:
         w_imu_req = ca.if_else(src < 0.5, 0, ca.if_else(src < 1.5, 1, P["imu_blend"]))
         imu_invalid = ca.logic_and(w_imu_req > 0, imu_bad)
         w_imu = w_imu_req * ca.logic_not(imu_invalid)  # a failed sensor: the feet alone, flagged
-        pe = pose_estimate(robot, feet_b, w, M["att_prev"], foot_rot, U["imu_rpy"][:2], w_imu)
+        first = M["started"] < 0.5
+        anchors = ca.if_else(first, ca.DM(nominal_footprint(robot)[:, :2].T), ca.reshape(M["anchors"], 2, 6))
+        odo_prev = ca.if_else(first, ca.DM([0.0, 0.0, 0.0, 1.0, 0.0]), M["odo_prev"])
+        plane_prev = ca.if_else(first, ca.DM([0.0, 0.0, float(nominal_footprint(robot)[:, 2].mean())]),
+                                M["plane_prev"])
+        pe = pose_estimate(robot, feet_b, w, M["att_prev"], foot_rot, U["imu_rpy"][:2], w_imu, anchors, odo_prev,
+                           plane_prev)
         pose = pe["pose"]
         R = pe["R"]
         pts = pe["p"]
@@ -177,7 +210,10 @@ class _Stages:
         r_f = ca.if_else(M["started"] < 0.5, here, M["cmd_filt"])
         rd_f = ca.if_else(M["started"] < 0.5, ca.DM.zeros(6, 1), M["cmd_rate"])
         r_next, rd_next = _cmd_prefilter(r_f, rd_f, U["pose_cmd"], P["cmd_omega"], ts)
-        target = r_next + nominal
+        # walking: the commanded travel (odometry frame) moves the target; its rate is fed forward
+        trv, trv_rate = gs["travel"], gs["travel_rate"]
+        target = r_next + nominal + ca.vertcat(trv[0], trv[1], 0, 0, 0, trv[2])
+        rd_ff = rd_next + ca.vertcat(trv_rate[0], trv_rate[1], 0, 0, 0, trv_rate[2])
         e_pos = target[:3] - pose[:3]
         e_att = ca.vertcat(*[_wrap(target[3 + i] - att_ctl[i]) for i in range(3)])
         # integrators run only while the prefiltered command is (nearly) at rest: during a commanded motion
@@ -199,12 +235,12 @@ class _Stages:
         # dampers act on the velocity error and m_online r'' drives the body along the prefiltered path
         ff = P["cmd_ff"]
         rdd = P["cmd_omega"] ** 2 * (U["pose_cmd"] - r_next) - 2 * P["cmd_omega"] * rd_next
-        force = (scale * (P["Kp"] * e_pos - P["Kd"] * (v_lin - ff * rd_next[:3])) + ff * m_online * rdd[:3]
+        force = (scale * (P["Kp"] * e_pos - P["Kd"] * (v_lin - ff * rd_ff[:3])) + ff * m_online * rdd[:3]
                  + ca.vertcat(xyi_next, weight_force + zi_next))
         # whole-robot COM moment feed-forward: sum p x f must balance the supported weight at the COM
         com_b = robot_com(robot, chains)
         m_ff = ca.cross(ca.mtimes(R, com_b), ca.vertcat(0, 0, m_online * self.g))
-        moment = P["Kr"] * e_att - P["Cr"] * (omega - ff * rd_next[3:]) + P["gravity_comp"] * m_ff + ai_next
+        moment = P["Kr"] * e_att - P["Cr"] * (omega - ff * rd_ff[3:]) + P["gravity_comp"] * m_ff + ai_next
         fz_floor = ca.fmax(P["Fz_min"], FZ_ABS_MIN)
         fz_low = force[2] < fz_floor
         fz = ca.fmax(force[2], fz_floor)
@@ -228,6 +264,9 @@ class _Stages:
                         att_feet=pe["att_feet"],
                         int_limited=int_limited, force=force_c, moment=moment, fz_low=fz_low, zbar=zbar,
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
+                        foot_target=ca.reshape(gs["target"], 18, 1), gait_limited=gs["limited"],
+                        gait_missed=gs["missed"], gait_mem=ca.vertcat(*[gs["mem"][k] for k in GAIT_MEMORY]),
+                        odo_mem=ca.vertcat(ca.reshape(pe["anchors"], 12, 1), pe["odo"], pe["plane"]),
                         jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
                         jm=ca.horzcat(*[ch.mass_jacobian for ch in chains]),
                         arms=ca.vertcat(*[a for _, a, _, _ in sensed])))  # the kernels share sin(q), cos(q)
@@ -286,7 +325,7 @@ class _Stages:
             k += leg.dof
             tau, duty, sat = act_kernel(robot, leg, self.calls)(
                 ctx["jc"][:, cols], ctx["jw"][:, cols], ctx["jm"][:, cols], q[leg.q_slice], qd[leg.q_slice],
-                ctx["arms"][leg.q_slice], ctx["feet_b"][:, l], U["swing_target"][3 * l:3 * l + 3], w[l],
+                ctx["arms"][leg.q_slice], ctx["feet_b"][:, l], ctx["foot_target"][3 * l:3 * l + 3], w[l],
                 ca.mtimes(c_bn, f[:, l]), g_b, P["gravity_comp"], P["null_Kp"], P["null_Kd"], P["swing_Kp"],
                 P["swing_Kd"], curve)
             taus.append(tau)
@@ -301,10 +340,13 @@ class _Stages:
                 + S.COLLINEAR_FEET * collinear + S.ACTUATOR_SATURATED * sat
                 + S.PARAM_INVALID * ctx["p_bad"] + S.NEW_SAMPLE + S.INTEGRATOR_LIMITED * ctx["int_limited"]
                 + S.WRENCH_RESIDUAL * ca.logic_or(res_f > num.tol("wrench"), res_m > num.tol("wrench"))
-                + S.POSE_ESTIMATE_DEGRADED * ctx["degraded"] + S.IMU_INVALID * ctx["imu_invalid"])
+                + S.POSE_ESTIMATE_DEGRADED * ctx["degraded"] + S.IMU_INVALID * ctx["imu_invalid"]
+                + S.GAIT_LIMITED * ctx["gait_limited"] + S.TOUCHDOWN_MISSED * ctx["gait_missed"])
         y_new = ca.vertcat(duty, tau, n, c, ctx["cop"], ctx["force"], ctx["moment"],
                            ca.reshape(ctx["pts"], 18, 1), ctx["pose"], ctx["cop_err"], slack,
-                           ca.vertcat(res_f, res_m), ctx["m_online"], bits)
+                           ca.vertcat(res_f, res_m), ctx["m_online"], bits, *_gait_outputs(ctx["gait_mem"]),
+                           ctx["foot_target"], _gait_part(ctx["gait_mem"], "travel"),
+                           _gait_part(ctx["gait_mem"], "walk_state"))
         # --- step 11: sample-and-hold, invalid input, final finiteness guard
         ny = itf.total_size(itf.OUTPUTS)
         lay = itf.layout(itf.OUTPUTS)
@@ -320,7 +362,8 @@ class _Stages:
                        + S.INPUT_INVALID * ca.logic_and(compute, ca.logic_not(y_ok))
                        + S.PARAM_INVALID * ctx["p_bad"] * (1 - ca.fmod(ca.floor(held_status / S.PARAM_INVALID), 2)))
         m_tail = ca.vertcat(ctx["r_next"], ctx["rd_next"], ctx["zi_next"], ctx["xyi_next"], ctx["ai_next"], w,
-                            ctx["att_feet"])  # the held attitude is the feet's (the ground normal in B)
+                            ctx["att_feet"],  # the held attitude is the feet's (the ground normal in B)
+                            ctx["gait_mem"], ctx["odo_mem"])
         if parts:  # y_sel: the output unless the held one is used (the new one, or neutral before a first sample)
             return dict(m_new=ca.vertcat(ctx["clock_next"], 1, y_new, m_tail), status_held=status_held,
                         y_sel=ca.if_else(use_new, y_new, neutral), use_new=use_new,
@@ -328,8 +371,7 @@ class _Stages:
         y = ca.if_else(use_new, y_new, held)
         y[st] = ca.if_else(use_new, bits, status_held)
         m_new = ca.vertcat(ctx["clock_next"], 1, y, m_tail)
-        m_hold = ca.vertcat(ctx["clock_next"], M["started"], M["y_held"], M["cmd_filt"], M["cmd_rate"],
-                            M["z_int"], M["xy_int"], M["att_int"], M["w_ramp"], M["att_prev"])
+        m_hold = ca.vertcat(ctx["clock_next"], ctx["m"][1:])
         m_next = ca.if_else(use_new, m_new, m_hold)
         return y, m_next
 
@@ -358,6 +400,10 @@ def _make_posture_step(robot: RobotDescription | None, qp_backend: str) -> ca.Fu
     if qp_backend not in QP_BACKENDS:
         raise ValueError(f"qp_backend must be one of {QP_BACKENDS}, got {qp_backend!r}")
     nu, npar, nm = (itf.total_size(s) for s in (itf.INPUTS, itf.PARAMS, itf.MEMORY))
+    tail = tuple(s.name for s in itf.MEMORY[-len(GAIT_MEMORY) - len(ODO_MEMORY):])
+    if tail != GAIT_MEMORY + ODO_MEMORY:
+        raise ValueError(f"interface.MEMORY must end with {GAIT_MEMORY + ODO_MEMORY} (the order stage_c writes), "
+                         f"has {tail}; fix interface.MEMORY or step.GAIT_MEMORY")
     st = _Stages(robot, calls=qp_backend == "compact")
     names_in, names_out = ["u", "p", "m"], ["y", "m_next"]
     if qp_backend == "unrolled":

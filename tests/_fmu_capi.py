@@ -24,6 +24,7 @@ from pneumatics_modelica_export import interface as pitf
 _D = ctypes.c_double
 _vp = ctypes.c_void_p
 N_IN = itf.total_size(itf.INPUTS)
+_DT = itf.layout(itf.INPUTS)["dt"].start  # the step size input (not an FMU variable)
 N_OUT = itf.total_size(itf.OUTPUTS)
 N_PAR = itf.total_size(itf.PARAMS)
 
@@ -84,8 +85,10 @@ class Controller:
         return self.dll.r3pc_set_params(self.mem, (_D * N_PAR)(*p))
 
     def step(self, u_without_dt: np.ndarray, dt: float) -> tuple[int, np.ndarray]:
-        self.u[:N_IN - 1] = list(u_without_dt)
-        self.u[N_IN - 1] = dt
+        u = list(u_without_dt)  # the inputs in INPUTS order without dt
+        self.u[:_DT] = u[:_DT]
+        self.u[_DT] = dt
+        self.u[_DT + 1:] = u[_DT:]
         rc = self.dll.r3pc_step_flat(self.mem, self.u, self.y)
         return rc, np.frombuffer(self.y, dtype=float).copy()
 

@@ -35,8 +35,10 @@ def harness_binary(out_dir: Path, platform: str = "linux") -> Path:
 
 
 def harness_args(name: str, version: int, out_dir: Path, platform: str = "linux") -> list[str]:
-    """[library, version, token, in_vr0, n_in, out_vr0, n_out] for the FMU's binary of ``platform`` (inputs
-    and Real outputs are contiguous value-reference blocks: see fmus/variables.py)."""
+    """[library, version, token, in_vr0, n_in, out_vr0, n_out] for the FMU's binary of ``platform`` (inputs are
+    a contiguous value-reference block, see fmus/variables.py; the outputs read are the first contiguous
+    block of Real outputs: the PostureController's Integer ``status`` ends it, the outputs after it, the
+    walking ones, are compared by tests/test_fmu_equivalence.py)."""
     path = fmu_file(name, version)
     md = read_model_description(str(path))
     folder = out_dir / f"{name}{version}"
@@ -47,5 +49,7 @@ def harness_args(name: str, version: int, out_dir: Path, platform: str = "linux"
     lib = folder / "binaries" / (d2 if version == 2 else d3) / f"{name}{ext}"
     ins = [v.valueReference for v in md.modelVariables if v.causality == "input"]
     outs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type in ("Real", "Float64")]
-    assert ins == list(range(ins[0], ins[0] + len(ins))) and outs == list(range(outs[0], outs[0] + len(outs)))
+    assert ins == list(range(ins[0], ins[0] + len(ins)))
+    n_block = next((k for k in range(1, len(outs)) if outs[k] != outs[0] + k), len(outs))
+    outs = outs[:n_block]
     return [str(lib), str(version), md.guid, str(ins[0]), str(len(ins)), str(outs[0]), str(len(outs))]

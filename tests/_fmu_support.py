@@ -162,7 +162,9 @@ _CONTROLLER_INPUTS = [s for s in itf.INPUTS if s.name != "dt"]
 
 
 def controller_inputs(n: int, seed: int = 1) -> tuple[list[np.ndarray], list[float]]:
-    """A varied input sequence: noisy standing pose, a pose command step, leg LM lifted and put down."""
+    """A varied input sequence: noisy standing pose, walking in a tripod with a forward and a yaw-rate
+    command from call 20 to 70 (the stop that follows ends before the lift), a pose command step, leg LM
+    lifted and put down."""
     rng = np.random.default_rng(seed)
     feet = _ROBOT.foot_positions(_ROBOT.nominal_q).ravel()
     us, hs = [], []
@@ -177,8 +179,10 @@ def controller_inputs(n: int, seed: int = 1) -> tuple[list[np.ndarray], list[flo
         vals = {"q": _ROBOT.nominal_q + 0.01 * rng.standard_normal(nj), "qd": 0.05 * rng.standard_normal(nj),
                 "stance_weight": w, "pose_cmd": pose,
                 "swing_target": feet + np.tile([0.0, 0.0, 0.03], len(_ROBOT.legs)),
-                "imu_rpy": 0.01 * rng.standard_normal(3), "imu_omega": 0.05 * rng.standard_normal(3)}
-        us.append(np.concatenate([vals[s.name] for s in _CONTROLLER_INPUTS]))
+                "imu_rpy": 0.01 * rng.standard_normal(3), "imu_omega": 0.05 * rng.standard_normal(3),
+                "walk": float(20 <= k < 70), "gait": 0.0, "vel_cmd": np.array([0.1, 0.0, 0.2]), "step_freq": 1.0,
+                "swing_height": 0.03}
+        us.append(np.concatenate([np.atleast_1d(vals[s.name]) for s in _CONTROLLER_INPUTS]))
         hs.append([1e-3, 1e-3, 5e-4, 2.5e-3][k % 4])
     return us, hs
 

@@ -51,7 +51,7 @@ def test_controller_table_is_the_interface():
     by_name = {s.name: s for s in sc}
     standing = itf.standing_input(load_robot())
     lay_in = itf.layout(itf.INPUTS)
-    for sigs, caus in ((itf.INPUTS[:-1], "input"), (itf.PARAMS, "parameter"), (itf.OUTPUTS, "output")):
+    for sigs, caus in ((tuple(s for s in itf.INPUTS if s.name != "dt"), "input"), (itf.PARAMS, "parameter"), (itf.OUTPUTS, "output")):
         for sig in sigs:
             # inputs start at the standing input (nominal pose), the rest at the interface's defaults
             starts = standing[lay_in[sig.name]] if caus == "input" else sig.start_vector()

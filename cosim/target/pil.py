@@ -23,6 +23,7 @@ from cosim.fmu import CosimError, Fmu, FmuCallError, Port, element_names
 from cosim.target.qemu import TargetError, TargetProcess, target_elf
 
 _N_IN = itf.total_size(itf.INPUTS)
+_DT = itf.layout(itf.INPUTS)["dt"].start  # the input the FMU's step size feeds (not an FMU variable)
 
 
 def _index(signals: Sequence[itf.Signal]) -> dict[str, int]:
@@ -44,7 +45,8 @@ class TargetController(Fmu):
         self.timeout = timeout
         self.md.generationTool = (f"{self.md.generationTool or ''}; run as {self.elf.name} (Cortex-M4F) in "
                                   "qemu-system-arm mps2-an386").lstrip("; ")
-        pos = {"input": _index(itf.INPUTS[:-1]), "parameter": _index(itf.PARAMS), "output": _index(itf.OUTPUTS)}
+        inputs = {n: k for n, k in _index(itf.INPUTS).items() if k != _DT}  # flat indices of the full input
+        pos = {"input": inputs, "parameter": _index(itf.PARAMS), "output": _index(itf.OUTPUTS)}
         self._slot: dict[int, tuple[str, int]] = {}  # value reference -> (causality, flat index)
         for v in self.md.modelVariables:
             if v.causality in pos:
@@ -120,7 +122,7 @@ class TargetController(Fmu):
             raise self._error("doStep", "called before initialisation")
         if not h > 0:
             raise self._error("doStep", f"communication step size {h} must be positive")
-        self.u[-1] = h
+        self.u[_DT] = h
         r = self._call("doStep", lambda: self._proc.step(self.u))
         if r.rc < 0:
             raise self._error("doStep", f"r3pc_step on the target failed with code {r.rc} (outputs held)")

@@ -24,15 +24,15 @@ from fmus.variables import FmuVariable, VariableTableError
 
 HERE = Path(__file__).resolve().parent
 
-if INPUTS[-1].name != "dt":
-    raise VariableTableError("controller.interface.INPUTS must end with dt (the FMU feeds the step size there)")
+if [s.name for s in INPUTS].count("dt") != 1:
+    raise VariableTableError("controller.interface.INPUTS must hold dt once (the FMU feeds the step size there)")
 
 def _standing_inputs() -> tuple[Signal, ...]:
-    """INPUTS without dt, with the standing input (interface.standing_input of the description) as start
+    """INPUTS without dt (in their order), with the standing input (interface.standing_input of the description) as start
     values: the FMU simulated alone, with its inputs left at their starts, stands still."""
     u = standing_input(load_robot())
     lay = layout(INPUTS)
-    return tuple(dataclasses.replace(s, start=tuple(float(x) for x in u[lay[s.name]])) for s in INPUTS[:-1])
+    return tuple(dataclasses.replace(s, start=tuple(float(x) for x in u[lay[s.name]])) for s in INPUTS if s.name != "dt")
 
 
 TABLE: tuple[FmuVariable, ...] = (

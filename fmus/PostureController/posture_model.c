@@ -42,8 +42,11 @@ r3fmu_status r3fmu_model_step(r3fmu_model *m, double *v, double t, double h, cha
     double u[R3PC_N_INPUT];
     int rc;
     (void)t;
-    memcpy(u, v + R3FMU_INPUT_SLOT0, sizeof(double) * R3FMU_INPUT_COUNT);
-    u[R3PC_N_INPUT - 1] = h; /* dt: the controller's sample clock advances by the communication step */
+    /* the FMU's inputs are the controller's without dt: those before dt, dt, those after it */
+    memcpy(u, v + R3FMU_INPUT_SLOT0, sizeof(double) * R3PC_INPUT_DT_INDEX);
+    u[R3PC_INPUT_DT_INDEX] = h; /* dt: the controller's sample clock advances by the communication step */
+    memcpy(u + R3PC_INPUT_DT_INDEX + 1, v + R3FMU_INPUT_SLOT0 + R3PC_INPUT_DT_INDEX,
+           sizeof(double) * (R3FMU_INPUT_COUNT - R3PC_INPUT_DT_INDEX));
     rc = r3pc_step_flat(&m->mem, u, v + R3FMU_OUTPUT_SLOT0);
     if (rc < 0) {
         snprintf(msg, n, "r3pc_step failed with code %d (outputs held)", rc);

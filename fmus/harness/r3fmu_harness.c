@@ -85,11 +85,15 @@ typedef struct {
     FILE *out;          /* every step's outputs, or NULL */
 } h_plan;
 
+/* The wiggle moves an input away from its start value into its range: down, or up from a start of 0 (the
+ * lower bound of the switch-like inputs such as walk and gait). */
 static void h_inputs(const h_plan *plan, long k, unsigned nin, const double *start, double *u) {
     unsigned i;
-    for (i = 0; i < nin; i++)
-        u[i] = plan->rows ? plan->rows[(size_t)k * nin + i]
-                          : start[i] - 5e-4 * (1.0 + sin(0.01 * (double)k + (double)i));
+    double d;
+    for (i = 0; i < nin; i++) {
+        d = 5e-4 * (1.0 + sin(0.01 * (double)k + (double)i));
+        u[i] = plan->rows ? plan->rows[(size_t)k * nin + i] : (start[i] == 0.0 ? start[i] + d : start[i] - d);
+    }
 }
 
 static void h_dump(const h_plan *plan, unsigned nout, const double *y) {

@@ -1,0 +1,276 @@
+"""The gait stage of the step (docs/walking.md): gait phase, per-leg state machine, footholds, swing
+trajectories and the walking velocity command, as CasADi SX expressions evaluated once per sample.
+
+The gaits are the rows of :mod:`controller.gait_table`; the stage selects a row's constants (duty factor,
+phase offsets) by the ``gait`` input. While ``walk_state != 0`` the stage owns every leg's stance weight
+and swing target; the step's load ramps (``w_ramp``) then run with ``gait_transition_time`` and the
+touch-down by kinematics is replaced by the stage's own contact decision.
+
+Leg states: 0 STANCE, 1 LIFTOFF, 2 SWING, 3 TOUCHDOWN. Touch-down is sensed from the controller's own
+inputs only: the foot position and velocity from the kinematics (q, qd) against the target the stage
+commands.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .description import RobotDescription
+from .gait_table import GAITS, LEG_ORDER
+
+STANCE, LIFTOFF, SWING, TOUCHDOWN = 0, 1, 2, 3
+MIN_LOADED = 3  # legs: a leg lifts only if at least this many stay in stance
+SWING_MARGIN_SAMPLES = 2  # samples of slack left in the swing window (the next lift waits for the touch-down)
+TD_CONFIRM = 3  # samples in a row of touch-down evidence before a contact counts
+TD_VZ = 0.02  # m/s: a foot whose centre descends slower than this "is no longer descending"
+W_EPS = 1e-9  # 1: a ramp within this of its end counts as done
+STRIDE_TINY = 1e-12  # m: floor of the stride in the clamp's division
+
+
+def min_jerk(s):
+    """Minimum-jerk (quintic) blend h(s) = 10 s^3 - 15 s^4 + 6 s^5 on [0, 1]: h(0) = 0, h(1) = 1 with zero
+    first and second derivatives at both ends."""
+    s3 = s * s * s
+    return s3 * (10 + s * (-15 + 6 * s))
+
+
+def neutral_points(robot: RobotDescription) -> np.ndarray:
+    """Per leg (6 x 3) the neutral foot position: the foot-sphere centre of the standing pose in B."""
+    return np.asarray(robot.foot_positions(robot.nominal_q), dtype=float)
+
+
+def foothold_xy(neutral_xy, vel, beta, freq):
+    """The touch-down point (x, y) in B: the neutral point shifted by half a stance's travel,
+    x_td = neutral + (v + omega x neutral) beta / (2 f), so that the stance foot then moves symmetrically
+    about the neutral point. ``vel`` = (v_x, v_y, omega)."""
+    u = ca.vertcat(vel[0] - vel[2] * neutral_xy[1], vel[1] + vel[2] * neutral_xy[0])
+    return neutral_xy + u * (beta / (2 * freq))
+
+
+def swing_point(p0, p1, z_apex, z_end, s):
+    """The swing trajectory at normalised time ``s`` in [0, 1]: horizontal min-jerk from ``p0`` (the
+    lift-off point) to ``p1`` (the foothold's x, y); vertical min-jerk from p0_z up to ``z_apex`` over
+    the first half and down to ``z_end`` over the second (position, velocity and acceleration continuous
+    at the apex)."""
+    h = min_jerk(s)
+    xy = p0[:2] + (p1[:2] - p0[:2]) * h
+    first = s < 0.5
+    s2 = ca.if_else(first, 2 * s, 2 * s - 1)
+    hv = min_jerk(s2)
+    z = ca.if_else(first, p0[2] + (z_apex - p0[2]) * hv, z_apex + (z_end - z_apex) * hv)
+    return ca.vertcat(xy, z)
+
+
+def _frac(x):
+    return x - ca.floor(x)
+
+
+def _select(onehot, values):
+    return sum(o * v for o, v in zip(onehot, values))
+
+
+#: the per-leg inputs of :func:`leg_kernel`, in order, with their sizes
+LEG_INPUTS = (("state", 1), ("td_done", 1), ("avail", 1), ("w_prev", 1), ("foot", 3), ("foot_vz", 1),
+              ("foot_mem", 3), ("swing_clock", 1), ("td_count", 1), ("stop_step", 1), ("stop_done", 1),
+              ("td_missed", 1), ("lift_pending", 1), ("offset", 1), ("neutral", 2), ("radius", 1),
+              ("swing_target", 3), ("stance_weight", 1))
+#: the shared inputs of :func:`leg_kernel`, in order, with their sizes
+SHARED_INPUTS = (("vel", 3), ("beta", 1), ("freq", 1), ("t_sw", 1), ("plane", 3), ("sec", 1), ("swing_height", 1),
+                 ("swing_press_depth", 1), ("touchdown_sense_height", 1), ("touchdown_descent_rate", 1),
+                 ("touchdown_depth_max", 1), ("restart", 1), ("stopping", 1), ("v_zero", 1), ("active", 1),
+                 ("ts", 1), ("rate", 1), ("phi0", 1), ("phi1", 1), ("start", 1), ("go", 1))
+#: the outputs of :func:`leg_kernel`, in order
+LEG_OUTPUTS = ("state", "clock", "mem", "count", "pending", "stop_step", "stop_done", "missed", "target", "sw",
+               "lift")
+_CACHE: dict[bool, ca.Function] = {}
+
+
+def _unpack(vec, table):
+    out, k = {}, 0
+    for name, n in table:
+        out[name] = vec[k] if n == 1 else vec[k:k + n]
+        k += n
+    return out
+
+
+def leg_kernel(call: bool = False) -> ca.Function:
+    """``gait_leg(leg_in, shared) -> LEG_OUTPUTS``: one leg's sample of the gait (the same arithmetic for
+    every leg; ``call``: never inlined, one body in the generated C). Inputs as in LEG_INPUTS and
+    SHARED_INPUTS: ``td_done`` says the leg's touch-down ramp ends now, ``avail`` how many legs stay loaded
+    besides this one if it lifts (the legs before it in LEG_ORDER already decided).
+
+    The swing window begins (``lift_pending``) when the leg's phase frac(Phi + offset) enters
+    [beta, 1); a pending leg in stance lifts if at least MIN_LOADED legs stay loaded (and, while stopping,
+    if it has not made its last step yet). Lift-off ramp -> swing (the lift-off point captured) -> swing
+    trajectory to the foothold -> contact (early) or deepest target (late, missed) -> touch-down ramp ->
+    stance."""
+    if call in _CACHE:
+        return _CACHE[call]
+    li = ca.SX.sym("leg_in", sum(n for _, n in LEG_INPUTS))
+    sh = ca.SX.sym("shared", sum(n for _, n in SHARED_INPUTS))
+    L, G = _unpack(li, LEG_INPUTS), _unpack(sh, SHARED_INPUTS)
+    st, td_done, w_prev, foot, foot_mem = L["state"], L["td_done"], L["w_prev"], L["foot"], L["foot_mem"]
+    active, rate, stopping, restart = G["active"], G["rate"], G["stopping"], G["restart"]
+    is_st, is_lo = st < 0.5, ca.logic_and(st > 0.5, st < 1.5)
+    is_sw, is_td = ca.logic_and(st > 1.5, st < 2.5), st > 2.5
+    # swing window edge -> pending; lift if pending, allowed and enough legs stay loaded
+    beta = G["beta"]
+    ph_prev = _frac(G["phi0"] + L["offset"])
+    ph_now = _frac(G["phi1"] + L["offset"])
+    in_prev = ca.if_else(G["start"], ph_prev > beta + 1e-9, ph_prev >= beta)
+    edge = ca.logic_and(ca.logic_and(active, ph_now >= beta), ca.logic_not(in_prev))
+    pending = ca.logic_and(ca.logic_or(ca.logic_and(L["lift_pending"] > 0.5, ca.logic_not(G["start"])), edge), active)
+    stop_done_prev = ca.logic_and(L["stop_done"] > 0.5, ca.logic_not(restart))
+    may_step = ca.logic_or(G["go"], ca.logic_and(stopping, ca.logic_not(stop_done_prev)))
+    lift = ca.logic_and(ca.logic_and(ca.logic_and(is_st, pending), ca.logic_and(may_step, active)),
+                        L["avail"] >= MIN_LOADED)
+    # lift-off ramp finished this sample -> swing, capturing the lift-off point
+    to_swing = ca.logic_and(is_lo, w_prev - rate <= W_EPS)
+    p0 = ca.if_else(to_swing, foot, foot_mem)
+    t = ca.if_else(to_swing, 0, L["swing_clock"] + G["ts"])
+    t_sw = G["t_sw"]
+    s = t / t_sw
+    # foothold: neutral point shifted by the velocity, on the expected ground (sphere centre)
+    pl = G["plane"]
+    p1 = foothold_xy(L["neutral"], G["vel"], beta, G["freq"])
+    z_ground = pl[0] * p1[0] + pl[1] * p1[1] + pl[2] + L["radius"] * G["sec"]
+    z_end = z_ground - G["swing_press_depth"]
+    z_apex = ca.fmax(p0[2], z_ground) + G["swing_height"]
+    z_deep = ca.fmin(z_ground - G["touchdown_depth_max"], z_end)
+    nominal = swing_point(p0, p1, z_apex, z_end, ca.fmin(s, 1))
+    late_z = ca.fmax(z_end - G["touchdown_descent_rate"] * (t - t_sw), z_deep)
+    traj = ca.vertcat(nominal[:2], ca.if_else(s > 1, late_z, nominal[2]))
+    # contact: in the descent, the foot held above its target and no longer descending, TD_CONFIRM samples
+    swinging = ca.logic_or(is_sw, to_swing)
+    evidence = (swinging * (s >= 0.5) * (foot[2] - traj[2] > G["touchdown_sense_height"])
+                * (L["foot_vz"] > -TD_VZ))
+    count = (L["td_count"] + 1) * evidence
+    contact = count >= TD_CONFIRM
+    missed = ca.logic_and(ca.logic_and(s > 1, traj[2] <= z_deep + 1e-12), ca.logic_not(contact))
+    touch = ca.logic_and(swinging, ca.logic_or(contact, missed))
+    frozen = ca.if_else(contact, foot - ca.vertcat(0, 0, G["swing_press_depth"]), traj)
+    nxt = ca.if_else(lift, LIFTOFF, ca.if_else(td_done, STANCE, ca.if_else(touch, TOUCHDOWN,
+                     ca.if_else(to_swing, SWING, st))))
+    nxt = ca.if_else(active, nxt, STANCE)
+    in_sw = ca.logic_and(swinging, ca.logic_not(touch))
+    mem = ca.if_else(touch, frozen, ca.if_else(in_sw, p0, foot_mem))
+    held = ca.logic_or(touch, ca.logic_and(is_td, ca.logic_not(td_done)))
+    target = ca.if_else(active, ca.if_else(in_sw, traj, ca.if_else(held, mem, foot)), L["swing_target"])
+    sw = ca.if_else(active, ca.logic_or(nxt < 0.5, nxt > 2.5), L["stance_weight"])  # stance, touch-down: 1
+    stop_step = ca.if_else(lift, ca.logic_and(stopping, G["v_zero"]),
+                           ca.logic_and(L["stop_step"] > 0.5, ca.logic_not(restart)))
+    outs = [nxt, ca.if_else(in_sw, t, 0), mem, count * in_sw, ca.logic_and(pending, ca.logic_not(lift)),
+            ca.logic_and(stop_step, ca.logic_not(td_done)) * active,
+            ca.logic_or(stop_done_prev, ca.logic_and(td_done, stop_step)) * stopping,
+            ca.logic_or(ca.logic_and(L["td_missed"] > 0.5, ca.logic_not(td_done)), ca.logic_and(touch, missed)) * active,
+            target, sw, lift]
+    opts = {"never_inline": True} if call else {}
+    _CACHE[call] = ca.Function("gait_leg", [li, sh], ca.cse(outs), ["leg_in", "shared"], list(LEG_OUTPUTS), opts)
+    return _CACHE[call]
+
+
+def gait_stage(robot: RobotDescription, U: dict, P: dict, M: dict, feet_b, foot_vel_b, w_prev, ts,
+               calls: bool = False) -> dict:
+    """One sample of the gait (docs/walking.md). ``U``, ``P``, ``M``: the step's inputs, parameters and
+    memory by name; ``feet_b``, ``foot_vel_b``: 3 x 6 foot-sphere centres and their velocities J qd in B;
+    ``w_prev``: the ramped stance weights before this sample; ``ts``: the sample period.
+
+    Returns the commanded stance weights ``sw`` (6), the swing targets ``target`` (3 x 6), ``active``
+    (the gait owns the legs), the ramp ``rate`` per sample, the walking velocity ``vel`` (3, body frame),
+    the travel ``travel`` (3) and its rate in the odometry frame ``travel_rate`` (3), the flags
+    ``limited`` and ``missed`` and the next gait memory ``mem`` by MEMORY name. ``calls``: the per-leg
+    arithmetic stays a call of :func:`leg_kernel` (one body in the generated C)."""
+    assert tuple(leg.name for leg in robot.legs) == LEG_ORDER, "the gait table's leg order is LEG_ORDER"
+    n_legs = len(robot.legs)
+    g = U["gait"]
+    onehot = [(g >= k - 0.5) * (g < k + 0.5) if k < len(GAITS) - 1 else (g >= k - 0.5) for k in range(len(GAITS))]
+    beta = _select(onehot, [gt.duty_factor for gt in GAITS])
+    offs = [_select(onehot, [gt.offsets[l] for gt in GAITS]) for l in range(n_legs)]
+    gtt = P["gait_transition_time"]
+    # --- step frequency: the swing window must hold both load ramps, the shortest swing and the margin
+    window = 1 - beta
+    margin = SWING_MARGIN_SAMPLES * ts
+    f_req = U["step_freq"]
+    f_lim = window / (2 * gtt + P["swing_time_min"] + margin)
+    f_limited = f_req > f_lim
+    freq = ca.fmin(f_req, f_lim)
+    t_sw = window / freq - 2 * gtt - margin
+    # --- walk state
+    walk_in = U["walk"] > 0.5
+    ws_prev = M["walk_state"]
+    stopped, walking, stopping = ws_prev < 0.5, ca.logic_and(ws_prev > 0.5, ws_prev < 1.5), ws_prev > 1.5
+    all_loaded = ca.mmin(w_prev) >= 1 - 1e-6
+    all_stance = ca.mmax(M["leg_state"]) < 0.5
+    stop_over = ca.logic_and(ca.logic_and(stopping, ca.mmin(M["stop_done"]) > 0.5), ca.logic_and(all_stance, all_loaded))
+    start = ca.logic_and(ca.logic_and(stopped, walk_in), all_loaded)
+    ws_next = ca.if_else(start, 1, ca.if_else(ca.logic_and(walking, ca.logic_not(walk_in)), 2,
+                         ca.if_else(ca.logic_and(stopping, walk_in), 1, ca.if_else(stop_over, 0, ws_prev))))
+    active = ws_next > 0.5
+    go = ca.logic_and(ws_next > 0.5, ws_next < 1.5)  # walking (not stopping)
+    restart = ca.logic_and(stopping, walk_in)  # a stop given up: the legs step on normally
+    rate = ts / ca.fmax(ca.if_else(active, gtt, P["transition_time"]), ts)
+    # --- phase
+    phi0 = ca.if_else(start, 0, M["gait_Phi"])
+    phi1 = ca.if_else(active, _frac(phi0 + freq * ts), phi0)
+    # --- velocity command: clamped to the stride limit, acceleration limited
+    neutral = neutral_points(robot)
+    vc = U["vel_cmd"]
+    stride2 = [(vc[0] - vc[2] * neutral[l, 1]) ** 2 + (vc[1] + vc[2] * neutral[l, 0]) ** 2 for l in range(n_legs)]
+    stride = ca.sqrt(ca.mmax(ca.vertcat(*stride2))) * beta / freq
+    v_limited = stride > P["max_stride"] * (1 + 1e-9)
+    v_lim = vc * ca.if_else(v_limited, P["max_stride"] / ca.fmax(stride, STRIDE_TINY), 1)
+    v_target = ca.if_else(go, v_lim, ca.DM.zeros(3, 1))
+    acc = ca.vertcat(P["walk_accel"][0], P["walk_accel"][0], P["walk_accel"][1]) * ts
+    v_prev = M["vel_filt"]
+    vel = ca.if_else(active, v_prev + ca.fmin(ca.fmax(v_target - v_prev, -acc), acc), ca.DM.zeros(3, 1))
+    v_zero = ca.mmax(ca.fabs(vel)) < 1e-12
+    # --- travel (odometry frame)
+    psi = M["travel"][2]
+    cp, sp = ca.cos(psi), ca.sin(psi)
+    travel_rate = ca.vertcat(cp * vel[0] - sp * vel[1], sp * vel[0] + cp * vel[1], vel[2])
+    travel = M["travel"] + travel_rate * ts
+    # --- expected ground: the previous support plane of the contact points in B, z = a x + b y + d
+    pl = M["plane_prev"]
+    centre_lift = np.array([leg.foot_radius for leg in robot.legs])
+    sec = ca.sqrt(1 + pl[0] ** 2 + pl[1] ** 2)  # the sphere centre lies r |(-a, -b, 1)| above the plane in z
+    # --- per-leg state machine (legs in LEG_ORDER; a leg lifts only if MIN_LOADED others stay loaded)
+    ls_prev = M["leg_state"]
+    td_done = [ca.logic_and(ls_prev[l] > 2.5, w_prev[l] + rate >= 1 - W_EPS) for l in range(n_legs)]
+    loaded = sum(ca.logic_or(ls_prev[l] < 0.5, td_done[l]) for l in range(n_legs))
+    kern = leg_kernel(calls)
+    shared = ca.vertcat(vel, beta, freq, t_sw, pl, sec, U["swing_height"], P["swing_press_depth"],
+                        P["touchdown_sense_height"], P["touchdown_descent_rate"], P["touchdown_depth_max"],
+                        restart, ws_next > 1.5, v_zero, active, ts, rate, phi0, phi1, start, go)
+    out = {k: [] for k in LEG_OUTPUTS}
+    lifted = 0
+    for l in range(n_legs):
+        leg_in = ca.vertcat(ls_prev[l], td_done[l], loaded - lifted - 1, w_prev[l], feet_b[:, l], foot_vel_b[2, l],
+                            M["foot_mem"][3 * l:3 * l + 3], M["swing_clock"][l], M["td_count"][l], M["stop_step"][l],
+                            M["stop_done"][l], M["td_missed"][l], M["lift_pending"][l], offs[l],
+                            ca.DM(neutral[l, :2]), centre_lift[l], U["swing_target"][3 * l:3 * l + 3],
+                            U["stance_weight"][l])
+        res = dict(zip(LEG_OUTPUTS, kern(leg_in, shared)))
+        lifted = lifted + res["lift"]
+        for key in LEG_OUTPUTS:
+            out[key].append(res[key])
+    states = ca.vertcat(*out["state"])
+    sw = ca.vertcat(*out["sw"])
+    target = ca.horzcat(*out["target"])
+    missed_any = ca.mmax(ca.vertcat(*out["missed"]))
+    mem = {
+        "gait_Phi": ca.if_else(active, phi1, 0),
+        "walk_state": ws_next,
+        "leg_state": states,
+        "swing_clock": ca.vertcat(*out["clock"]),
+        "foot_mem": ca.vertcat(*out["mem"]),
+        "td_count": ca.vertcat(*out["count"]),
+        "lift_pending": ca.vertcat(*out["pending"]),
+        "stop_step": ca.vertcat(*out["stop_step"]),
+        "stop_done": ca.vertcat(*out["stop_done"]),
+        "td_missed": ca.vertcat(*out["missed"]),
+        "vel_filt": vel,
+        "travel": travel,
+    }
+    return dict(sw=sw, target=target, active=active, rate=rate, vel=vel, travel=travel,
+                travel_rate=travel_rate * active, limited=ca.logic_and(active, ca.logic_or(f_limited, v_limited)),
+                missed=missed_any, phase=mem["gait_Phi"], walk_state=ws_next, mem=mem)
