@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from controller.interface import INPUTS, N_JOINTS, OUTPUTS
+from cosim.scenario import WALK_COMMANDS
 
 FMU_ROLES = ("controller", "actuators")
 PY_SOURCES = ("plant", "scenario", "master")
@@ -45,6 +46,8 @@ CONNECTIONS: tuple[Connection, ...] = (
     Connection("scenario", "stance_weight", "controller", "stance_weight", _csize("stance_weight")),
     Connection("scenario", "pose_cmd", "controller", "pose_cmd", _csize("pose_cmd")),
     Connection("scenario", "swing_target", "controller", "swing_target", _csize("swing_target")),
+    # the walking commands (the gait inside the controller; their start values when a scenario does not walk)
+    *(Connection("scenario", name, "controller", name, _csize(name)) for name in WALK_COMMANDS),
     Connection("plant", "imu_rpy", "controller", "imu_rpy", _csize("imu_rpy")),
     Connection("plant", "imu_omega", "controller", "imu_omega", _csize("imu_omega")),
     Connection("controller", "duty", "actuators", "duty", _csize("duty")),

@@ -4,7 +4,9 @@ A scenario file holds its ``kind`` (which command builder and which metrics appl
 overrides for the parts (``[controller]``, ``[actuators]``, ``[plant]`` tables) and its pass ``[criteria]``.
 :func:`load_scenario` applies ``--set scenario.KEY=VALUE`` overrides, then :meth:`Scenario.schedule` turns it into
 arrays sampled at the macro step: pose command (6), stance weights (6), swing targets (18, body frame), shove
-force (3, world frame) and event lists (shove onsets, posture steps, leg-lift phases) for the metrics.
+force (3, world frame), the walking commands (walk, gait, vel_cmd (3), step_freq, swing_height; the
+controller's input start values unless a ``walk`` scenario commands a walk) and event lists (shove onsets,
+posture steps, leg-lift phases, the walk's start and stop) for the metrics.
 """
 from __future__ import annotations
 
@@ -24,7 +26,9 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
-KINDS = ("stand", "shove", "payload", "posture", "leg_lift", "terrain")
+KINDS = ("stand", "shove", "payload", "posture", "leg_lift", "terrain", "walk")
+#: the controller's walking command inputs the schedule provides (controller/interface.py INPUTS)
+WALK_COMMANDS = ("walk", "gait", "vel_cmd", "step_freq", "swing_height")
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 
 
@@ -38,6 +42,28 @@ def list_scenarios() -> dict[str, str]:
     for p in sorted(SCENARIO_DIR.glob("*.toml")):
         out[p.stem] = tomllib.loads(p.read_text()).get("description", "")
     return out
+
+
+def command_start(name: str) -> np.ndarray:
+    """Start value of the controller input ``name`` (controller/interface.py), the value a command holds when
+    the scenario does not command it."""
+    from controller.interface import INPUTS
+
+    for sig in INPUTS:
+        if sig.name == name:
+            return np.asarray(sig.start_vector(), dtype=float)
+    raise ScenarioError(f"the controller has no input {name!r} (controller/interface.py INPUTS); the walking "
+                        "commands need the controller's walking interface")
+
+
+def gait_index(name: str) -> int:
+    """Index of the gait ``name`` in the controller's gait table (controller/gait_table.py)."""
+    from controller.gait_table import GAITS
+
+    names = [g.name for g in GAITS]
+    if name not in names:
+        raise ScenarioError(f"scenario.walk.gait = {name!r}: the controller's gaits are {', '.join(names)}")
+    return names.index(name)
 
 
 def set_nested(data: dict, dotted: str, value: Any) -> None:
@@ -61,7 +87,18 @@ class Schedule:
     stance_weight: np.ndarray  # (n, 6)
     swing_target: np.ndarray  # (n, 18) m, body frame
     shove: np.ndarray  # (n, 3) N, world frame
-    events: dict[str, list] = field(default_factory=dict)
+    events: dict[str, Any] = field(default_factory=dict)
+    walk: np.ndarray = field(default=None)  # type: ignore[assignment]  # (n, 1) 1 walk, 0 stop
+    gait: np.ndarray = field(default=None)  # type: ignore[assignment]  # (n, 1) gait index
+    vel_cmd: np.ndarray = field(default=None)  # type: ignore[assignment]  # (n, 3) m/s, m/s, rad/s (body frame)
+    step_freq: np.ndarray = field(default=None)  # type: ignore[assignment]  # (n, 1) Hz
+    swing_height: np.ndarray = field(default=None)  # type: ignore[assignment]  # (n, 1) m
+
+    def __post_init__(self) -> None:
+        """Walking commands not given hold the controller's input start values (no walk) at every step."""
+        for name in WALK_COMMANDS:
+            if getattr(self, name) is None:
+                setattr(self, name, np.tile(command_start(name), (self.n_steps, 1)))
 
     @property
     def t(self) -> np.ndarray:
@@ -116,6 +153,8 @@ class Scenario:
             return self.settle + 2.0 * float(p["hold"]) * len(p["axes"])
         if self.kind == "leg_lift":
             return self.settle + 4.0 * float(d["leg_lift"]["phase"])
+        if self.kind == "walk":
+            return float(d["walk"]["stop"]) + float(d["walk"].get("after", 3.0))
         raise ScenarioError(f"scenario {self.name!r}: set 'duration' (kind {self.kind!r} has no natural length)")
 
     # ------------------------------------------------------------------------------------------- schedule
@@ -132,7 +171,8 @@ class Scenario:
         sch = Schedule(h=h, n_steps=n, pose_cmd=np.zeros((n, 6)), stance_weight=np.ones((n, 6)),
                        swing_target=np.tile(nominal_feet.reshape(-1), (n, 1)), shove=np.zeros((n, 3)))
         builder = {"stand": self._stand, "shove": self._shove, "payload": self._payload,
-                   "posture": self._posture, "leg_lift": self._leg_lift, "terrain": self._stand}.get(self.kind)
+                   "posture": self._posture, "leg_lift": self._leg_lift, "terrain": self._stand,
+                   "walk": self._walk}.get(self.kind)
         if builder is None:
             raise ScenarioError(f"scenario {self.name!r}: kind {self.kind!r} is not one of {KINDS}")
         builder(sch, t, dur)
@@ -159,6 +199,39 @@ class Scenario:
                                 for t0 in onsets]
         sch.events["shove_direction"] = direction.tolist()
         sch.events["shove_period"] = float(s["period"])
+
+    def _walk(self, sch: Schedule, t: np.ndarray, dur: float) -> None:
+        """Walk = 1 from ``walk.start`` to ``walk.stop`` with the gait, velocity command (forward m/s, sideways
+        m/s, yaw rate rad/s, body frame), step frequency and swing height of the ``[walk]`` table; the velocity
+        command is zero outside the walk and changes at each ``walk.changes`` entry (``{time, velocity}``). A
+        ``[shove]`` table adds its shoves (as in the shove scenario) during the walk."""
+        w = self.data["walk"]
+        t_start, t_stop = float(w["start"]), float(w["stop"])
+        if not 0.0 <= t_start < t_stop:
+            raise ScenarioError(f"scenario.walk.start {t_start} s and stop {t_stop} s: need 0 <= start < stop")
+        vel = _vector3(w["velocity"], "scenario.walk.velocity")
+        on = (t >= t_start - 1e-12) & (t < t_stop - 1e-12)
+        sch.walk[on, 0] = 1.0
+        sch.gait[:, 0] = float(gait_index(str(w.get("gait", "tripod"))))
+        if "step_freq" in w:
+            sch.step_freq[:, 0] = float(w["step_freq"])
+        if "swing_height" in w:
+            sch.swing_height[:, 0] = float(w["swing_height"])
+        sch.vel_cmd[on] = vel
+        changes = []
+        for k, ch in enumerate(w.get("changes", [])):
+            tc = float(ch["time"])
+            if not t_start < tc < t_stop:
+                raise ScenarioError(f"scenario.walk.changes[{k}].time {tc} s: must lie inside the walk "
+                                    f"({t_start}, {t_stop}) s")
+            v = _vector3(ch["velocity"], f"scenario.walk.changes[{k}].velocity")
+            sch.vel_cmd[on & (t >= tc - 1e-12)] = v
+            changes.append((tc, v.tolist()))
+        sch.events["walk"] = {"start": t_start, "stop": t_stop, "step_freq": float(sch.step_freq[0, 0]),
+                              "gait": str(w.get("gait", "tripod")), "velocity": vel.tolist(), "changes": changes}
+        sch.events["settle"] = [t_start]
+        if "shove" in self.data:
+            self._shove(sch, t, dur)
 
     def _payload(self, sch: Schedule, t: np.ndarray, dur: float) -> None:
         p = self.data["pushup"]
@@ -230,13 +303,23 @@ class Scenario:
         sch.events["touchdown_settled"] = t_down + td_ramp + 2.0 * ramp
 
 
+def _vector3(v: Any, what: str) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ScenarioError(f"{what} = {v!r}: give [forward m/s, sideways m/s, yaw rate rad/s], e.g. [0.1, 0.0, 0.0]")
+    return a
+
+
 #: keys a scenario of each kind may set without its file having them (the builders default them), each with
 #: an example value that gives only its type (the defaults are the builders'); every other override must name a
 #: key the file has
 OPTIONAL_KEYS: dict[str, dict[str, Any]] = {
     kind: {"duration": 1.0, "settle": 1.0, "description": "",
            **({"shove.direction": [0.0, 1.0, 0.0], "shove.height": 0.0} if kind == "shove" else {}),
-           **({"leg_lift.touchdown_depth": 0.0, "leg_lift.touchdown_ramp": 0.1} if kind == "leg_lift" else {})}
+           **({"leg_lift.touchdown_depth": 0.0, "leg_lift.touchdown_ramp": 0.1} if kind == "leg_lift" else {}),
+           **({"walk.gait": "", "walk.step_freq": 1.0, "walk.swing_height": 0.0, "walk.after": 1.0, "walk.changes": [],
+               "criteria.stability_margin_min": 0.0, "criteria.yaw_rate_error_max": 0.0}
+              if kind == "walk" else {})}
     for kind in KINDS}
 
 

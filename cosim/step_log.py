@@ -30,7 +30,7 @@ from cosim.connections import CONNECTIONS
 from cosim.foxglove import TfTree, quat_from_rpy, scene_update
 from cosim.log_schemas import timestamp_field
 from cosim.mcap_log import RunLogger
-from cosim.walk_metrics import STANCE, TOUCH_DOWN
+from cosim.walk_metrics import STANCE, TOUCHDOWN
 
 #: the scenario's commands logged on /controller: every scenario -> controller connection of the table
 COMMAND_SIGNALS = {c.input: c.size for c in CONNECTIONS if c.source == "scenario" and c.target == "controller"}
@@ -207,7 +207,7 @@ class StepLogger:
         rot = rpy_matrix(row[self._col[("s", "body_rpy")]])
         world = body_pos + target.reshape(self._n_legs, 3) @ rot.T
         swinging = s != STANCE
-        for k in np.flatnonzero((s == TOUCH_DOWN) & inc):
+        for k in np.flatnonzero((s == TOUCHDOWN) & inc):
             held = self._footholds[k]
             if not held or np.linalg.norm(held[-1][:2] - cp[k, :2]) > FOOTHOLD_SEPARATION:
                 held.append(cp[k].copy())

@@ -29,13 +29,12 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from controller.description import RobotDescription
+from controller.gait import LIFTOFF, STANCE, SWING, TOUCHDOWN  # leg_state codes: 0 stance, 1 lift-off, 2 swing, 3 touch-down
 from cosim.mcap_read import Run
 from cosim.metrics import Metric, _plane_frames, contact_slip, foot_normal_forces, rpy_matrices
 from cosim.scenario import Scenario, ScenarioError, Schedule
 
-#: leg_state codes of the controller's gait (the walking interface: 0 stance, 1 lift-off, 2 swing, 3 touch-down)
-STANCE, LIFT_OFF, SWING, TOUCH_DOWN = 0, 1, 2, 3
-#: walk_state codes: 0 stopped, 1 walking, 2 stopping
+#: walk_state codes of the controller's outputs (controller/interface.py): 0 stopped, 1 walking, 2 stopping
 STOPPED, WALKING, STOPPING = 0, 1, 2
 
 #: defaults of the walking criteria a scenario file need not set
@@ -427,6 +426,15 @@ def eval_walk(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, pa
     com = true_com(robot, p["body_pos"][sub], p["body_rpy"][sub], p["q"][sub])
     stab = stability_margin(com[:, :2], contacts[sub, :, :2], loaded[sub])
     out.append(Metric("stability_margin_min", float(np.min(stab)), *crit("stability_margin_min", ">="), "m"))
+
+    # the controller's own account of the walk (informational): commands clamped, touch-downs missed
+    if "status" in ctl:
+        from controller.interface import Status
+
+        bits = np.rint(ctl["status"][iw, 0]).astype(np.int64)
+        out.append(Metric("gait_limited_fraction", float(np.mean((bits & int(Status.GAIT_LIMITED)) != 0)), *INFO, "1"))
+        missed = (bits & int(Status.TOUCHDOWN_MISSED)) != 0
+        out.append(Metric("touchdown_missed_events", float(len(intervals(missed))), *INFO, "1"))
 
     # the stop: walk_state back to stopped, every foot loaded after it
     ws = np.rint(ctl["walk_state"][:, 0]).astype(int)

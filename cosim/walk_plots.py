@@ -20,9 +20,9 @@ import numpy as np  # noqa: E402
 from controller.description import RobotDescription  # noqa: E402
 from cosim.mcap_read import Run  # noqa: E402
 from cosim.metrics import foot_normal_forces  # noqa: E402
-from cosim.walk_metrics import LIFT_OFF, STANCE, SWING, TOUCH_DOWN, commanded_path, intervals, posture_errors  # noqa: E402
+from cosim.walk_metrics import LIFTOFF, STANCE, SWING, TOUCHDOWN, commanded_path, intervals, posture_errors  # noqa: E402
 
-_STATE_COLOURS = {STANCE: "0.1", LIFT_OFF: "0.6", TOUCH_DOWN: "0.6", SWING: "white"}
+_STATE_COLOURS = {STANCE: "0.1", LIFTOFF: "0.6", TOUCHDOWN: "0.6", SWING: "white"}
 LOADED_FORCE = 2.0  # N, a foot above this normal force is loaded (the support plane of the posture errors)
 
 

@@ -21,7 +21,49 @@ def robot():
 
 def test_bundled_scenarios_are_listed():
     assert set(list_scenarios()) == {"stand", "shove", "payload", "posture", "leg_lift", "terrain", "terrain_rough",
-                                     "slope"}
+                                     "slope", "walk", "walk_wave", "walk_ripple", "walk_turn", "walk_rough",
+                                     "walk_slope", "walk_shove"}
+
+
+def test_walk_schedule_commands_the_gait(robot):
+    """walk = 1 on [start, stop), the gait's index in the controller's gait table, the velocity command inside
+    the walk only (with a change), the controller's start values of step_freq and swing_height; every other
+    kind holds the controller's input start values (no walk)."""
+    from controller.gait import GAITS
+    from controller.interface import INPUTS
+
+    start = {s.name: np.asarray(s.start_vector(), dtype=float) for s in INPUTS}
+    sc = load_scenario("walk", {"walk.gait": "wave", "walk.changes": [{"time": 5.0, "velocity": [0.05, 0.01, 0.1]}]})
+    sch = sc.schedule(robot, H)
+    t = sch.t
+    on = (t >= 1.0 - 1e-12) & (t < 13.0 - 1e-12)
+    assert sch.n_steps == int(round(16.0 / H))
+    np.testing.assert_array_equal(sch.walk[:, 0], on.astype(float))
+    assert np.all(sch.gait == [g.name for g in GAITS].index("wave"))
+    np.testing.assert_array_equal(sch.vel_cmd[on & (t < 5.0 - 1e-12)], np.tile([0.10, 0.0, 0.0], (4000, 1)))
+    np.testing.assert_array_equal(sch.vel_cmd[on & (t >= 5.0 - 1e-12)], np.tile([0.05, 0.01, 0.1], (8000, 1)))
+    assert np.all(sch.vel_cmd[~on] == 0.0)
+    assert np.all(sch.step_freq == start["step_freq"]) and np.all(sch.swing_height == start["swing_height"])
+    assert sch.events["walk"]["start"] == 1.0 and sch.events["walk"]["stop"] == 13.0
+    for kind_file in ("stand", "shove"):
+        other = load_scenario(kind_file).schedule(robot, H, duration=0.01)
+        for name in ("walk", "gait", "vel_cmd", "step_freq", "swing_height"):
+            np.testing.assert_array_equal(getattr(other, name), np.tile(start[name], (10, 1)))
+    shoved = load_scenario("walk_shove").schedule(robot, H)
+    assert [round(e[0], 9) for e in shoved.events["shoves"]] == [7.0] and shoved.shove[:, 1].max() == 30.0
+    with pytest.raises(ScenarioError, match="gaits are"):
+        load_scenario("walk", {"walk.gait": "gallop"}).schedule(robot, H)
+    with pytest.raises(ScenarioError, match="inside the walk"):
+        load_scenario("walk", {"walk.changes": [{"time": 14.0, "velocity": [0.0, 0.0, 0.0]}]}).schedule(robot, H)
+    with pytest.raises(ScenarioError, match="forward m/s"):
+        load_scenario("walk", {"walk.velocity": [0.1, 0.0]}).schedule(robot, H)
+
+
+def test_walking_scenarios_run_the_controller_defaults():
+    for name in list_scenarios():
+        sc = load_scenario(name)
+        if sc.kind == "walk":
+            assert "controller" not in sc.data, name
 
 
 def test_shove_schedule_is_the_papers_experiment(robot):
@@ -216,7 +258,8 @@ def test_support_plane_of_the_terrain_criteria_is_the_least_squares_plane():
 def test_attitude_sensor_equipment_selects_the_sensor():
     """A scenario whose robot carries the attitude sensor ([sensors] attitude = true) runs the controller with
     attitude_source 1; no scenario file sets anything else of the controller."""
-    assert load_scenario("slope").part_overrides("controller") == {"attitude_source": 1.0}
+    for name in ("slope", "walk_slope"):
+        assert load_scenario(name).part_overrides("controller") == {"attitude_source": 1.0}
     for name in list_scenarios():
-        if name != "slope":
+        if name not in ("slope", "walk_slope"):
             assert load_scenario(name).part_overrides("controller") == {}, name

@@ -11,7 +11,7 @@ from controller.description import load_robot
 from controller.description.model import rpy_matrix
 from cosim.metrics import rpy_matrices
 from cosim.scenario import Scenario, Schedule
-from cosim.walk_metrics import (LIFT_OFF, STANCE, SWING, TOUCH_DOWN, commanded_path, distance_to_polyline,
+from cosim.walk_metrics import (LIFTOFF, STANCE, SWING, TOUCHDOWN, commanded_path, distance_to_polyline,
                                 eval_walk, intervals, joint_limit_margin, polygon_margin, posture_errors, rms,
                                 settle_after, stability_margin, stance_force_min, stance_slips, swing_clearances,
                                 travel_metrics, walk_window)
@@ -92,6 +92,16 @@ def test_travel_on_the_commanded_arc_and_on_the_spot():
     assert math.isnan(ms["speed_error"]) and ms["yaw_rate_error"] == pytest.approx(0.1, rel=1e-9)
     assert ms["lateral_drift"] == pytest.approx(0.02, rel=1e-12)
     assert ms["heading_drift"] == pytest.approx(0.03 * t[-1], rel=1e-9)
+
+
+def test_path_deviation_of_a_sideways_bump():
+    """Straight command; the body bumps 5 mm sideways (a triangle) and returns: the peak deviation is 5 mm."""
+    from cosim.walk_metrics import path_deviation
+
+    t = np.arange(0, 3.0 + H / 2, H)
+    y = 0.005 * np.clip(1.0 - np.abs(t - 1.0) / 0.5, 0.0, 1.0)
+    pos = np.c_[0.1 * t, y]
+    assert path_deviation(t, pos, np.zeros(len(t)), np.tile([0.1, 0.0, 0.0], (len(t), 1))) == pytest.approx(0.005)
 
 
 def _plane_basis(a: float, b: float) -> np.ndarray:
@@ -243,7 +253,7 @@ def _leg_states(t: np.ndarray) -> np.ndarray:
     for k in range(6):
         shift = 0.0 if k in (0, 4, 2) else 0.5
         ph = ((t - START) * F + shift) % 1.0
-        s = np.select([ph < 0.45, ph < 0.5, ph < 0.95], [STANCE, LIFT_OFF, SWING], TOUCH_DOWN)
+        s = np.select([ph < 0.45, ph < 0.5, ph < 0.95], [STANCE, LIFTOFF, SWING], TOUCHDOWN)
         walking = (t >= START) & (t < STOP)
         state[:, k] = np.where(walking, s, STANCE)
     return state

@@ -86,9 +86,9 @@ def mcap_case(path: Path, max_steps: int | None = None) -> Case:
     if max_steps is not None:
         n = min(n, max_steps)
     u = np.zeros((n, itf.total_size(itf.INPUTS)))
-    for name, src in (("q", plant), ("qd", plant), ("stance_weight", ctrl), ("pose_cmd", ctrl),
-                      ("swing_target", ctrl)):
-        u[:, LAY_IN[name]] = src[name][:n]
+    for sig in itf.INPUTS:  # every input the log holds (the plant's sensors, the scenario's commands), else its start
+        src = plant if sig.name in plant else ctrl
+        u[:, LAY_IN[sig.name]] = src[sig.name][:n] if sig.name in src else np.asarray(sig.start_vector(), dtype=float)
     u[:, LAY_IN["dt"]] = h
     return Case(f"mcap:{path.parent.name}", params_from_overrides(pars.get("controller", {})), u)
 
