@@ -17,7 +17,7 @@ transient, ``criteria.transient`` seconds after the start, is left out): see :fu
   (:func:`stability_margin`): the signed distance of the true centre of mass's vertical projection from the
   edges of the support polygon of the loaded feet;
 * the stop: the time from the stop command until the controller reports ``walk_state`` stopped, and the feet's
-  loads after it.
+  loads from the latest allowed stop (``stop_time_max`` after the command) to the run's end.
 
 Every function below the evaluator works on plain arrays, so the tests check it against closed forms.
 """
@@ -436,17 +436,18 @@ def eval_walk(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, pa
         missed = (bits & int(Status.TOUCHDOWN_MISSED)) != 0
         out.append(Metric("touchdown_missed_events", float(len(intervals(missed))), *INFO, "1"))
 
-    # the stop: walk_state back to stopped, every foot loaded after it
+    # the stop: walk_state back to stopped; every foot loaded from the latest allowed stop to the run's end
     ws = np.rint(ctl["walk_state"][:, 0]).astype(int)
     t_stopped = settle_after(t, ws == STOPPED, t_stop)
     out.append(Metric("stop_time", t_stopped, *crit("stop_time_max", "<="), "s"))
-    if math.isfinite(t_stopped) and t_stop + t_stopped < t_end:
-        after = t >= t_stop + t_stopped - 1e-9
-        out.append(Metric("stopped_force_min", float(np.min(fn[after])), *crit("stopped_force_min", ">="), "N"))
+    t_rest = t_stop + float(c.get("stop_time_max", 2.0))
+    rest = t >= t_rest - 1e-9
+    if rest.any():
+        out.append(Metric("stopped_force_min", float(np.min(fn[rest])), *crit("stopped_force_min", ">="), "N"))
     else:
         out.append(Metric.not_evaluated("stopped_force_min", *crit("stopped_force_min", ">="), "N",
-                                        f"measured once the walk has stopped after the stop command at {t_stop:g} s",
-                                        t_end, t_stop + float(c.get("stop_time_max", 2.0)) + h))
+                                        f"measured from the latest allowed stop, {t_rest:g} s, to the run's end",
+                                        t_end, t_rest + h))
     return out
 
 

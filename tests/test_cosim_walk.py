@@ -11,7 +11,7 @@ from controller.description import load_robot
 from cosim.walk_metrics import STANCE, SWING
 
 V = 0.10  # m/s
-START, STOP, AFTER = 0.3, 3.3, 0.7  # s: three gait cycles of walking at the default 1 Hz
+START, STOP, AFTER = 0.3, 3.3, 2.2  # s: three gait cycles of walking at the default 1 Hz, and the stop
 SETS = [f"scenario.walk.start={START}", f"scenario.walk.stop={STOP}", f"scenario.walk.after={AFTER}",
         f"scenario.walk.velocity=[{V}, 0.0, 0.0]", "scenario.criteria.transient=1.0"]
 

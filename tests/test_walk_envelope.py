@@ -59,3 +59,27 @@ def test_bad_settings_are_refused(capsys, tmp_path):
     assert robot3(["envelope", "walk", "--no-build", "--out", str(tmp_path), "--max-speed", "0"]) == 2
     assert "max_speed" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_real_walking_envelope_end_to_end(tmp_path, capsys):
+    """`robot3 envelope walk` for the tripod, two bisection runs of short walks (2.5 s, one gait cycle judged): the
+    real co-simulation, the table and the plot. At the top of the bracket, 0.4 m/s, the tripod's stride
+    v beta / f = 0.2 m exceeds the controller's max_stride (0.09 m): the command is clamped (GAIT_LIMITED) to
+    0.18 m/s and the speed criterion fails there."""
+    import orjson
+
+    from cosim.cli import main as robot3
+
+    argv = ["envelope", "walk", "--gait", "tripod", "--max-runs", "2", "--walk-time", "2.5", "--serial",
+            "--no-build", "--no-progress", "--set", "scenario.criteria.transient=1.0", "--out", str(tmp_path)]
+    assert robot3(argv) == 0
+    assert "2 cases: 0 already done, 2 run" in capsys.readouterr().out
+    (row,) = orjson.loads((tmp_path / "walk_envelope.json").read_bytes())["gaits"]
+    assert [p.split(":")[0] for p in row["probes"].split(";")] == ["0.4", "0.2"]
+    top = row["runs_detail"][0]
+    assert top["status"] == "failed" and "speed_error" in top["metrics"]["failed_criteria"].split(",")
+    assert top["metrics"]["gait_limited_fraction"] > 0.5
+    assert top["metrics"]["mean_speed"] == pytest.approx(0.4 * 0.09 / 0.2, rel=0.15)
+    assert row["first_failing_speed"] <= 0.4 and row["top_speed"] in (0.0, 0.2)
+    assert (tmp_path / "walk_envelope.png").stat().st_size > 5_000

@@ -163,13 +163,13 @@ def test_stance_slip_per_phase(robot):
     """Leg 1 slides 1.2 mm along x and 0.5 mm along y during its second stance phase (its contact point and
     sphere centre together, no rotation: no rolling), then stays; the slip of that phase is their hypotenuse,
     every other phase 0."""
-    n = 3000
+    n = 600
     p = _standing_plant(robot, n)
     state = np.zeros((n, 6))
-    state[1000:1200, 1] = SWING  # leg 1: stance [0, 1000), swing, stance [1200, 3000)
+    state[200:240, 1] = SWING  # leg 1: stance [0, 200), swing, stance [240, 600)
     feet = p["foot_pos"].reshape(n, 6, 3)
     cp = p["contact_point"].reshape(n, 6, 3)
-    ramp = np.clip((np.arange(n) - 1500) / 500.0, 0.0, 1.0)
+    ramp = np.clip((np.arange(n) - 300) / 100.0, 0.0, 1.0)
     for arr in (feet, cp):
         arr[:, 1, 0] += 1.2e-3 * ramp
         arr[:, 1, 1] += 0.5e-3 * ramp
@@ -179,10 +179,10 @@ def test_stance_slip_per_phase(robot):
     assert slips[1][1] == pytest.approx(1.3e-3, rel=1e-9)
     assert all(leg == [pytest.approx(0.0, abs=1e-15)] for k, leg in enumerate(slips) if k != 1)
     fn = np.full((n, 6), 20.0)
-    fn[1100, 1] = 0.0  # swing: not a stance foot
-    fn[2500, 4] = 6.5
+    fn[220, 1] = 0.0  # swing: not a stance foot
+    fn[500, 4] = 6.5
     assert stance_force_min(fn, state, np.ones(n, dtype=bool)) == 6.5
-    assert stance_force_min(fn, state, np.arange(n) < 2000) == 20.0
+    assert stance_force_min(fn, state, np.arange(n) < 400) == 20.0
 
 
 def test_swing_clearance_peaks_and_mid_swing():
@@ -238,7 +238,7 @@ def test_polygon_and_stability_margin():
 
 # ------------------------------------------------------------------------------------- the whole evaluator
 V_CMD, V_TRUE, VY, YR = 0.10, 0.106, 0.002, 0.004  # m/s, m/s, m/s, rad/s
-START, STOP, END, F = 1.0, 7.0, 9.0, 1.0  # s, s, s, Hz
+START, STOP, END, F = 1.0, 7.0, 9.5, 1.0  # s, s, s, Hz
 AMP_Z = 0.002  # m, body height oscillation
 SWING_PEAK = (0.025, 0.028, 0.022, 0.030, 0.026, 0.024)  # m, per leg
 SLIP_LEG, SLIP = 4, 1.1e-3  # RM slips this far in one stance phase of the window

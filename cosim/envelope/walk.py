@@ -76,7 +76,7 @@ class WalkEnvelopeSpec:
     max_runs: int = 7  # ... or after this many runs of a gait
     start: float = 0.5  # s, walk command on
     walk_time: float = 4.5  # s of walking (the window is the whole gait cycles after the transient)
-    after: float = 1.5  # s after the stop command (the stop is evaluated)
+    after: float = 2.5  # s after the stop command (the stop is evaluated: longer than stop_time_max)
     sets: Mapping[str, Any] = field(default_factory=dict)  # fixed overrides of every run
 
     def __post_init__(self) -> None:
