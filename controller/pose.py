@@ -53,7 +53,7 @@ def nominal_footprint(robot: RobotDescription) -> np.ndarray:
 
 
 def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev, foot_rot_b=None, att_sensor=None,
-                  w_sensor=0.0, anchors=None, odo_prev=None, plane_prev=None):
+                  w_sensor=0.0, anchors=None, odo_prev=None, plane_prev=None, odo_weight=None):
     """Pose estimate expressions.
 
     feet_b: 3x6 foot-sphere centres W_l in B; weight: 6 stance weights; att_prev: (roll, pitch) held;
@@ -69,7 +69,9 @@ def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev, foot_rot_b=
     anchors: optional 2x6 world anchors of the leg odometry (default: the nominal footprint), odo_prev:
     optional previous (x, y, yaw, cos yaw, sin yaw) (default: the origin), see :func:`odometry`;
     plane_prev: optional previous support plane (a, b, d), held when the fit is singular (default: level,
-    through the nominal contact points).
+    through the nominal contact points); odo_weight: optional weights of the odometry fit instead of
+    ``weight`` (the step passes min(w, w_prev): a foot starts to count one sample after its weight left 0,
+    when its anchor has followed it to this sample's point).
     Returns dict with pose (6), R (3x3, B->N including yaw), contacts_b (3x6), p (3x6 = R contacts_b),
     degraded (0/1), n_stance, att_feet (roll, pitch relative to the support plane), normal_b (the support
     plane's normal in B), terrain_normal (that normal in N), plane (a, b, d: the support plane in B, the
@@ -118,7 +120,7 @@ def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev, foot_rot_b=
     if foot_rot_b is not None:
         phi = ca.mtimes(r_rp, foot_rot_b) + ca.repmat(ca.vertcat(roll, pitch, 0), 1, 6)
         ph = ph - ca.vertcat(phi[1, :], -phi[0, :]) * ca.repmat(radius, 2, 1)  # A = p - r phi x e_z
-    odo = odometry(robot, ph, weight, anchors, odo_prev)
+    odo = odometry(robot, ph, weight if odo_weight is None else odo_weight, anchors, odo_prev)
     rz = rot_z(odo["yaw"], (odo["cos"], odo["sin"]))
     t_xy = odo["xy"]
     yaw = odo["yaw"]

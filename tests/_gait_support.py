@@ -72,6 +72,7 @@ class KinematicWorld:
         self.u[LAY_IN["dt"]] = self.ts
         self.y = None
         self.log: list[dict] = []
+        self.inputs: list[np.ndarray] = []  # every call's input vector, as the controller got it
 
     def _to_world(self, xy_b):
         return self.body[:2] + rz2(self.body[2]) @ xy_b
@@ -87,6 +88,7 @@ class KinematicWorld:
         """One controller sample, then the world moves: body to the commanded travel, feet per leg state."""
         self.u[LAY_IN["q"]] = self.q
         self.u[LAY_IN["qd"]] = (self.q - self.q_prev) / self.ts
+        self.inputs.append(self.u.copy())
         y, m = self.f(self.u, self.p, self.m)
         self.y, self.m = np.array(y).ravel(), np.array(m).ravel()
         out = {k: self.y[s] for k, s in LAY_OUT.items()}
@@ -115,7 +117,7 @@ class KinematicWorld:
                     anchor_b = fb[:2] - roll_shift(self.rob, leg, q_new)
                     self.feet_w[l] = np.r_[self._to_world(anchor_b), self.ground(l, self._to_world(fb[:2]))]
                 fw = self.feet_w[l]
-                for _ in range(3):  # the centre rolls with the foot's rotation at the new q
+                for _ in range(6):  # the centre rolls with the foot's rotation at the new q
                     q_new = leg_ik(self.rob, leg, q_new, np.r_[self._to_body(fw[:2]) + roll_shift(self.rob, leg, q_new), fw[2]])
         self.q_prev, self.q = self.q, q_new
         return out

@@ -126,7 +126,7 @@ def test_swing_trajectory_endpoints_apex_and_smoothness():
     # acceleration (no jump of the velocity), and the velocity vanishes at both ends
     vel = np.diff(pts, axis=0) / TS
     acc = np.diff(vel, axis=0) / TS
-    h = max(p0[2], z_ground) + shared["swing_height"] - min(p0[2], z_ground)
+    h = max(p0[2], z_ground) + shared["swing_height"] - min(p0[2], z_ground - shared["swing_press_depth"])
     a_bound = 5.78 * max(h, np.abs(x_td - p0[:2]).max()) / (t_sw / 2) ** 2  # max |h''| of min-jerk is 5.77
     assert np.abs(acc).max() <= 1.05 * a_bound
     assert np.abs(vel[0]).max() < 0.02 and np.abs(vel[-1]).max() < 0.02
@@ -165,9 +165,9 @@ def _walk(world: KinematicWorld, n: int, **cmd):
 
 
 def _events(log, leg):
-    """(sample index, new state) of every state change of ``leg``."""
+    """(sample index, new state) of every state change of ``leg`` (from stance before the log)."""
     st = [int(o["leg_state"][leg]) for o in log]
-    return [(k, st[k]) for k in range(1, len(st)) if st[k] != st[k - 1]]
+    return [(k, st[k]) for k in range(len(st)) if st[k] != (st[k - 1] if k else 0)]
 
 
 def test_tripod_lifts_at_the_table_phase_and_stops_in_the_standing_pose():
