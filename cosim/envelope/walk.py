@@ -125,12 +125,9 @@ def diagnose(metrics: Sequence[Mapping[str, Any]]) -> tuple[list[str], str]:
 
 def run_case(case: Case, ctx: RunContext) -> dict[str, Any]:
     """One walk of the envelope through the co-simulation (a sweep run function): passed when the run completed
-    and every criterion of its scenario holds; otherwise the failed criteria and the verdict of :func:`diagnose`,
-    with the gait's GAIT_LIMITED fraction (the controller clamped the command)."""
-    import numpy as np
-
+    and every criterion of its scenario holds; otherwise the failed criteria and the verdict of :func:`diagnose`.
+    The metrics include the window's GAIT_LIMITED fraction (the controller clamped the command)."""
     from controller.description import load_robot
-    from controller.interface import Status
     from cosim.run import run_scenario
     from cosim.sweep.adapter import fmi_version, split_params
 
@@ -149,8 +146,6 @@ def run_case(case: Case, ctx: RunContext) -> dict[str, Any]:
     if s["error"] is None and not_eval:
         raise SweepRunError(f"criteria {not_eval} were not evaluated: the walk must cover the transient and one gait "
                             "cycle (lengthen --walk-time)")
-    status = np.rint(res.run.signal("/controller")["status"][:, 0]).astype(np.int64)
-    metrics["gait_limited_fraction"] = float(np.mean((status & int(Status.GAIT_LIMITED)) != 0))
     metrics["failed_criteria"] = ",".join(failed)
     metrics["limiting"] = verdict
     reason = "" if not failed else f"criteria not met: {', '.join(failed)}; {verdict}"
