@@ -35,6 +35,7 @@ nav:
   - Architecture: architecture.md
   - Controller: controller.md
   - Walking: walking.md
+  - Walking results: walking-results.md
   - Robot data: robot-data.md
   - Pneumatics: pneumatics.md
   - Co-simulation: cosimulation.md

@@ -4,8 +4,9 @@ The evaluation window is a whole number of gait cycles ending at the walk's stop
 transient, ``criteria.transient`` seconds after the start, is left out): see :func:`walk_window`. Over it
 (docs/walking-results.md, "Criteria"):
 
-* travel against the commanded path (:func:`commanded_path`, :func:`travel_metrics`): the mean speed along the
-  commanded direction of travel, the mean yaw rate, and the heading and lateral drift at the window's end;
+* travel against the commanded path (:func:`commanded_path`, :func:`travel_metrics`; the path from the body's
+  pose at the walk's start): the mean speed along the commanded direction of travel and the mean yaw rate over
+  the window, and the heading and lateral drift at the window's end;
 * posture (:func:`posture_errors`): the body height and tilt against the support plane of the loaded feet'
   true contact points (``criteria.reference = "plane"``, :func:`cosim.metrics._plane_frames`) or against
   gravity (``"gravity"``: the attitude sensor levels the body), RMS over the window;
@@ -100,15 +101,17 @@ def distance_to_polyline(p: Sequence[float], path: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(a + s[:, None] * ab - p, axis=1)))
 
 
-def travel_metrics(t: np.ndarray, pos_xy: np.ndarray, yaw: np.ndarray, vel_cmd: np.ndarray) -> dict[str, float]:
-    """The body's travel over samples ``t`` against its velocity command (module docstring):
+def travel_metrics(t: np.ndarray, pos_xy: np.ndarray, yaw: np.ndarray, vel_cmd: np.ndarray,
+                   t_eval: float | None = None) -> dict[str, float]:
+    """The body's travel over samples ``t`` against its velocity command (module docstring). The commanded
+    path (:func:`commanded_path`) starts from the body's pose at ``t[0]`` (the walk's start); the means are
+    taken over the samples from ``t_eval`` (default ``t[0]``: after the start transient) to the end:
 
     * ``mean_speed``: the mean of the body's velocity along the commanded direction of travel,
       sum_k u_k . (p_{k+1} - p_k) / T, u_k the unit commanded travel direction R(yaw_c) v_xy / |v_xy| at the
-      commanded heading yaw_c (:func:`commanded_path` from the body's pose at t[0]) in the middle of the
-      interval; ``commanded_speed`` the mean |v_xy|; ``speed_error`` |mean_speed / commanded_speed - 1| (NaN
-      without a travel command);
-    * ``mean_yaw_rate`` (yaw(t1) - yaw(t0)) / T, ``commanded_yaw_rate``, ``yaw_rate_error`` likewise;
+      commanded heading yaw_c in the middle of the interval; ``commanded_speed`` the mean |v_xy|;
+      ``speed_error`` |mean_speed / commanded_speed - 1| (NaN without a travel command);
+    * ``mean_yaw_rate`` (yaw(t1) - yaw(t_eval)) / T, ``commanded_yaw_rate``, ``yaw_rate_error`` likewise;
     * ``heading_drift``: |yaw(t1) - yaw_c(t1)|; ``lateral_drift``: the distance of the body's position at t1
       from the commanded path, continued straight beyond its ends (a body faster or slower than commanded
       is measured across the path); from the start point itself for turning on the spot.
@@ -117,18 +120,20 @@ def travel_metrics(t: np.ndarray, pos_xy: np.ndarray, yaw: np.ndarray, vel_cmd: 
     yaw = np.unwrap(np.asarray(yaw, dtype=float))
     v = np.asarray(vel_cmd, dtype=float)
     path, yaw_c = commanded_path(t, v, pos_xy[0], float(yaw[0]))
-    T = float(t[-1] - t[0])
-    dt = np.diff(t)
-    speed = np.hypot(v[:-1, 0], v[:-1, 1])
-    mid = 0.5 * (yaw_c[:-1] + yaw_c[1:])
+    e = 0 if t_eval is None else int(np.searchsorted(t, t_eval - 1e-9))
+    te, ve, ye, ycs, pe = t[e:], v[e:], yaw[e:], yaw_c[e:], np.asarray(pos_xy)[e:, :2]
+    T = float(te[-1] - te[0])
+    dt = np.diff(te)
+    speed = np.hypot(ve[:-1, 0], ve[:-1, 1])
+    mid = 0.5 * (ycs[:-1] + ycs[1:])
     with np.errstate(invalid="ignore", divide="ignore"):
-        ux = np.where(speed > 0, (np.cos(mid) * v[:-1, 0] - np.sin(mid) * v[:-1, 1]) / speed, 0.0)
-        uy = np.where(speed > 0, (np.sin(mid) * v[:-1, 0] + np.cos(mid) * v[:-1, 1]) / speed, 0.0)
-    dp = np.diff(pos_xy[:, :2], axis=0)
+        ux = np.where(speed > 0, (np.cos(mid) * ve[:-1, 0] - np.sin(mid) * ve[:-1, 1]) / speed, 0.0)
+        uy = np.where(speed > 0, (np.sin(mid) * ve[:-1, 0] + np.cos(mid) * ve[:-1, 1]) / speed, 0.0)
+    dp = np.diff(pe, axis=0)
     mean_speed = float(np.sum(ux * dp[:, 0] + uy * dp[:, 1]) / T)
     cmd_speed = float(np.sum(speed * dt) / T)
-    cmd_rate = float(np.sum(v[:-1, 2] * dt) / T)
-    rate = float((yaw[-1] - yaw[0]) / T)
+    cmd_rate = float(np.sum(ve[:-1, 2] * dt) / T)
+    rate = float((ye[-1] - ye[0]) / T)
     return {"mean_speed": mean_speed, "commanded_speed": cmd_speed,
             "speed_error": abs(mean_speed / cmd_speed - 1.0) if cmd_speed > 0 else float("nan"),
             "mean_yaw_rate": rate, "commanded_yaw_rate": cmd_rate,
@@ -373,7 +378,8 @@ def eval_walk(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, pa
     out: list[Metric] = []
 
     # travel against the command
-    tr = travel_metrics(t[iw], p["body_pos"][iw, :2], p["body_rpy"][iw, 2], sch.vel_cmd[iw])
+    walked = np.flatnonzero((t >= t_start - 1e-9) & (t <= t1 + 1e-9))  # the path from the walk's start pose
+    tr = travel_metrics(t[walked], p["body_pos"][walked, :2], p["body_rpy"][walked, 2], sch.vel_cmd[walked], t0)
     out += [Metric("mean_speed", tr["mean_speed"], *INFO, "m/s"),
             Metric("commanded_speed", tr["commanded_speed"], *INFO, "m/s")]
     if math.isfinite(tr["speed_error"]):

@@ -72,6 +72,23 @@ def test_travel_straight_with_drift():
     assert math.isnan(m["yaw_rate_error"]) and m["mean_yaw_rate"] == pytest.approx(0.003, rel=1e-9)
 
 
+def test_travel_means_after_the_transient_drift_from_the_start():
+    """The path starts at the walk's start; the body turns 0.05 rad in a 1 s transient, then walks straight at
+    0.1 m/s on its new heading: the means after the transient see the full speed (along the commanded heading:
+    cos 0.05), the drift the transient's heading error."""
+    t = np.arange(0, 6.0 + H / 2, H)
+    yaw = np.where(t < 1.0, 0.05 * t, 0.05)
+    pos = np.zeros((len(t), 2))
+    on = t >= 1.0
+    pos[on, 0] = 0.1 * (t[on] - 1.0) * math.cos(0.05)
+    pos[on, 1] = 0.1 * (t[on] - 1.0) * math.sin(0.05)
+    m = travel_metrics(t, pos, yaw, np.tile([0.1, 0.0, 0.0], (len(t), 1)), t_eval=1.0)
+    assert m["mean_speed"] == pytest.approx(0.1 * math.cos(0.05), rel=1e-9)
+    assert m["heading_drift"] == pytest.approx(0.05, rel=1e-9)
+    assert m["lateral_drift"] == pytest.approx(0.5 * math.sin(0.05), rel=1e-9)
+    assert m["mean_yaw_rate"] == pytest.approx(0.0, abs=1e-12)
+
+
 def test_travel_on_the_commanded_arc_and_on_the_spot():
     t = np.arange(0, 6.0 + H / 2, H)
     v = np.tile([0.08, 0.0, 0.25], (len(t), 1))
@@ -328,14 +345,15 @@ def test_eval_walk_on_a_synthetic_tripod_walk(robot):
     m = {x.name: x for x in eval_walk(sc, robot, _Run(plant, ctl), sch, {},
                                       terrain=Plane(normal=np.array([0.0, 0.0, 1.0]), point=np.zeros(3)))}
     t0, t1 = STOP - 4.0, STOP  # 4 whole cycles after the 1.5 s transient
-    yaw0 = YR * t0
+    yaw0 = YR * START  # the commanded path starts from the pose at the walk's start
     u = np.array([math.cos(yaw0), math.sin(yaw0)])
     d = np.array([V_TRUE, VY]) * (t1 - t0)
     assert m["mean_speed"].value == pytest.approx(u @ d / (t1 - t0), rel=1e-9)
     assert m["speed_error"].value == pytest.approx(u @ d / (t1 - t0) / V_CMD - 1.0, rel=1e-6)
     assert m["speed_error"].passed
-    assert m["heading_drift"].value == pytest.approx(YR * (t1 - t0), rel=1e-9)
-    assert m["lateral_drift"].value == pytest.approx(abs(np.array([-u[1], u[0]]) @ d), rel=1e-9)
+    assert m["heading_drift"].value == pytest.approx(YR * (t1 - START), rel=1e-9)
+    d_all = np.array([V_TRUE, VY]) * (t1 - START)
+    assert m["lateral_drift"].value == pytest.approx(abs(np.array([-u[1], u[0]]) @ d_all), rel=1e-9)
     # height: 2 mm sine, RMS 2 / sqrt(2) mm over whole cycles (one extra end sample); the body is level
     assert m["height_rms_error"].value == pytest.approx(AMP_Z / math.sqrt(2), rel=2e-3)
     assert m["attitude_rms_error"].value == pytest.approx(0.0, abs=1e-9)
