@@ -39,12 +39,12 @@ def neutral_points(robot: RobotDescription) -> np.ndarray:
     return np.asarray(robot.foot_positions(robot.nominal_q), dtype=float)
 
 
-def foothold_xy(neutral_xy, vel, beta, freq):
+def foothold_xy(neutral_xy, vel, half_stance):
     """The touch-down point (x, y) in B: the neutral point shifted by half a stance's travel,
     x_td = neutral + (v + omega x neutral) beta / (2 f), so that the stance foot then moves symmetrically
-    about the neutral point. ``vel`` = (v_x, v_y, omega)."""
+    about the neutral point. ``vel`` = (v_x, v_y, omega), ``half_stance`` = beta / (2 f)."""
     u = ca.vertcat(vel[0] - vel[2] * neutral_xy[1], vel[1] + vel[2] * neutral_xy[0])
-    return neutral_xy + u * (beta / (2 * freq))
+    return neutral_xy + u * half_stance
 
 
 def swing_point(p0, p1, z_apex, z_end, s):
@@ -55,14 +55,25 @@ def swing_point(p0, p1, z_apex, z_end, s):
     h = min_jerk(s)
     xy = p0[:2] + (p1[:2] - p0[:2]) * h
     first = s < 0.5
-    s2 = ca.if_else(first, 2 * s, 2 * s - 1)
-    hv = min_jerk(s2)
-    z = ca.if_else(first, p0[2] + (z_apex - p0[2]) * hv, z_apex + (z_end - z_apex) * hv)
+    hv = min_jerk(2 * s - (1 - first))
+    z = _sel(first, p0[2] + (z_apex - p0[2]) * hv, z_apex + (z_end - z_apex) * hv)
     return ca.vertcat(xy, z)
 
 
 def _frac(x):
-    return x - ca.floor(x)
+    """frac(x) for x in [0, 2) (phases and offsets are in [0, 1), a sample's advance is below 1): x - 1 where
+    x >= 1, exactly x - floor(x) there, without the floor (a library call on the Cortex-M4F)."""
+    return x - (x >= 1)
+
+
+def _or(a, b):
+    """OR of 0/1 numbers."""
+    return a + b - a * b
+
+
+def _sel(c, x, y):
+    """x where the 0/1 number c is 1, else y (exact for finite x, y)."""
+    return c * x + (1 - c) * y
 
 
 def _select(onehot, values):
@@ -75,7 +86,7 @@ LEG_INPUTS = (("state", 1), ("td_done", 1), ("avail", 1), ("w_prev", 1), ("foot"
               ("td_missed", 1), ("lift_pending", 1), ("offset", 1), ("neutral", 2), ("radius", 1),
               ("swing_target", 3), ("stance_weight", 1))
 #: the shared inputs of :func:`leg_kernel`, in order, with their sizes
-SHARED_INPUTS = (("vel", 3), ("beta", 1), ("freq", 1), ("t_sw", 1), ("plane", 3), ("sec", 1), ("swing_height", 1),
+SHARED_INPUTS = (("vel", 3), ("beta", 1), ("half_stance", 1), ("t_sw", 1), ("inv_t_sw", 1), ("plane", 3), ("sec", 1), ("swing_height", 1),
                  ("swing_press_depth", 1), ("touchdown_sense_height", 1), ("touchdown_descent_rate", 1),
                  ("touchdown_depth_max", 1), ("restart", 1), ("stopping", 1), ("v_zero", 1), ("active", 1),
                  ("ts", 1), ("rate", 1), ("phi0", 1), ("phi1", 1), ("start", 1), ("go", 1))
@@ -109,61 +120,59 @@ def leg_kernel(call: bool = False) -> ca.Function:
     li = ca.SX.sym("leg_in", sum(n for _, n in LEG_INPUTS))
     sh = ca.SX.sym("shared", sum(n for _, n in SHARED_INPUTS))
     L, G = _unpack(li, LEG_INPUTS), _unpack(sh, SHARED_INPUTS)
+    # flags are 0/1 numbers (memory flags, shared flags, comparisons): AND is a product, NOT 1 - x, and a
+    # selection c x + (1 - c) y (exact for finite values): a few FPU operations instead of branches
     st, td_done, w_prev, foot, foot_mem = L["state"], L["td_done"], L["w_prev"], L["foot"], L["foot_mem"]
-    active, rate, stopping, restart = G["active"], G["rate"], G["stopping"], G["restart"]
-    is_st, is_lo = st < 0.5, ca.logic_and(st > 0.5, st < 1.5)
-    is_sw, is_td = ca.logic_and(st > 1.5, st < 2.5), st > 2.5
+    active, rate, stopping, restart, start = G["active"], G["rate"], G["stopping"], G["restart"], G["start"]
+    is_st, is_td = st < 0.5, st > 2.5
+    is_lo = (st > 0.5) * (st < 1.5)
+    is_sw = (st > 1.5) * (1 - is_td)
     # swing window edge -> pending; lift if pending, allowed and enough legs stay loaded
     beta = G["beta"]
     ph_prev = _frac(G["phi0"] + L["offset"])
     ph_now = _frac(G["phi1"] + L["offset"])
-    in_prev = ca.if_else(G["start"], ph_prev > beta + 1e-9, ph_prev >= beta)
-    edge = ca.logic_and(ca.logic_and(active, ph_now >= beta), ca.logic_not(in_prev))
-    pending = ca.logic_and(ca.logic_or(ca.logic_and(L["lift_pending"] > 0.5, ca.logic_not(G["start"])), edge), active)
-    stop_done_prev = ca.logic_and(L["stop_done"] > 0.5, ca.logic_not(restart))
-    may_step = ca.logic_or(G["go"], ca.logic_and(stopping, ca.logic_not(stop_done_prev)))
-    lift = ca.logic_and(ca.logic_and(ca.logic_and(is_st, pending), ca.logic_and(may_step, active)),
-                        L["avail"] >= MIN_LOADED)
+    in_prev = ph_prev >= beta + start * 1e-9  # at the start a window beginning exactly now is not yet entered
+    edge = active * (ph_now >= beta) * (1 - in_prev)
+    pending = active * _or(L["lift_pending"] * (1 - start), edge)
+    stop_done_prev = L["stop_done"] * (1 - restart)
+    may_step = _or(G["go"], stopping * (1 - stop_done_prev))
+    lift = is_st * pending * may_step * active * (L["avail"] >= MIN_LOADED)
     # lift-off ramp finished this sample -> swing, capturing the lift-off point
-    to_swing = ca.logic_and(is_lo, w_prev - rate <= W_EPS)
-    p0 = ca.if_else(to_swing, foot, foot_mem)
-    t = ca.if_else(to_swing, 0, L["swing_clock"] + G["ts"])
+    to_swing = is_lo * (w_prev - rate <= W_EPS)
+    p0 = _sel(to_swing, foot, foot_mem)
+    t = (1 - to_swing) * (L["swing_clock"] + G["ts"])
     t_sw = G["t_sw"]
-    s = t / t_sw
+    s = t * G["inv_t_sw"]
     # foothold: neutral point shifted by the velocity, on the expected ground (sphere centre)
     pl = G["plane"]
-    p1 = foothold_xy(L["neutral"], G["vel"], beta, G["freq"])
+    p1 = foothold_xy(L["neutral"], G["vel"], G["half_stance"])
     z_ground = pl[0] * p1[0] + pl[1] * p1[1] + pl[2] + L["radius"] * G["sec"]
     z_end = z_ground - G["swing_press_depth"]
     z_apex = ca.fmax(p0[2], z_ground) + G["swing_height"]
     z_deep = ca.fmin(z_ground - G["touchdown_depth_max"], z_end)
+    late = s > 1
     nominal = swing_point(p0, p1, z_apex, z_end, ca.fmin(s, 1))
     late_z = ca.fmax(z_end - G["touchdown_descent_rate"] * (t - t_sw), z_deep)
-    traj = ca.vertcat(nominal[:2], ca.if_else(s > 1, late_z, nominal[2]))
+    traj = ca.vertcat(nominal[:2], _sel(late, late_z, nominal[2]))
     # contact: in the descent, the foot held above its target and no longer descending, TD_CONFIRM samples
-    swinging = ca.logic_or(is_sw, to_swing)
-    evidence = (swinging * (s >= 0.5) * (foot[2] - traj[2] > G["touchdown_sense_height"])
-                * (L["foot_vz"] > -TD_VZ))
+    swinging = is_sw + to_swing  # exclusive
+    evidence = swinging * (s >= 0.5) * (foot[2] - traj[2] > G["touchdown_sense_height"]) * (L["foot_vz"] > -TD_VZ)
     count = (L["td_count"] + 1) * evidence
     contact = count >= TD_CONFIRM
-    missed = ca.logic_and(ca.logic_and(s > 1, traj[2] <= z_deep + 1e-12), ca.logic_not(contact))
-    touch = ca.logic_and(swinging, ca.logic_or(contact, missed))
-    frozen = ca.if_else(contact, foot - ca.vertcat(0, 0, G["swing_press_depth"]), traj)
-    nxt = ca.if_else(lift, LIFTOFF, ca.if_else(td_done, STANCE, ca.if_else(touch, TOUCHDOWN,
-                     ca.if_else(to_swing, SWING, st))))
-    nxt = ca.if_else(active, nxt, STANCE)
-    in_sw = ca.logic_and(swinging, ca.logic_not(touch))
-    mem = ca.if_else(touch, frozen, ca.if_else(in_sw, p0, foot_mem))
-    held = ca.logic_or(touch, ca.logic_and(is_td, ca.logic_not(td_done)))
-    target = ca.if_else(active, ca.if_else(in_sw, traj, ca.if_else(held, mem, foot)), L["swing_target"])
-    sw = ca.if_else(active, ca.logic_or(nxt < 0.5, nxt > 2.5), L["stance_weight"])  # stance, touch-down: 1
-    stop_step = ca.if_else(lift, ca.logic_and(stopping, G["v_zero"]),
-                           ca.logic_and(L["stop_step"] > 0.5, ca.logic_not(restart)))
-    outs = [nxt, ca.if_else(in_sw, t, 0), mem, count * in_sw, ca.logic_and(pending, ca.logic_not(lift)),
-            ca.logic_and(stop_step, ca.logic_not(td_done)) * active,
-            ca.logic_or(stop_done_prev, ca.logic_and(td_done, stop_step)) * stopping,
-            ca.logic_or(ca.logic_and(L["td_missed"] > 0.5, ca.logic_not(td_done)), ca.logic_and(touch, missed)) * active,
-            target, sw, lift]
+    missed = late * (traj[2] <= z_deep + 1e-12) * (1 - contact)
+    touch = swinging * _or(contact, missed)
+    frozen = _sel(contact, foot - ca.vertcat(0, 0, G["swing_press_depth"]), traj)
+    nxt = _sel(lift, LIFTOFF, _sel(td_done, STANCE, _sel(touch, TOUCHDOWN, _sel(to_swing, SWING, st))))
+    nxt = active * nxt  # STANCE (0) when the gait does not own the legs
+    in_sw = swinging * (1 - touch)
+    mem = _sel(touch, frozen, _sel(in_sw, p0, foot_mem))
+    held = _or(touch, is_td * (1 - td_done))
+    target = _sel(active, _sel(in_sw, traj, _sel(held, mem, foot)), L["swing_target"])
+    sw = _sel(active, _or(nxt < 0.5, nxt > 2.5), L["stance_weight"])  # stance, touch-down: 1
+    stop_step = _sel(lift, stopping * G["v_zero"], L["stop_step"] * (1 - restart))
+    outs = [nxt, in_sw * t, mem, count * in_sw, pending * (1 - lift), stop_step * (1 - td_done) * active,
+            _or(stop_done_prev, td_done * stop_step) * stopping,
+            _or(L["td_missed"] * (1 - td_done), touch * missed) * active, target, sw, lift]
     opts = {"never_inline": True} if call else {}
     _CACHE[call] = ca.Function("gait_leg", [li, sh], ca.cse(outs), ["leg_in", "shared"], list(LEG_OUTPUTS), opts)
     return _CACHE[call]
@@ -198,31 +207,32 @@ def gait_stage(robot: RobotDescription, U: dict, P: dict, M: dict, feet_b, foot_
     # --- walk state
     walk_in = U["walk"] > 0.5
     ws_prev = M["walk_state"]
-    stopped, walking, stopping = ws_prev < 0.5, ca.logic_and(ws_prev > 0.5, ws_prev < 1.5), ws_prev > 1.5
+    # (0/1 numbers for the flags, as in leg_kernel)
+    stopped, stopping = ws_prev < 0.5, ws_prev > 1.5
+    walking = (1 - stopped) * (1 - stopping)
     all_loaded = ca.mmin(w_prev) >= 1 - 1e-6
     all_stance = ca.mmax(M["leg_state"]) < 0.5
-    stop_over = ca.logic_and(ca.logic_and(stopping, ca.mmin(M["stop_done"]) > 0.5), ca.logic_and(all_stance, all_loaded))
-    start = ca.logic_and(ca.logic_and(stopped, walk_in), all_loaded)
-    ws_next = ca.if_else(start, 1, ca.if_else(ca.logic_and(walking, ca.logic_not(walk_in)), 2,
-                         ca.if_else(ca.logic_and(stopping, walk_in), 1, ca.if_else(stop_over, 0, ws_prev))))
+    stop_over = stopping * ca.mmin(M["stop_done"]) * all_stance * all_loaded
+    start = stopped * walk_in * all_loaded
+    ws_next = _sel(start, 1, _sel(walking * (1 - walk_in), 2, _sel(stopping * walk_in, 1, (1 - stop_over) * ws_prev)))
     active = ws_next > 0.5
-    go = ca.logic_and(ws_next > 0.5, ws_next < 1.5)  # walking (not stopping)
-    restart = ca.logic_and(stopping, walk_in)  # a stop given up: the legs step on normally
-    rate = ts / ca.fmax(ca.if_else(active, gtt, P["transition_time"]), ts)
+    go = active * (ws_next < 1.5)  # walking (not stopping)
+    restart = stopping * walk_in  # a stop given up: the legs step on normally
+    rate = ts / ca.fmax(_sel(active, gtt, P["transition_time"]), ts)
     # --- phase
-    phi0 = ca.if_else(start, 0, M["gait_Phi"])
-    phi1 = ca.if_else(active, _frac(phi0 + freq * ts), phi0)
+    phi0 = (1 - start) * M["gait_Phi"]
+    phi1 = _sel(active, _frac(phi0 + freq * ts), phi0)
     # --- velocity command: clamped to the stride limit, acceleration limited
     neutral = neutral_points(robot)
     vc = U["vel_cmd"]
     stride2 = [(vc[0] - vc[2] * neutral[l, 1]) ** 2 + (vc[1] + vc[2] * neutral[l, 0]) ** 2 for l in range(n_legs)]
     stride = ca.sqrt(ca.mmax(ca.vertcat(*stride2))) * beta / freq
     v_limited = stride > P["max_stride"] * (1 + 1e-9)
-    v_lim = vc * ca.if_else(v_limited, P["max_stride"] / ca.fmax(stride, STRIDE_TINY), 1)
-    v_target = ca.if_else(go, v_lim, ca.DM.zeros(3, 1))
+    v_lim = vc * _sel(v_limited, P["max_stride"] / ca.fmax(stride, STRIDE_TINY), 1)
+    v_target = go * v_lim
     acc = ca.vertcat(P["walk_accel"][0], P["walk_accel"][0], P["walk_accel"][1]) * ts
     v_prev = M["vel_filt"]
-    vel = ca.if_else(active, v_prev + ca.fmin(ca.fmax(v_target - v_prev, -acc), acc), ca.DM.zeros(3, 1))
+    vel = active * (v_prev + ca.fmin(ca.fmax(v_target - v_prev, -acc), acc))
     v_zero = ca.mmax(ca.fabs(vel)) < 1e-12
     # --- travel (odometry frame)
     psi = M["travel"][2]
@@ -235,10 +245,10 @@ def gait_stage(robot: RobotDescription, U: dict, P: dict, M: dict, feet_b, foot_
     sec = ca.sqrt(1 + pl[0] ** 2 + pl[1] ** 2)  # the sphere centre lies r |(-a, -b, 1)| above the plane in z
     # --- per-leg state machine (legs in LEG_ORDER; a leg lifts only if MIN_LOADED others stay loaded)
     ls_prev = M["leg_state"]
-    td_done = [ca.logic_and(ls_prev[l] > 2.5, w_prev[l] + rate >= 1 - W_EPS) for l in range(n_legs)]
-    loaded = sum(ca.logic_or(ls_prev[l] < 0.5, td_done[l]) for l in range(n_legs))
+    td_done = [(ls_prev[l] > 2.5) * (w_prev[l] + rate >= 1 - W_EPS) for l in range(n_legs)]
+    loaded = sum((ls_prev[l] < 0.5) + td_done[l] for l in range(n_legs))  # exclusive
     kern = leg_kernel(calls)
-    shared = ca.vertcat(vel, beta, freq, t_sw, pl, sec, U["swing_height"], P["swing_press_depth"],
+    shared = ca.vertcat(vel, beta, beta / (2 * freq), t_sw, 1 / t_sw, pl, sec, U["swing_height"], P["swing_press_depth"],
                         P["touchdown_sense_height"], P["touchdown_descent_rate"], P["touchdown_depth_max"],
                         restart, ws_next > 1.5, v_zero, active, ts, rate, phi0, phi1, start, go)
     out = {k: [] for k in LEG_OUTPUTS}
@@ -258,7 +268,7 @@ def gait_stage(robot: RobotDescription, U: dict, P: dict, M: dict, feet_b, foot_
     target = ca.horzcat(*out["target"])
     missed_any = ca.mmax(ca.vertcat(*out["missed"]))
     mem = {
-        "gait_Phi": ca.if_else(active, phi1, 0),
+        "gait_Phi": active * phi1,
         "walk_state": ws_next,
         "leg_state": states,
         "swing_clock": ca.vertcat(*out["clock"]),
@@ -272,5 +282,5 @@ def gait_stage(robot: RobotDescription, U: dict, P: dict, M: dict, feet_b, foot_
         "travel": travel,
     }
     return dict(sw=sw, target=target, active=active, rate=rate, vel=vel, travel=travel,
-                travel_rate=travel_rate * active, limited=ca.logic_and(active, ca.logic_or(f_limited, v_limited)),
+                travel_rate=travel_rate * active, limited=active * _or(f_limited, v_limited),
                 missed=missed_any, phase=mem["gait_Phi"], walk_state=ws_next, mem=mem)

@@ -140,10 +140,6 @@ YAW_FIT_MIN = 1e-8  # m^2 (weights 1): below this spread of the weighted points 
 WEIGHT_MIN = 1e-9  # 1: below this total stance weight x, y, yaw are held
 
 
-def _wrap(a):
-    return a - 2 * np.pi * ca.floor((a + np.pi) / (2 * np.pi))
-
-
 def odometry(robot: RobotDescription, points, weight, anchors=None, odo_prev=None) -> dict:
     """Leg odometry (docs/walking.md): body x, y, yaw in the world frame fixed at the start.
 
@@ -152,8 +148,8 @@ def odometry(robot: RobotDescription, points, weight, anchors=None, odo_prev=Non
     first sample); ``odo_prev``: (x, y, yaw, cos yaw, sin yaw) of the previous sample (None: the origin).
     The pose is the weighted 2-D Procrustes fit ``anchor_l = t + Rz(yaw) point_l``: with weighted
     centroids a_bar, p_bar and centred da_l, dp_l,
-    ``yaw = -atan2(sum w (da x dp), sum w (da . dp))``, ``t = a_bar - Rz(yaw) p_bar``; the yaw is unwrapped
-    against the previous one (continuous through +-pi). With no stance weight x, y, yaw are held; with a
+    ``yaw = -atan2(sum w (da x dp), sum w (da . dp))``, ``t = a_bar - Rz(yaw) p_bar``; the yaw is continued
+    from the previous one by the rotation between the two (continuous through +-pi). With no stance weight x, y, yaw are held; with a
     degenerate spread (one loaded foot) the yaw is held and t fitted with it. Each anchor then moves
     towards the foot's estimated world point by (1 - w_l): a foot with weight 0 carries its anchor with
     it (so it touches down consistent with the estimate), a loaded foot keeps it.
@@ -174,12 +170,14 @@ def odometry(robot: RobotDescription, points, weight, anchors=None, odo_prev=Non
     dot = ca.sum2(wt * (da[0, :] * dp[0, :] + da[1, :] * dp[1, :]))
     r_cd = ca.sqrt(cross ** 2 + dot ** 2)
     fit = ca.logic_and(has, r_cd > YAW_FIT_MIN)
-    r_safe = ca.if_else(fit, r_cd, 1)
+    r_inv = 1 / ca.if_else(fit, r_cd, 1)
     # cos, sin of yaw = -atan2(cross, dot) algebraically; the held yaw's from memory
-    c = ca.if_else(fit, dot / r_safe, odo_prev[3])
-    s = ca.if_else(fit, -cross / r_safe, odo_prev[4])
-    yaw_fit = -ca.atan2(cross, dot)
-    yaw = ca.if_else(fit, odo_prev[2] + _wrap(yaw_fit - odo_prev[2]), odo_prev[2])
+    c = ca.if_else(fit, dot * r_inv, odo_prev[3])
+    s = ca.if_else(fit, -cross * r_inv, odo_prev[4])
+    # the yaw continued from the previous one by the rotation between them, in (-pi, pi]: continuous beyond
+    # +-pi (one atan2, no wrapping)
+    c_p, s_p = odo_prev[3], odo_prev[4]
+    yaw = odo_prev[2] + ca.atan2(s * c_p - c * s_p, c * c_p + s * s_p)
     rz2 = ca.vertcat(ca.horzcat(c, -s), ca.horzcat(s, c))
     xy = ca.if_else(has, a_bar - ca.mtimes(rz2, p_bar), odo_prev[:2])
     world = ca.repmat(xy, 1, 6) + ca.mtimes(rz2, points)

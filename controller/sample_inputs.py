@@ -91,8 +91,9 @@ class InputGenerator:
         u[LAY_IN["stance_weight"]] = w
         return u
 
-    KINDS = ("feasible", "bounds", "nan", "inf", "zero_stance", "three_stance", "collinear", "infeasible_cop",
-             "ramp", "short_dt", "walk")
+    #: (walk second: the held sequences of a short run, such as the target check's, include walking)
+    KINDS = ("feasible", "walk", "bounds", "nan", "inf", "zero_stance", "three_stance", "collinear",
+             "infeasible_cop", "ramp", "short_dt")
 
     def random_params(self) -> np.ndarray:
         """Parameters drawn inside the interface ranges (log-uniform around the default)."""

@@ -83,7 +83,7 @@ def _swing_case(vel=(0.08, 0.02, 0.3), beta=0.5, freq=1.0, leg=0, p0=(0.15, 0.17
                 swing_height=0.03):
     nt = neutral_points(robot())[leg]
     t_sw = (1 - beta) / freq - 2 * P0["gait_transition_time"][0] - SWING_MARGIN_SAMPLES * TS
-    shared = dict(vel=np.array(vel), beta=beta, freq=freq, t_sw=t_sw, plane=np.array(plane),
+    shared = dict(vel=np.array(vel), beta=beta, half_stance=beta / (2 * freq), t_sw=t_sw, inv_t_sw=1 / t_sw, plane=np.array(plane),
                   sec=np.sqrt(1 + plane[0] ** 2 + plane[1] ** 2), swing_height=swing_height,
                   swing_press_depth=P0["swing_press_depth"][0], touchdown_sense_height=1.0,  # never senses contact
                   touchdown_descent_rate=P0["touchdown_descent_rate"][0],
@@ -282,3 +282,44 @@ def test_standing_is_unchanged_while_stopped():
         assert o["walk_state"][0] == 0 and np.all(o["leg_state"] == 0)
         np.testing.assert_array_equal(o["foot_target"], sw)
         np.testing.assert_array_equal(o["travel_cmd"], 0.0)
+
+
+# --- the stride limit's default ---------------------------------------------------------------------------
+
+JOINT_MARGIN = 0.1  # rad: the joint limits shrunk by this on both ends (docs/walking.md, max_stride)
+STRIDE_FACTOR = 0.7  # the default's share of twice the smallest reach
+
+
+def _reach(rob, l: int, direction: np.ndarray, step: float = 0.004) -> float:
+    """How far leg ``l``'s foot can move from its neutral point along the horizontal ``direction`` (at the
+    standing height) with every joint at least JOINT_MARGIN inside its limits: continuation in ``step``s,
+    damped least squares at each, until the target is missed by more than 0.5 mm."""
+    leg = rob.legs[l]
+    sl = leg.q_slice
+    lo, hi = rob.lower[sl] + JOINT_MARGIN, rob.upper[sl] - JOINT_MARGIN
+    q = rob.nominal_q.copy()
+    w0 = rob.foot_positions(q)[l]
+    s = 0.0
+    while s < 0.3:
+        tgt = w0 + (s + step) * np.r_[direction, 0.0]
+        qq = q.copy()
+        for _ in range(20):
+            e = tgt - rob.foot_positions(qq)[l]
+            jac = rob.leg_jacobian(leg.name, qq)
+            qq[sl] = np.clip(qq[sl] + jac.T @ np.linalg.solve(jac @ jac.T + 1e-6 * np.eye(3), e), lo, hi)
+        if np.linalg.norm(tgt - rob.foot_positions(qq)[l]) > 5e-4:
+            return s
+        q, s = qq, s + step
+    return s
+
+
+def test_max_stride_default_is_derived_from_the_joint_limits():
+    """max_stride = STRIDE_FACTOR x 2 x (the smallest reach of any foot from its neutral point in any of 8
+    horizontal directions, joints JOINT_MARGIN inside their limits): a stance foot travels +-stride/2 about
+    its neutral point. The right legs mirror the left ones, so the left legs are searched."""
+    rob = robot()
+    reach = min(_reach(rob, l, np.array([np.cos(a), np.sin(a)]))
+                for l in range(3) for a in np.linspace(0, 2 * np.pi, 8, endpoint=False))
+    assert 0.04 < reach < 0.1
+    # the default within one search step of the derivation
+    assert abs(P0["max_stride"][0] - STRIDE_FACTOR * 2 * reach) <= STRIDE_FACTOR * 2 * 0.004
