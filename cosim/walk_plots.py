@@ -31,7 +31,7 @@ def _walk_spans(ax, t: np.ndarray, walk: np.ndarray) -> None:
         ax.axvspan(t[i0], t[min(i1, len(t) - 1)], color="tab:green", alpha=0.08, label="walk = 1" if k == 0 else None)
 
 
-def gait_diagram(run: Run, robot: RobotDescription, path: Path, title: str = "") -> Path:
+def gait_diagram(run: Run, robot: RobotDescription, path: Path, title: str = "", dpi: int = 100) -> Path:
     """Stance and swing of every leg against time (from leg_state), one row per leg, the front legs on top."""
     c = run.signal("/controller")
     t, state = c["t"], np.rint(c["leg_state"]).astype(int)
@@ -52,12 +52,12 @@ def gait_diagram(run: Run, robot: RobotDescription, path: Path, title: str = "")
                  fontsize=10)
     ax.set_xlim(t[0], t[-1])
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 
 
-def tracking_figure(run: Run, robot: RobotDescription, path: Path, title: str = "") -> Path:
+def tracking_figure(run: Run, robot: RobotDescription, path: Path, title: str = "", dpi: int = 90) -> Path:
     """Body x, y, yaw with the commanded travel; height and tilt errors; foot loads."""
     p, c = run.signal("/plant"), run.signal("/controller")
     t = p["t"]
@@ -101,7 +101,7 @@ def tracking_figure(run: Run, robot: RobotDescription, path: Path, title: str = 
             _walk_spans(a, c["t"], c["walk"][:, 0])
     fig.suptitle((title + ": " if title else "") + "body travel against the command, posture, foot loads")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 
