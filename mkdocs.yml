@@ -34,6 +34,8 @@ nav:
   - Home: index.md
   - Architecture: architecture.md
   - Controller: controller.md
+  - Walking: walking.md
+  - Walking results: walking-results.md
   - Robot data: robot-data.md
   - Pneumatics: pneumatics.md
   - Co-simulation: cosimulation.md
