@@ -23,6 +23,7 @@ MIN_LOADED = 3  # legs: a leg lifts only if at least this many stay in stance
 SWING_MARGIN_SAMPLES = 2  # samples of slack left in the swing window (the next lift waits for the touch-down)
 TD_CONFIRM = 3  # samples in a row of touch-down evidence before a contact counts
 TD_VZ = 0.02  # m/s: a foot whose centre descends slower than this "is no longer descending"
+PHASE_TOL = 1e-6  # 1: phase comparisons at the walk's start (see leg_kernel)
 W_EPS = 1e-9  # 1: a ramp within this of its end counts as done
 STRIDE_TINY = 1e-12  # m: floor of the stride in the clamp's division
 
@@ -131,7 +132,9 @@ def leg_kernel(call: bool = False) -> ca.Function:
     beta = G["beta"]
     ph_prev = _frac(G["phi0"] + L["offset"])
     ph_now = _frac(G["phi1"] + L["offset"])
-    in_prev = ph_prev >= beta + start * 1e-9  # at the start a window beginning exactly now is not yet entered
+    # at the start a window beginning exactly now is not yet entered: phases and duty factors are multiples of
+    # 1 / period apart, PHASE_TOL is far below that and above the float rounding of a phase (the target's C)
+    in_prev = ph_prev >= beta + start * PHASE_TOL
     edge = active * (ph_now >= beta) * (1 - in_prev)
     pending = active * _or(L["lift_pending"] * (1 - start), edge)
     stop_done_prev = L["stop_done"] * (1 - restart)

@@ -12,7 +12,9 @@ range is [0, 1]); joint torques within 2e-3 of each joint's torque range at the 
 (random-parameter) command exceeds that range; load shares n within 1e-3 (range [0, 1]); directions c within 1e-2 (range about +-0.5); COP and pose within 1e-3 m / rad,
 feet p_l within 1e-4 m; every status bit equal.
 
-One sequence ramps three legs off (all stance feet on one side, collinear): while the lifted legs' weights
+The bound-active sequence with the default parameters (inputs at their range limits) asks for leg forces beyond
+the friction pyramid: where FRICTION_SLACK is set there, the same weak determination of c gives the same
+loose tolerances. One sequence ramps three legs off (all stance feet on one side, collinear): while the lifted legs' weights
 are small, the regularised, nearly rank-deficient QP rows amplify float rounding (measured up to 1.1e-2 in
 duty, 5e-2 in the c of a leg at its minimum load share, 1e-4 relative in torque), so that sequence gets
 20x these tolerances, and FRICTION_SLACK (max |c| - mu/sqrt(2) > 1e-4 over all legs, including nearly
@@ -77,7 +79,11 @@ def test_float_c_agrees_with_double_casadi(float_lib, float_step_fn):
         for k in range(n_steps):
             rc, y = lib.step_flat(mem, u[k])
             st_ref = int(y_ref[k, LAY_OUT["status"]][0])
-            loose = FLOAT_LOOSE_FACTOR if held == "collinear" else 1.0
+            # collinear feet (below), and inputs at their bounds while the friction pyramid is violated: the
+            # horizontal QP's slack rows then leave c weakly determined (measured 4.9e-2 in c, 3.3e-2 N m in
+            # one torque at one step of the bound-active sequence)
+            loose = FLOAT_LOOSE_FACTOR if held == "collinear" or (
+                held == "bounds" and int(y_ref[k, LAY_OUT["status"]][0]) & itf.Status.FRICTION_SLACK) else 1.0
             diff = rc ^ st_ref
             degenerate = itf.Status.COLLINEAR_FEET | itf.Status.POSE_ESTIMATE_DEGRADED
             if diff and loose > 1 and (rc | st_ref) & degenerate:

@@ -264,7 +264,9 @@ def test_connection_table_compiles_into_the_copies_the_exchange_runs(fmus3):
     kinds = [cp.kind for cp in ctrl.copies]
     assert kinds.count(SCENARIO) == 1 and kinds.count(PLANT) == 4  # three command connections merged
     merged = next(cp for cp in ctrl.copies if cp.kind == SCENARIO)
-    assert len(merged.connections) == 3 and merged.src.shape == (sched.n_steps, merged.dst.size)
+    from_scenario = [c for c in CONNECTIONS if c.source == "scenario" and c.target == "controller"]
+    assert set(merged.connections) == set(from_scenario) and len(from_scenario) >= 3
+    assert merged.src.shape == (sched.n_steps, merged.dst.size)
     for cp in ctrl.copies:  # destinations are the declared slices of the one input buffer
         lo = ctrl.in_slices[cp.connections[0].input].start
         assert np.shares_memory(cp.dst, ctrl.in_port.view)
