@@ -32,13 +32,17 @@ class WorkSizes:
     sz_w: int
 
 
-def c_double(x: float) -> str:
-    """A C double literal that round-trips ``x`` bit-exactly (17 significant digits)."""
+def c_double(x: float, nonfinite: bool = False) -> str:
+    """The one C double literal of the project: round-trips ``x`` bit-exactly (repr, 17 significant digits).
+    Non-finite values are an error unless ``nonfinite``; then they are C99's ``INFINITY``, ``(-INFINITY)``
+    and ``NAN`` (``<math.h>``, which the including C file must include)."""
     x = float(x)
     if math.isnan(x) or math.isinf(x):
-        raise InterfaceCodegenError(f"non-finite constant {x!r} cannot be a C default; fix interface.py")
+        if not nonfinite:
+            raise InterfaceCodegenError(f"non-finite constant {x!r} cannot be a C default; fix interface.py")
+        return "NAN" if math.isnan(x) else ("INFINITY" if x > 0 else "(-INFINITY)")
     s = repr(x)
-    if "e" not in s and "." not in s and "inf" not in s:
+    if "e" not in s and "." not in s:
         s += ".0"
     return s
 

@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from . import numerics as num
+from .interface import N_LEGS  # legs of Robot III (the distribution's variables are per leg)
 from .qp import BIG, FREE, HARD, SOFT, piecewise_active_set_qp, polish_fixed_set, primal_active_set_qp, spd_solve
 
 RHO_COP = 1e6  # 1/m^2: weight of the COP error against the load-share deviation in eq. (17)
@@ -40,7 +41,6 @@ CSTAR_REG = 1e-9  # regularisation of the 2x2 c* least squares
 CSTAR_MARGIN = 0.5  # c* is clamped to this fraction of the friction-pyramid half-width mu/sqrt(2)
 QP_REG = 1e-12  # Tikhonov term of the QP Schur complements (double; numerics.tol("qp_reg") when building)
 
-N_LEGS = 6  # legs of Robot III (the distribution's variables are per leg)
 #: variable counts of the three QPs: the soft vertical QP (load shares n[6], COP[2]), the hard vertical QP
 #: (load shares n[6], COP fixed) and the horizontal QP (directions c_x, c_y per leg [12], Appendix slacks [2])
 VERTICAL_N = N_LEGS + 2

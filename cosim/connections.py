@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 from controller.interface import INPUTS, N_JOINTS, N_LEGS, OUTPUTS
 from cosim.scenario import WALK_COMMANDS
+from cosim.topics import TOPIC_ACTUATORS, TOPIC_CONTROLLER, TOPIC_PLANT
 
 FMU_ROLES = ("controller", "actuators")
 PY_SOURCES = ("plant", "scenario", "disturbance", "master")
@@ -88,7 +89,7 @@ PLANT_SENSORS: tuple[tuple[str, int], ...] = (
     ("foot_pos", 3 * N_LEGS), ("contact_point", 3 * N_LEGS), ("contact_force", 3 * N_LEGS), ("in_contact", N_LEGS),
     ("payload_pos", 3))
 #: the topic of each part (an FMU's topic also records every output of the FMU)
-TOPIC_OF = {"plant": "/plant", "controller": "/controller", "actuators": "/actuators"}
+TOPIC_OF = {"plant": TOPIC_PLANT, "controller": TOPIC_CONTROLLER, "actuators": TOPIC_ACTUATORS}
 #: inputs recorded under another field name than the input's
 LOG_FIELD = {("plant", "force"): "shove"}
 
@@ -97,7 +98,7 @@ def logged_signals(connections: tuple[Connection, ...] = CONNECTIONS) -> tuple[L
     """What the run log records besides the FMUs' outputs: the plant's sensors (:data:`PLANT_SENSORS`), then
     every connection's value as its target received it, on the target's topic, unless the same source signal
     is recorded already (``q``, ``qd``: on /plant). A replay reads a part's inputs from here."""
-    rows = [Logged("/plant", f, "plant", f, n) for f, n in PLANT_SENSORS]
+    rows = [Logged(TOPIC_PLANT, f, "plant", f, n) for f, n in PLANT_SENSORS]
     seen = {(r.source, r.signal) for r in rows}
     for c in connections:
         if c.source == "plant" and (c.source, c.output) in seen:

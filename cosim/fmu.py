@@ -10,7 +10,6 @@ naming the FMU, the call, the simulated time and the FMU's last log messages.
 from __future__ import annotations
 
 import ctypes
-import re
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 from fmpy import calloc, free, read_model_description
 
 from cosim.fmu_cache import process_cache
+from fmus.variables import VariableTableError, element_names, split_name  # noqa: F401 (element_names re-exported)
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 REAL = ("Real", "Float64")
@@ -38,16 +38,18 @@ class ConnectionTableError(CosimError):
     """A declared connection or parameter does not match an FMU's modelDescription."""
 
 
+def _base(name: str) -> str:
+    """The signal a scalar name belongs to (the name itself if it is malformed: only for hints)."""
+    try:
+        return split_name(name)[0]
+    except VariableTableError:
+        return name
+
+
 class FmuCallError(CosimError):
     """An FMI call returned Discard, Error or Fatal."""
 
 
-_INDEXED = re.compile(r"^(?P<base>[^\[]+)\[(?P<i>\d+)\]$")
-
-
-def element_names(base: str, size: int) -> list[str]:
-    """Scalar names of a signal: ``base`` for size 1, else ``base[1]`` .. ``base[size]`` (FMI 2 convention)."""
-    return [base] if size == 1 else [f"{base}[{i + 1}]" for i in range(size)]
 
 
 @dataclass
@@ -97,7 +99,7 @@ class Fmu:
         for n in names:
             v = self.variables.get(n)
             if v is None:
-                close = sorted(k for k in self.variables if k.split("[")[0] == n.split("[")[0])[:3]
+                close = sorted(k for k in self.variables if _base(k) == _base(n))[:3]
                 hint = f" (similar: {', '.join(close)})" if close else ""
                 raise ConnectionTableError(
                     f"{what}: {self.role} FMU {self.path.name} has no variable {n!r}{hint}; fix the connection "
@@ -118,9 +120,8 @@ class Fmu:
         for v in self.md.modelVariables:
             if v.causality != causality:
                 continue
-            m = _INDEXED.match(v.name)
-            base, i = (m["base"], int(m["i"])) if m else (v.name, 0)
-            groups.setdefault(base, []).append((i, v.name))
+            base, i = split_name(v.name)
+            groups.setdefault(base, []).append((i or 0, v.name))
         return {b: [n for _, n in sorted(lst)] for b, lst in groups.items()}
 
     def port(self, names: Sequence[str], causality: str | tuple[str, ...], what: str) -> Port:

@@ -30,9 +30,10 @@ import re
 from typing import Mapping, Sequence
 
 import numpy as np
+from cosim.topics import TOPIC_LOG, TOPIC_SCENE, TOPIC_TF
 
 #: Foxglove topic -> official schema name (protobuf, from foxglove-sdk)
-FOXGLOVE_TOPICS = {"/tf": "foxglove.FrameTransforms", "/scene": "foxglove.SceneUpdate", "/log": "foxglove.Log"}
+FOXGLOVE_TOPICS = {TOPIC_TF: "foxglove.FrameTransforms", TOPIC_SCENE: "foxglove.SceneUpdate", TOPIC_LOG: "foxglove.Log"}
 #: channel metadata key holding a signal topic's ``field:size`` list
 FIELDS_KEY = "robot3.fields"
 _F8 = np.dtype("<f8")

@@ -33,6 +33,7 @@ from cosim.fmu import ConnectionTableError, CosimError, Fmu, Port
 from cosim.mcap_log import RunLogger
 from cosim.scenario import Schedule
 from cosim.step_log import BATCH_STEPS, StepLogger
+from cosim.param_overrides import parameter_groups, resolve_overrides
 
 
 class SignalError(CosimError):
@@ -71,13 +72,6 @@ class RunOutcome:
     fmu_info: dict[str, dict[str, str]] = field(default_factory=dict)
 
 
-def _parse_param_name(name: str) -> tuple[str, int | None]:
-    if name.endswith("]") and "[" in name:
-        base, idx = name[:-1].split("[", 1)
-        return base, int(idx)
-    return name, None
-
-
 class CoSimulation:
     """One configured co-simulation: two FMU instances, the plant, a schedule and a run log."""
 
@@ -107,27 +101,14 @@ class CoSimulation:
     def _parameter_ports(self, role: str, fmu: Fmu) -> list[tuple[Port, None]]:
         """Ports holding the run's parameter overrides of one FMU (written in its initialization mode)."""
         ports = []
-        groups = fmu.signal_names("parameter")
-        for name, value in self.parameters.get(role, {}).items():
-            base, idx = _parse_param_name(name)
-            if base not in groups:
-                raise ConnectionTableError(
-                    f"--set {role}.{name}: {role} FMU has no parameter {base!r}; parameters are "
-                    f"{sorted(groups)}", role, "resolve")
-            names = groups[base]
-            vals = np.atleast_1d(np.asarray(value, dtype=float))
-            if idx is not None:
-                if not 1 <= idx <= len(names) or vals.size != 1:
-                    raise ConnectionTableError(f"--set {role}.{name}: index must be 1..{len(names)} with one value",
-                                               role, "resolve")
-                names = [names[idx - 1]]
-            elif vals.size == 1:
-                vals = np.repeat(vals, len(names))
-            if vals.size != len(names):
-                raise ConnectionTableError(f"--set {role}.{name}: {len(names)} values expected, got {vals.size}",
-                                           role, "resolve")
-            p = fmu.port(names, "parameter", f"--set {role}.{name}")
-            p.view[:] = vals
+        over = self.parameters.get(role, {})
+        if not over:
+            return ports
+        groups = parameter_groups(fmu.md.modelVariables)
+        for name, value in over.items():
+            scalars = resolve_overrides(role, groups, {name: value}, Path(fmu.path).name)
+            p = fmu.port([s.name for s in scalars], "parameter", f"--set {role}.{name}")
+            p.view[:] = [s.value for s in scalars]
             ports.append((p, None))
         return ports
 

@@ -28,6 +28,7 @@ from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from cosim.foxglove import log_message
 from cosim.log_schemas import FOXGLOVE_TOPICS, SchemaError, SignalLayout, foxglove_schema, timestamp_field
 from cosim.mcap_read import Run, RunFileError, read_run
+from cosim.topics import TOPIC_LOG
 
 #: the writer, and the reader (cosim.mcap_read) importable from here too
 __all__ = ["COMPRESSIONS", "LogError", "RunLogger", "Run", "RunFileError", "read_run"]
@@ -163,7 +164,7 @@ class RunLogger:
 
     def log(self, t_ns: int, level: str, message: str, name: str = "robot3.cosim") -> None:
         """A /log entry (foxglove.Log)."""
-        self.foxglove("/log", t_ns, log_message(t_ns, level, message, name))
+        self.foxglove(TOPIC_LOG, t_ns, log_message(t_ns, level, message, name))
 
     def maybe_flush(self, t_ns: int) -> None:
         """Flush the chunk in progress once per ``flush_period`` of simulated time."""

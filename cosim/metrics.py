@@ -23,6 +23,7 @@ from controller.description.model import rpy_matrix
 from controller.interface import PARAMS
 from cosim.mcap_read import Run
 from cosim.scenario import Scenario, ScenarioError, Schedule
+from cosim.topics import TOPIC_ACTUATORS, TOPIC_CONTROLLER, TOPIC_PLANT
 
 PRE_WINDOW = 0.2  # s, baseline window before an event
 
@@ -181,7 +182,7 @@ def _after_settle(sc: Scenario, sch: Schedule, t_end: float, metrics: list[tuple
 
 def eval_stand(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, params: Mapping) -> list[Metric]:
     c = sc.criteria
-    p = run.signal("/plant")
+    p = run.signal(TOPIC_PLANT)
     t = p["t"]
     t_end = t[-1] + sch.h
     on = t >= sc.settle
@@ -286,7 +287,7 @@ def eval_shove(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, p
     * ``unloaded_time_max``: the longest time one foot's normal force stays below ``unloaded_force``.
     """
     c = {**SHOVE_CRITERIA_DEFAULTS, **sc.criteria}
-    p, ctl = run.signal("/plant"), run.signal("/controller")
+    p, ctl = run.signal(TOPIC_PLANT), run.signal(TOPIC_CONTROLLER)
     t = p["t"]
     t_end = t[-1] + sch.h
     d = push_direction(sch)
@@ -358,7 +359,7 @@ def eval_shove(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, p
 
 def eval_payload(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, params: Mapping) -> list[Metric]:
     c = sc.criteria
-    p, act = run.signal("/plant"), run.signal("/actuators")
+    p, act = run.signal(TOPIC_PLANT), run.signal(TOPIC_ACTUATORS)
     t = p["t"]
     omega = param_value("cmd_omega", params)
     ref = robot.nominal_body_height + _prefilter(t, sch.pose_cmd[: len(t), 2], omega)
@@ -377,7 +378,7 @@ def eval_payload(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule,
     out += _after_settle(sc, sch, t_end, [("saturation_fraction_max", lambda: float(np.max(np.mean(sat, axis=0))),
                                            c["saturation_fraction_max"], "<=", "1")], on)
     if "mass_estimate_time_max" in c:  # the online supported-mass estimate against the true robot + payload
-        ctrl = run.signal("/controller")
+        ctrl = run.signal(TOPIC_CONTROLLER)
         truth = robot.total_mass + _plant_parameter(run, "payload_mass")
         out.append(Metric("mass_estimate_time", settle_time(ctrl["t"], ctrl["m_est_online"][:, 0], truth,
                                                            c["mass_estimate_band"] * truth),
@@ -409,7 +410,7 @@ _AXES = ("x", "y", "z", "roll", "pitch", "yaw")
 
 def eval_posture(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, params: Mapping) -> list[Metric]:
     c = sc.criteria
-    p = run.signal("/plant")
+    p = run.signal(TOPIC_PLANT)
     t = p["t"]
     t_end = t[-1] + sch.h
     meas = np.concatenate([p["body_pos"], p["body_rpy"]], axis=1)
@@ -453,7 +454,7 @@ def torque_ranges(robot: RobotDescription, params: Mapping) -> np.ndarray:
 
 def eval_leg_lift(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, params: Mapping) -> list[Metric]:
     c = sc.criteria
-    p, ctl = run.signal("/plant"), run.signal("/controller")
+    p, ctl = run.signal(TOPIC_PLANT), run.signal(TOPIC_CONTROLLER)
     t = p["t"]
     t_end = t[-1] + sch.h
     on = t >= sc.settle
@@ -540,7 +541,7 @@ def eval_terrain(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule,
     attitude sensor levelling the body) the body must be level, the height is measured along the vertical.
     Also every foot's normal load and the contact slip (rolling excluded) after settling."""
     c = sc.criteria
-    p = run.signal("/plant")
+    p = run.signal(TOPIC_PLANT)
     t = p["t"]
     t_end = t[-1] + sch.h
     on = t >= sc.settle

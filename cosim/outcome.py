@@ -21,6 +21,7 @@ import numpy as np
 from controller.description import RobotDescription
 from cosim.mcap_read import Run
 from cosim.metrics import contact_slip, rpy_matrices
+from cosim.topics import TOPIC_PLANT
 
 FELL_CLEARANCE = 1e-3  # m: the body's collision geometry closer than this to the terrain has touched it
 TIPPED_TILT = 45.0  # deg: a body tilted further than this from the terrain normal has tipped over
@@ -36,7 +37,7 @@ def body_points(robot: RobotDescription) -> np.ndarray:
 def evaluate_outcome(robot: RobotDescription, run: Run, terrain: Any) -> dict[str, Any]:
     """The outcome metrics of ``run`` (module docstring); ``terrain`` is the run's plant terrain
     (``plant_exudyn.terrain.make_terrain`` of its ``PlantConfig``)."""
-    p = run.signal("/plant")
+    p = run.signal(TOPIC_PLANT)
     t = p["t"]
     if len(t) == 0:
         return {"min_body_height": None, "min_body_clearance": None, "fell": None, "max_tilt": None,

@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 
 from controller.description import RobotDescription  # noqa: E402
 from cosim.mcap_read import Run  # noqa: E402
+from cosim.topics import TOPIC_ACTUATORS, TOPIC_CONTROLLER, TOPIC_PLANT
 
 
 def _shove_spans(ax, plant: dict) -> None:
@@ -37,7 +38,7 @@ def _shove_spans(ax, plant: dict) -> None:
 
 def fig4(run: Run, path: Path) -> Path:
     """Paper Fig. 4: body y (plant truth) and y_cop (controller) with shove markers."""
-    p, c = run.signal("/plant"), run.signal("/controller")
+    p, c = run.signal(TOPIC_PLANT), run.signal(TOPIC_CONTROLLER)
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(p["t"], 1e3 * (p["body_pos"][:, 1] - p["body_pos"][0, 1]), label="body y (truth)", zorder=3, lw=2)
     ax.plot(c["t"], 1e3 * c["cop"][:, 1], label="y_cop (controller, eq. 16)", lw=0.8)
@@ -55,7 +56,7 @@ def fig4(run: Run, path: Path) -> Path:
 
 def fig5(run: Run, robot: RobotDescription, path: Path) -> Path:
     """Paper Fig. 5: summed vertical load shares n of the left and right legs."""
-    p, c = run.signal("/plant"), run.signal("/controller")
+    p, c = run.signal(TOPIC_PLANT), run.signal(TOPIC_CONTROLLER)
     left = [i for i, leg in enumerate(robot.legs) if leg.side > 0]
     right = [i for i, leg in enumerate(robot.legs) if leg.side < 0]
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -76,7 +77,7 @@ def fig5(run: Run, robot: RobotDescription, path: Path) -> Path:
 
 def fig6(run: Run, robot: RobotDescription, path: Path) -> Path:
     """Paper Fig. 6: body height during push-ups with a payload, and the commanded height."""
-    p, c = run.signal("/plant"), run.signal("/controller")
+    p, c = run.signal(TOPIC_PLANT), run.signal(TOPIC_CONTROLLER)
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(p["t"], 1e3 * p["body_pos"][:, 2], label="body height (truth)")
     ax.plot(c["t"], 1e3 * (robot.nominal_body_height + c["pose_cmd"][:, 2]), "--", label="command (before prefilter)")
@@ -97,7 +98,7 @@ def fig6(run: Run, robot: RobotDescription, path: Path) -> Path:
 
 def summary_figure(run: Run, robot: RobotDescription, title: str, metrics: Sequence[dict], path: Path) -> Path:
     """Summary of any scenario: pose, load shares, duty, normal forces; the criteria table beside them."""
-    p, c, a = run.signal("/plant"), run.signal("/controller"), run.signal("/actuators")
+    p, c, a = run.signal(TOPIC_PLANT), run.signal(TOPIC_CONTROLLER), run.signal(TOPIC_ACTUATORS)
     fig = plt.figure(figsize=(13, 8))
     gs = fig.add_gridspec(4, 3)
     ax = [fig.add_subplot(gs[i, :2]) for i in range(4)]

@@ -31,6 +31,7 @@ import numpy as np
 from controller.description import RobotDescription
 from controller.interface import PARAMS
 from cosim.scenario import OPTIONAL_KEYS, Scenario, ScenarioError, Schedule, load_scenario
+from cosim.param_overrides import read_groups, resolve_overrides
 
 NAMESPACES = ("controller", "actuators", "plant", "scenario", "master")
 #: master settings and their defaults: macro step (s), /tf and /scene rates (Hz), flush period (s), and the
@@ -188,49 +189,10 @@ def _check_plant(overrides: Mapping[str, Any]) -> Any:
         raise ScenarioError(f"plant settings: {exc}") from None
 
 
-def _fmu_parameters(path: Path) -> dict[str, list[Any]]:
-    """The parameters of an FMU's modelDescription grouped by signal (``Kp`` -> [Kp[1], Kp[2], ...])."""
-    from fmpy import read_model_description
-
-    groups: dict[str, list[Any]] = {}
-    for v in read_model_description(str(path)).modelVariables:
-        if v.causality == "parameter":
-            groups.setdefault(v.name.split("[")[0], []).append(v)
-    return groups
-
-
 def check_fmu_parameters(role: str, fmu: Path, params: Mapping[str, Any]) -> None:
-    """Each override names a parameter of ``fmu`` and its values have the variable's type and range."""
-    groups = _fmu_parameters(fmu)
-    for name, value in params.items():
-        base, _, idx = name.partition("[")
-        if base not in groups:
-            raise ScenarioError(f"--set {role}.{name}: the {role} FMU ({fmu.name}) has no parameter {base!r}; "
-                                f"parameters are {', '.join(sorted(groups))}")
-        variables = groups[base]
-        if idx:
-            try:
-                i = int(idx.rstrip("]"))
-            except ValueError:
-                i = 0
-            if not 1 <= i <= len(variables):
-                raise ScenarioError(f"--set {role}.{name}: index must be 1..{len(variables)}, e.g. {base}[1]")
-            variables = [variables[i - 1]]
-        vals = value if isinstance(value, list) else [value]
-        if len(vals) not in (1, len(variables)):
-            raise ScenarioError(f"--set {role}.{name}: {len(variables)} values or one for all expected, "
-                                f"got {len(vals)}")
-        for var, v in zip(variables, vals * len(variables) if len(vals) == 1 else vals):
-            integer = var.type in ("Integer", "Int32")
-            if not _is_number(v) or (integer and float(v) != int(v)) or not math.isfinite(float(v)):
-                kind = "an integer" if integer else "a number"
-                raise ScenarioError(f"--set {role}.{name}={value!r}: {var.name} takes {kind} "
-                                    f"({var.description or 'see the FMU'}; start {var.start})")
-            lo = float(var.min) if var.min is not None else -math.inf
-            hi = float(var.max) if var.max is not None else math.inf
-            if not lo <= float(v) <= hi:
-                raise ScenarioError(f"--set {role}.{name}={value!r}: {var.name} = {v} is outside its range "
-                                    f"[{lo:g}, {hi:g}] (start {var.start}{' ' + var.unit if var.unit else ''})")
+    """Each override names a parameter of ``fmu`` and its values have the variable's type and range (the one
+    resolver, :func:`cosim.param_overrides.resolve_overrides`, that the master applies them with)."""
+    resolve_overrides(role, read_groups(fmu), params, fmu.name)
 
 
 def prepare_run(name: str, sets: Mapping[str, Mapping[str, Any]], duration: float | None,

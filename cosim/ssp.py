@@ -31,6 +31,7 @@ import numpy as np
 
 from cosim.connections import CONNECTIONS, Connection
 from cosim.fmu import element_names
+from cosim.param_overrides import ParameterOverrideError, read_groups, resolve_overrides
 
 NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -78,33 +79,19 @@ def fmu_files(fmi: int, build: bool = True) -> dict[str, Path]:
     return out
 
 
-def _scalar_values(groups: Mapping[str, list[str]], overrides: Mapping[str, Any], role: str) -> dict[str, float]:
-    """``{"Kp": [..], "mu": 0.7, "n_star[2]": 1}`` -> scalar FMU variable values."""
-    out: dict[str, float] = {}
-    for name, value in overrides.items():
-        base, _, idx = name.partition("[")
-        if base not in groups:
-            raise SspExportError(f"{role}.{name}: the {role} FMU has no parameter {base!r}")
-        names = groups[base]
-        if idx:
-            out[names[int(idx.rstrip("]")) - 1]] = float(value)
-            continue
-        vals = np.atleast_1d(np.asarray(value, dtype=float))
-        if vals.size == 1:
-            vals = np.repeat(vals, len(names))
-        for n, v in zip(names, vals):
-            out[n] = float(v)
-    return out
+def _scalar_values(fmu: Path, overrides: Mapping[str, Any], role: str) -> dict[str, float]:
+    """``{"Kp": [..], "mu": 0.7, "n_star[2]": 1}`` -> scalar FMU variable values (the run's resolver,
+    :func:`cosim.param_overrides.resolve_overrides`)."""
+    try:
+        scalars = resolve_overrides(role, read_groups(fmu), overrides, fmu.name, prefix="")
+    except ParameterOverrideError as exc:
+        raise SspExportError(str(exc)) from None
+    return {s.name: s.value for s in scalars}
 
 
 def _groups(path: Path, causality: str) -> dict[str, list[str]]:
-    from fmpy import read_model_description
-
-    groups: dict[str, list[str]] = {}
-    for v in read_model_description(str(path)).modelVariables:
-        if v.causality == causality:
-            groups.setdefault(v.name.split("[")[0], []).append(v.name)
-    return groups
+    """The scalar names of an FMU's variables of ``causality`` by signal, in element order."""
+    return {b: [v.name for v in vs] for b, vs in read_groups(path, causality).items()}
 
 
 def plant_parameters(cfg: Any, h: float, n_steps: int, damping: np.ndarray) -> dict[str, float]:
@@ -132,8 +119,8 @@ def plant_parameters(cfg: Any, h: float, n_steps: int, damping: np.ndarray) -> d
         out[r["name"]] = values[base][r["element"]]
     out["step_size"] = float(h)
     out["stop_time"] = n_steps * h
-    for i, c in enumerate(damping):
-        out[f"interface_damping[{i + 1}]"] = float(c)
+    for name, c in zip(element_names("interface_damping", len(damping)), damping):
+        out[name] = float(c)
     return out
 
 
@@ -247,7 +234,7 @@ def export_ssp(scenario: str, out: str | Path, *, fmi: int = 3, sets: Mapping[st
     n = sch.n_steps
     params: dict[str, dict[str, float]] = {}
     for role in ("controller", "actuators"):
-        params[role] = _scalar_values(_groups(fmus[role], "parameter"), setup.params[role], role)
+        params[role] = _scalar_values(fmus[role], setup.params[role], role)
     params["controller"].update(constant_commands(sch, connections))
     damping = setup.master["interface_damping"] * np.asarray(torque_velocity_slope(robot=robot), dtype=float)
     params["plant"] = plant_parameters(setup.plant_config, h, n, damping)

@@ -27,10 +27,12 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
+from controller.interface import N_JOINTS
 from cosim.fmu import Fmu
 from cosim.ssp import COMPONENTS, NS, PARAMETER_SET
+from fmus.variables import element_names
 
-RECORD = [f"body_pose[{i}]" for i in range(1, 7)] + [f"q[{i}]" for i in range(1, 25)]
+RECORD = element_names("body_pose", 6) + element_names("q", N_JOINTS)
 #: "jacobi-zero": Jacobi with every connector at 0 before the first transfer (fmpy.ssp's semantics)
 MODES = ("gauss-seidel", "jacobi", "jacobi-zero")
 

@@ -32,6 +32,7 @@ from cosim.foxglove import TfTree, quat_from_rpy, scene_update
 from cosim.log_schemas import timestamp_field
 from cosim.mcap_log import RunLogger
 from cosim.walk_metrics import STANCE, TOUCHDOWN
+from cosim.topics import TOPIC_CONTROLLER, TOPIC_PLANT, TOPIC_SCENE, TOPIC_TF
 
 #: macro steps per batch (0.2 s of simulated time at h = 1 ms): each batch's encoding and writing starts cold
 #: (measured in the shove: logging 23 % of the plant's time with batches of 20 steps, 18 % with 50, 11 % with
@@ -143,10 +144,10 @@ class StepLogger:
             log.signal_batch(topic, t_ns, [rows[:, col[(topic, f)]] for f in names], stamps)
         tf = np.flatnonzero(ks % self.tf_every == 0)
         if tf.size:  # the TF tree from the plant's body pose and joint angles
-            pos, rpy = rows[tf, col[("/plant", "body_pos")]], rows[tf, col[("/plant", "body_rpy")]]
+            pos, rpy = rows[tf, col[(TOPIC_PLANT, "body_pos")]], rows[tf, col[(TOPIC_PLANT, "body_rpy")]]
             t_tf = [t_ns[i] for i in tf]
-            log.encoded_batch("/tf", t_tf, self._tf.encoded_batch(t_tf, pos, quat_from_rpy(rpy.T).T,
-                                                                  rows[tf, col[("/plant", "q")]]))
+            log.encoded_batch(TOPIC_TF, t_tf, self._tf.encoded_batch(t_tf, pos, quat_from_rpy(rpy.T).T,
+                                                                  rows[tf, col[(TOPIC_PLANT, "q")]]))
         for i in np.flatnonzero(ks % self.scene_every == 0):
             self._scene(t_ns[i], rows[i])
             self._events(t_ns[i], int(ks[i]), rows[i])
@@ -164,22 +165,22 @@ class StepLogger:
             self.log.log(k * self.h_ns, "FATAL", message, name=f"robot3.{component or 'cosim'}")
 
     def _value(self, row: np.ndarray, name: str) -> np.ndarray | None:
-        sl = self._col.get(("/controller", name))
+        sl = self._col.get((TOPIC_CONTROLLER, name))
         return None if sl is None else row[sl]
 
     def _scene(self, t_ns: int, row: np.ndarray) -> None:
         col = self._col
-        cp = row[col[("/plant", "contact_point")]].reshape(self._n_legs, 3)
-        cf = row[col[("/plant", "contact_force")]].reshape(self._n_legs, 3)
-        inc = row[col[("/plant", "in_contact")]] > 0.5
-        body_pos = row[col[("/plant", "body_pos")]]
+        cp = row[col[(TOPIC_PLANT, "contact_point")]].reshape(self._n_legs, 3)
+        cf = row[col[(TOPIC_PLANT, "contact_force")]].reshape(self._n_legs, 3)
+        inc = row[col[(TOPIC_PLANT, "in_contact")]] > 0.5
+        body_pos = row[col[(TOPIC_PLANT, "body_pos")]]
         cop = self._value(row, "cop")
         cop_world = None
         if cop is not None and np.any(inc):
             ground_z = float(np.mean(cp[inc, 2]))
             cop_world = np.array([body_pos[0] + cop[0], body_pos[1] + cop[1], ground_z])
         targets, footholds = self._walk_points(row, cp, inc, body_pos)
-        self.log.foxglove("/scene", t_ns, scene_update(t_ns, cp, cf, inc, cop_world, targets, footholds))
+        self.log.foxglove(TOPIC_SCENE, t_ns, scene_update(t_ns, cp, cf, inc, cop_world, targets, footholds))
 
     def _walk_points(self, row: np.ndarray, cp: np.ndarray, inc: np.ndarray, body_pos: np.ndarray
                      ) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -190,7 +191,7 @@ class StepLogger:
         if state is None or target is None:
             return None, None
         s = np.rint(state).astype(int)
-        rot = rpy_matrix(row[self._col[("/plant", "body_rpy")]])
+        rot = rpy_matrix(row[self._col[(TOPIC_PLANT, "body_rpy")]])
         world = body_pos + target.reshape(self._n_legs, 3) @ rot.T
         swinging = s != STANCE
         for k in np.flatnonzero((s == TOUCHDOWN) & inc):

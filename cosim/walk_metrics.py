@@ -34,6 +34,7 @@ from controller.gait import LIFTOFF, STANCE, SWING, TOUCHDOWN  # leg_state codes
 from cosim.mcap_read import Run
 from cosim.metrics import Metric, _plane_frames, contact_slip, foot_normal_forces, rpy_matrices
 from cosim.scenario import Scenario, ScenarioError, Schedule
+from cosim.topics import TOPIC_ACTUATORS, TOPIC_CONTROLLER, TOPIC_PLANT
 
 #: walk_state codes of the controller's outputs (controller/interface.py): 0 stopped, 1 walking, 2 stopping
 STOPPED, WALKING, STOPPING = 0, 1, 2
@@ -346,7 +347,7 @@ def eval_walk(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, pa
     """The walking criteria of ``sc`` on ``run`` (module docstring; docs/walking-results.md). A criterion
     missing from the file's ``[criteria]`` is reported without a limit (informational)."""
     c = {**WALK_CRITERIA_DEFAULTS, **sc.criteria}
-    p, ctl = run.signal("/plant"), run.signal("/controller")
+    p, ctl = run.signal(TOPIC_PLANT), run.signal(TOPIC_CONTROLLER)
     t = p["t"]
     h = sch.h
     t_end = float(t[-1]) + h
@@ -461,7 +462,7 @@ def walk_notes(run: Run) -> list[str]:
     """What the walking evaluation does not measure, said in every walking run's summary.json (``notes``): the
     air used per metre walked needs the actuators' supply mass flow, which the PneumaticActuators FMU does not
     output (the log's /actuators topic holds every output it has)."""
-    outputs = sorted(k for k in run.signal("/actuators") if k not in ("t", "duty"))
+    outputs = sorted(k for k in run.signal(TOPIC_ACTUATORS) if k not in ("t", "duty"))
     flows = [k for k in outputs if "mdot" in k or "flow" in k]
     if flows:
         return [f"air used per metre walked: not evaluated (the actuators output {', '.join(flows)}; the metric is "

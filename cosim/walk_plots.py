@@ -21,6 +21,7 @@ from controller.description import RobotDescription  # noqa: E402
 from cosim.mcap_read import Run  # noqa: E402
 from cosim.metrics import foot_normal_forces  # noqa: E402
 from cosim.walk_metrics import LIFTOFF, STANCE, SWING, TOUCHDOWN, commanded_path, intervals, posture_errors  # noqa: E402
+from cosim.topics import TOPIC_CONTROLLER, TOPIC_PLANT
 
 _STATE_COLOURS = {STANCE: "0.1", LIFTOFF: "0.6", TOUCHDOWN: "0.6", SWING: "white"}
 LOADED_FORCE = 2.0  # N, a foot above this normal force is loaded (the support plane of the posture errors)
@@ -33,7 +34,7 @@ def _walk_spans(ax, t: np.ndarray, walk: np.ndarray) -> None:
 
 def gait_diagram(run: Run, robot: RobotDescription, path: Path, title: str = "", dpi: int = 100) -> Path:
     """Stance and swing of every leg against time (from leg_state), one row per leg, the front legs on top."""
-    c = run.signal("/controller")
+    c = run.signal(TOPIC_CONTROLLER)
     t, state = c["t"], np.rint(c["leg_state"]).astype(int)
     names = [leg.name for leg in robot.legs]
     fig, ax = plt.subplots(figsize=(9, 3.2))
@@ -59,7 +60,7 @@ def gait_diagram(run: Run, robot: RobotDescription, path: Path, title: str = "",
 
 def tracking_figure(run: Run, robot: RobotDescription, path: Path, title: str = "", dpi: int = 90) -> Path:
     """Body x, y, yaw with the commanded travel; height and tilt errors; foot loads."""
-    p, c = run.signal("/plant"), run.signal("/controller")
+    p, c = run.signal(TOPIC_PLANT), run.signal(TOPIC_CONTROLLER)
     t = p["t"]
     n_legs = len(robot.legs)
     fig, ax = plt.subplots(5, 1, figsize=(10, 11), sharex=True)

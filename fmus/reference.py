@@ -27,6 +27,7 @@ import numpy as np
 
 from controller.description import LEG_NAMES, load_robot
 from controller.interface import INPUTS, layout, standing_input
+from fmus.variables import split_name
 
 REPO = Path(__file__).resolve().parents[1]
 REFERENCE_DIR = REPO / "tests" / "data" / "reference"
@@ -128,8 +129,13 @@ def run(fmu_path: Path, name: str) -> Trajectory:
         vr = {v.name: v.valueReference for v in md.modelVariables}
         script = SCRIPTS[name]()
 
+        by_signal: dict[str, list[tuple[int, str]]] = {}
+        for v in md.modelVariables:
+            base, i = split_name(v.name)
+            by_signal.setdefault(base, []).append((i or 0, v.name))
+
         def names(sig: str) -> list[str]:
-            return [sig] if sig in vr else [f"{sig}[{i}]" for i in range(1, 10_000) if f"{sig}[{i}]" in vr]
+            return [n for _, n in sorted(by_signal.get(sig, []))]
 
         def set_inputs(k: int) -> None:
             for sig, val in script(k).items():

@@ -97,9 +97,27 @@ def element_unit(signal: Signal, i: int) -> str:
     return parts[i * len(parts) // signal.size]
 
 
+def element_names(base: str, size: int) -> list[str]:
+    """The scalar names of a signal (the one join of the naming convention): ``base`` for size 1, else
+    ``base[1]`` .. ``base[size]`` (1-based, FMI 2 structured naming)."""
+    return [base] if size == 1 else [f"{base}[{i + 1}]" for i in range(size)]
+
+
+def split_name(name: str) -> tuple[str, int | None]:
+    """The one split of the naming convention: ``"q[3]"`` -> ``("q", 3)`` (1-based), ``"mu"`` -> ``("mu", None)``.
+    A malformed index (``"q[]"``, ``"q[x]"``, ``"q[0]"``, ``"q[3"``) is a :class:`VariableTableError` naming
+    the name."""
+    base, bracket, rest = name.partition("[")
+    if not bracket:
+        return name, None
+    if not base or not rest.endswith("]") or not rest[:-1].isdigit() or int(rest[:-1]) < 1:
+        raise VariableTableError(f"{name!r}: a scalar name is BASE or BASE[i] with i = 1, 2, ... (1-based)")
+    return base, int(rest[:-1])
+
+
 def scalar_name(signal: Signal, i: int) -> str:
     """``name`` for size-1 signals, else ``name[i+1]`` (1-based, FMI 2 structured naming)."""
-    return signal.name if signal.size == 1 else f"{signal.name}[{i + 1}]"
+    return element_names(signal.name, signal.size)[i]
 
 
 def expand(table: Sequence[FmuVariable]) -> list[Scalar]:

@@ -28,6 +28,7 @@ import casadi as ca
 import numpy as np
 
 from controller.description.model import RobotDescription
+from controller.interface import N_JOINTS
 
 from .frontend import ExplicitOde
 from .modelica_data import JOINT_PARAMS, RUNTIME_PARAMS, global_params, joint_params
@@ -36,7 +37,6 @@ STATE_ORDER = ("cylinder.chamberA.p", "cylinder.chamberA.m_in", "cylinder.chambe
                "valveA.s", "valveB.s")
 STATE_SHORT = ("p_a", "m_a", "p_b", "m_b", "s_a", "s_b")
 OUTPUT_ORDER = ("tau", "p_a", "p_b", "F", "x", "mdot_a", "mdot_b", "V_a", "V_b")
-N_JOINTS = 24
 PWM_SUBSAMPLES = 4  # PWM samples per RK4 stage (see rk4_substep)
 
 

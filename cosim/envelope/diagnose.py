@@ -37,6 +37,7 @@ from controller.description import RobotDescription
 from controller.description.model import rpy_matrix
 from controller.interface import Status
 from cosim.metrics import PRE_WINDOW, foot_normal_forces, slip_history
+from cosim.topics import TOPIC_CONTROLLER, TOPIC_PLANT
 
 SLIP_ONSET_FRACTION = 0.1  # a foot's slip has started when it exceeds this fraction of slip_max
 SLACK_SIGNIFICANT = 0.01  # friction_slack above this: the plan leaves the friction pyramid
@@ -101,7 +102,7 @@ def diagnose(robot: RobotDescription, run: Any, t0: float, t1: float, failed: Se
 
     Returns the verdict (``limiting``, one of ``LIMITERS``), the event (``event``, ``event_time``,
     ``event_leg``) and the indicators it rests on, all plain numbers and strings."""
-    p, c = run.signal("/plant"), run.signal("/controller")
+    p, c = run.signal(TOPIC_PLANT), run.signal(TOPIC_CONTROLLER)
     t = p["t"]
     fn = foot_normal_forces(p, len(robot.legs))
     te, kind, leg = _event(robot, p, fn, t0, t1, failed, crit, h, t_peak)

@@ -15,6 +15,7 @@ from typing import Any
 
 from cosim.sweep.runner import RunContext, SweepRunError
 from cosim.sweep.spec import Case
+from cosim.topics import TOPIC_PLANT
 
 #: the envelope's criteria: the shove metrics (per shove, without the ``shoveK.`` prefix) that decide
 ENVELOPE_CRITERIA = ("slip_max", "return_time", "unloaded_time_max")
@@ -82,7 +83,7 @@ def _peak_time(run: Any, d: Any, t0: float, t1: float) -> float:
     onset, in [t0, t1) (the event of a run that failed only its return time)."""
     import numpy as np
 
-    p = run.signal("/plant")
+    p = run.signal(TOPIC_PLANT)
     t = p["t"]
     win = (t >= t0 - 1e-9) & (t < t1 - 1e-9)
     if not win.any():

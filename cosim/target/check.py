@@ -43,6 +43,7 @@ from controller.step import FRICTION_TOL
 from controller.target_build import FLASH_BUDGET, RAM_BUDGET
 from controller.sample_inputs import Case, sequences
 from cosim.target import cycles
+from fmus.variables import split_name
 from cosim.target.qemu import (CMD, INSNS_PER_TICK, MEASURED, PluginRun, Requests, TargetError, marker_address,
                                run_batch, target_elf)
 
@@ -58,13 +59,13 @@ def params_from_overrides(overrides: Mapping[str, object]) -> np.ndarray:
     p = itf.defaults(itf.PARAMS)
     lay = itf.layout(itf.PARAMS)
     for name, value in overrides.items():
-        base, _, idx = name.partition("[")
+        base, idx = split_name(name)
         if base not in lay:
             raise TargetError(f"controller parameter {name!r} of the recorded run is not in interface.PARAMS",
                               "target", "params")
         sl = lay[base]
-        if idx:
-            i = int(idx.rstrip("]")) - 1
+        if idx is not None:
+            i = idx - 1
             if not 0 <= i < sl.stop - sl.start:
                 raise TargetError(f"controller parameter {name!r}: index out of 1..{sl.stop - sl.start}",
                                   "target", "params")

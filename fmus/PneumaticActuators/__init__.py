@@ -20,7 +20,7 @@ from pathlib import Path
 from controller.description import load_robot
 from controller.interface import Signal
 from fmus.model_description import FmuSpec
-from fmus.variables import FmuVariable
+from fmus.variables import FmuVariable, element_names
 
 HERE = Path(__file__).resolve().parent
 
@@ -98,12 +98,12 @@ def initial_dependencies() -> dict[str, tuple[str, ...]]:
         r0 = OUTPUT_ORDER.index(row)
         for j in range(pitf.N_JOINTS):
             r = r0 + n_rows * j
-            deps = {f"{a}[{i + 1}]" for a in inputs for i in np.flatnonzero(jac[a][r])}
+            deps = {element_names(a, pitf.N_JOINTS)[i] for a in inputs for i in np.flatnonzero(jac[a][r])}
             deps |= {p for p, used in zip(param, jac["pr"][r]) if used}
             if jac["x"][r].any():
                 deps |= settled
-            out[f"{name}[{j + 1}]"] = tuple(sorted(deps))
-    out["flags"] = tuple(f"{s.name}[{i + 1}]" for s in pitf.INPUTS for i in range(pitf.N_JOINTS))
+            out[element_names(name, pitf.N_JOINTS)[j]] = tuple(sorted(deps))
+    out["flags"] = tuple(n for s in pitf.INPUTS for n in element_names(s.name, pitf.N_JOINTS))
     return out
 
 

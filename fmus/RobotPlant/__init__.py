@@ -29,13 +29,11 @@ import functools
 from pathlib import Path
 
 from controller.description import load_robot
-from controller.interface import Signal
+from controller.interface import N_JOINTS, N_LEGS, Signal
 from fmus.variables import FmuVariable, expand
 
 HERE = Path(__file__).resolve().parent
 MODEL_IDENTIFIER = "RobotPlant"
-N_JOINTS = 24
-N_LEGS = 6
 DESCRIPTION = ("Robot III Exudyn plant (24-DOF kinematic tree on a floating base, friction contact, payload, "
                "terrain) as a Python FMU: needs Python 3 (shared libpython) with exudyn, numpy and lxml in the "
                "process that loads it; where they are missing instantiation fails with a message naming them")

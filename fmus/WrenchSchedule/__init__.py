@@ -12,7 +12,7 @@ row holding at the communication point (zero before the first row).
 from __future__ import annotations
 
 from controller.interface import Signal
-from fmus.variables import FmuVariable, expand
+from fmus.variables import FmuVariable, element_names, expand
 
 MODEL_IDENTIFIER = "WrenchSchedule"
 ROWS = 64  # rows of the table: a scenario's wrench may change at most this many times
@@ -51,9 +51,11 @@ def parameters(times, wrenches) -> dict[str, float]:
         raise ValueError(f"the wrench changes {len(times)} times; the WrenchSchedule FMU holds at most {ROWS} rows "
                          "(fmus/WrenchSchedule ROWS)")
     out: dict[str, float] = {"n_rows": len(times)}
+    t_names, f_names, m_names = (element_names(n, k * ROWS) for n, k in (("row_time", 1), ("row_force", 3),
+                                                                         ("row_moment", 3)))
     for i, (t, w) in enumerate(zip(times, wrenches)):
-        out[f"row_time[{i + 1}]"] = float(t)
+        out[t_names[i]] = float(t)
         for j in range(3):
-            out[f"row_force[{3 * i + j + 1}]"] = float(w[j])
-            out[f"row_moment[{3 * i + j + 1}]"] = float(w[3 + j])
+            out[f_names[3 * i + j]] = float(w[j])
+            out[m_names[3 * i + j]] = float(w[3 + j])
     return out
