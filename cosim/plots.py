@@ -3,13 +3,14 @@
 - Fig. 4: body y and the controller's y_cop (eq. 16) against time, shove intervals shaded.
 - Fig. 5: summed vertical load shares n (eq. 17) of the left and of the right legs.
 - Fig. 6: body height during the payload push-ups with the command.
-- summary: body pose, load shares, duty cycles and foot normal forces, with the pass/fail table in the title.
+- summary: body pose, load shares, duty cycles, foot normal forces and the joint torque error (delivered minus
+  commanded), with the pass/fail table and the torque-error figures beside them.
 - walking runs: the gait diagram and the body's travel against the command (:mod:`cosim.walk_plots`).
 """
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Mapping, Sequence
 
 import matplotlib
 
@@ -96,12 +97,15 @@ def fig6(run: Run, robot: RobotDescription, path: Path) -> Path:
     return path
 
 
-def summary_figure(run: Run, robot: RobotDescription, title: str, metrics: Sequence[dict], path: Path) -> Path:
-    """Summary of any scenario: pose, load shares, duty, normal forces; the criteria table beside them."""
+def summary_figure(run: Run, robot: RobotDescription, title: str, metrics: Sequence[dict], path: Path,
+                   tracking: Mapping[str, Any] | None = None) -> Path:
+    """Summary of any scenario: pose, load shares, duty, normal forces, the joint torque error (delivered
+    minus commanded, per leg the joint of largest |error|); the criteria table and the torque-error figures
+    (``tracking``: :func:`cosim.torque_error.torque_error`) beside them."""
     p, c, a = run.signal(TOPIC_PLANT), run.signal(TOPIC_CONTROLLER), run.signal(TOPIC_ACTUATORS)
-    fig = plt.figure(figsize=(13, 8))
-    gs = fig.add_gridspec(4, 3)
-    ax = [fig.add_subplot(gs[i, :2]) for i in range(4)]
+    fig = plt.figure(figsize=(13, 10))
+    gs = fig.add_gridspec(5, 3)
+    ax = [fig.add_subplot(gs[i, :2]) for i in range(5)]
     t = p["t"]
     for k, lab in enumerate("xyz"):
         ax[0].plot(t, 1e3 * (p["body_pos"][:, k] - (0 if k < 2 else robot.nominal_body_height)), label=f"{lab}")
@@ -120,14 +124,28 @@ def summary_figure(run: Run, robot: RobotDescription, title: str, metrics: Seque
     for k in range(fz.shape[1]):
         ax[3].plot(t, fz[:, k], label=names[k])
     ax[3].set_ylabel("foot normal force (N)")
-    ax[3].set_xlabel("time (s)")
     ax[3].legend(ncol=6, fontsize=7)
+    n = min(len(t), len(c["t"]))
+    err = p["tau"][:n] - c["tau_cmd"][:n]
+    for leg in robot.legs:
+        cols = np.arange(robot.n_joints)[leg.q_slice]
+        j = cols[int(np.argmax(np.max(np.abs(err[:, cols]), axis=0)))]
+        ax[4].plot(t[:n], err[:, j], lw=0.7, label=robot.joints[j].name)
+    ax[4].set_ylabel("torque error (N m)\ndelivered - commanded")
+    ax[4].set_xlabel("time (s)")
+    ax[4].legend(ncol=6, fontsize=7)
     for x in ax:
         x.grid(True, alpha=0.3)
     tx = fig.add_subplot(gs[:, 2])
     tx.axis("off")
     lines = [f"{'PASS' if m['passed'] else 'FAIL'}  {m['name']}: {m['value']:.4g} {m['op']} {m['limit']:.4g} {m['unit']}"
              for m in metrics]
+    if tracking and "all" in tracking:
+        lines += ["", "torque error after settling (delivered - commanded):",
+                  "leg   rms N m  max N m  rms %  max %"]
+        for name, g in list(tracking["per_leg"].items()) + [("all", tracking["all"])]:
+            lines.append(f"{name:<4} {g['rms_Nm']:8.3f} {g['max_Nm']:8.3f} {100 * g['rms_share']:6.2f} "
+                         f"{100 * g['max_share']:6.2f}")
     tx.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
@@ -137,10 +155,10 @@ def summary_figure(run: Run, robot: RobotDescription, title: str, metrics: Seque
 
 
 def plot_run(run: Run, robot: RobotDescription, kind: str, out_dir: Path, title: str,
-             metrics: Sequence[dict]) -> list[Path]:
+             metrics: Sequence[dict], tracking: Mapping[str, Any] | None = None) -> list[Path]:
     """Every figure that applies to a run of scenario kind ``kind``; returns the PNG paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = [summary_figure(run, robot, title, metrics, out_dir / "summary.png")]
+    paths = [summary_figure(run, robot, title, metrics, out_dir / "summary.png", tracking)]
     if kind == "shove":
         paths += [fig4(run, out_dir / "fig4_shove_y_cop.png"), fig5(run, robot, out_dir / "fig5_load_shares.png")]
     if kind == "payload":

@@ -27,9 +27,11 @@ from cosim.mcap_log import RunLogger
 from cosim.live import LiveOptions
 from cosim.mcap_read import Run, read_run
 from cosim.step_log import BATCH_STEPS
-from cosim.metrics import evaluate
+from cosim.metrics import evaluate, torque_ranges
 from cosim.walk_metrics import eval_walk, walk_notes
 from cosim.outcome import evaluate_outcome
+from cosim.torque_error import torque_error
+from cosim.topics import TOPIC_CONTROLLER, TOPIC_PLANT
 from cosim.run_setup import NAMESPACES, check_fmu_parameters, prepare_run
 from cosim.scenario import Scenario, ScenarioError, Schedule
 from cosim.values import ValueSyntaxError, parse_value
@@ -234,6 +236,13 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
         from plant_exudyn.terrain import make_terrain
 
         physical = evaluate_outcome(robot, run, make_terrain(cfg))
+    tracking: dict[str, Any] = {}
+    if outcome.steps > 1:  # the actuators' torque against the command, every run (cosim/torque_error.py)
+        try:
+            tracking = torque_error(robot, run.signal(TOPIC_PLANT), run.signal(TOPIC_CONTROLLER), sc.settle,
+                                    torque_ranges(robot, params["controller"]))
+        except (KeyError, ValueError) as exc:
+            tracking = {"error": f"{type(exc).__name__}: {exc}"}
     passed = outcome.error is None and bool(metrics) and all(m["passed"] for m in metrics)
     tm = outcome.timing
     summary = {
@@ -248,7 +257,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
         "timing": tm.as_dict(), "plant_timing": plant_timing, "message_counts": counts, "metrics": metrics,
         "not_evaluated": [m["name"] for m in unevaluated],
         "duration_needed": max((m["needs"] for m in unevaluated), default=None),
-        "outcome": physical,
+        "outcome": physical, "torque_error": tracking,
         "notes": walk_notes(run) if sc.kind == "walk" and outcome.steps > 1 else [],
         "parameters": {"controller": params["controller"], "actuators": params["actuators"], "plant": plant_over,
                        "scenario": setup.sets["scenario"], "master": master},
@@ -259,7 +268,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
         from cosim.plots import plot_run
 
         title = f"{sc.name}: {'PASS' if passed else 'FAIL'}" + ("" if outcome.error is None else " (run error)")
-        pngs = plot_run(run, robot, sc.kind, out, title, metrics)
+        pngs = plot_run(run, robot, sc.kind, out, title, metrics, tracking)
     summary["plots"] = [str(p) for p in pngs]
     (out / "summary.json").write_bytes(orjson.dumps(summary, option=orjson.OPT_INDENT_2 | orjson.OPT_SERIALIZE_NUMPY))
     return RunResult(summary=summary, out_dir=out, mcap=mcap_path, outcome=outcome, run=run, scenario=sc,
@@ -294,6 +303,11 @@ def format_summary(summary: Mapping[str, Any]) -> str:
         lines.append(f"  outcome: fell {o['fell']}, tipped {o['tipped']} (tilt {o['max_tilt']:.1f} deg), min body height "
                      f"{o['min_body_height']:.4f} m, max foot slip {max(o['max_slip']) * 1e3:.2f} mm"
                      + (f", all feet lost at t = {lost:.3f} s" if lost is not None else ""))
+    te = (summary.get("torque_error") or {}).get("all")
+    if te:
+        lines.append(f"  torque error (delivered - commanded): rms {te['rms_Nm']:.3f} N m "
+                     f"({100 * te['rms_share']:.2f} % of the range), worst {te['max_Nm']:.3f} N m "
+                     f"({100 * te['max_share']:.2f} %)")
     for m in summary["metrics"]:
         if not m.get("evaluated", True):
             lines.append(f"  n/e   {m['name']:<36} not evaluated: {m['reason']}")
