@@ -42,8 +42,8 @@ def _plant_fmu(force: bool) -> None:
 STEPS: list[tuple[str, Callable[[bool], None]]] = [
     ("pneumatics", _pneumatics),  # before controller: checks controller/data/actuator_curve.json
     ("controller", _controller),
-    ("fmus", _fmus),  # wraps the controller and pneumatics C APIs
-    ("plant_fmu", _plant_fmu),  # the Exudyn plant and the wrench schedule as Python FMUs (pythonfmu3 / pythonfmu)
+    ("fmus", _fmus),  # the C FMUs: wrap the controller and pneumatics C APIs; the wrench schedule
+    ("plant_fmu", _plant_fmu),  # the Exudyn plant as a Python FMU (pythonfmu3 / pythonfmu)
 ]
 
 

@@ -5,7 +5,7 @@ in ``parameters/`` (named ``scenario``, bound to its component). Everything is d
 table (:mod:`cosim.connections`) and the scenario's resolved run settings (:func:`cosim.run_setup.prepare_run`):
 
 * components ``controller`` (PostureController), ``actuators`` (PneumaticActuators), ``plant`` (RobotPlant,
-  the Exudyn plant as a Python FMU) and ``disturbance`` (WrenchSchedule: the scenario's shove as a time table);
+  the Exudyn plant as a Python FMU) and ``disturbance`` (WrenchSchedule, a C FMU: the scenario's shove as a time table);
 * one SSD connection per scalar of every table connection between two of them (all ``ssc:Real``);
 * the scenario's commands into the controller (``scenario`` source of the table) are constant in the
   exported scenario kinds and become start values of the controller's inputs in its SSV; a scenario whose
@@ -67,14 +67,16 @@ class SspSystem:
 def fmu_files(fmi: int, build: bool = True) -> dict[str, Path]:
     """Component -> FMU path (after ``robot3 build`` unless ``build`` is False)."""
     from cosim.run import ensure_fmus
+    from fmus.build import fmu_path
     from fmus.python_fmu import plant_fmu_path
 
     paths = ensure_fmus(fmi, build)
-    out = {"controller": paths["controller"], "actuators": paths["actuators"]}
-    for comp in ("plant", "disturbance"):
-        out[comp] = plant_fmu_path(fmi, name=COMPONENTS[comp])
+    out = {"controller": paths["controller"], "actuators": paths["actuators"],
+           "plant": plant_fmu_path(fmi, name=COMPONENTS["plant"]),
+           "disturbance": fmu_path(COMPONENTS["disturbance"], fmi)}
+    for comp, step in (("plant", "plant_fmu"), ("disturbance", "fmus")):
         if not out[comp].exists():
-            raise SspExportError(f"{out[comp]} is missing: run `robot3 build` (step plant_fmu)")
+            raise SspExportError(f"{out[comp]} is missing: run `robot3 build` (step {step})")
     return out
 
 

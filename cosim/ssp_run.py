@@ -12,7 +12,7 @@ the body trajectory (the plant's ``body_pose`` and ``q`` at every communication 
   controller's first step sees q = 0 and the plant's first step tau = 0), parameters handed over as a
   prefixed parameter set (fmpy does not apply the SSD's bindings).
 
-Each runner loads Python FMUs (the plant, the wrench table): run each in its own process
+Each runner loads the plant, a Python FMU (one per process, pythonfmu): run each in its own process
 (``python -m cosim.ssp_run TOOL SSP OUT.npz [MODE]`` writes ``t``, ``pose``, ``q``, ``wall``).
 """
 from __future__ import annotations

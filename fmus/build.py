@@ -42,7 +42,7 @@ PKG_DIR = Path(__file__).resolve().parent
 BUILD_DIR = PKG_DIR / "build"
 GLUE_DIR = PKG_DIR / "c"
 FMI_HEADERS_DIR = Path(fmpy.__file__).resolve().parent / "c-code"
-FMU_NAMES: tuple[str, ...] = ("PostureController", "PneumaticActuators")
+FMU_NAMES: tuple[str, ...] = ("PostureController", "PneumaticActuators", "WrenchSchedule")
 VERSIONS: tuple[int, ...] = (2, 3)
 FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
                3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}

@@ -31,11 +31,12 @@ static void r3fmu_pn_output(const r3pn_output *out, double *v) {
     v[R3FMU_SLOT_flags] = (double)out->flags;
 }
 
-r3fmu_status r3fmu_model_init(r3fmu_model *m, double *v, char *msg, size_t n) {
+r3fmu_status r3fmu_model_init(r3fmu_model *m, double *v, double t0, char *msg, size_t n) {
     r3pn_params p;
     r3pn_input in;
     r3pn_output out;
     int rc;
+    (void)t0; /* the model has no time-dependent start */
     r3fmu_pn_params(v, &p);
     if (r3pn_param_error(&p, msg, (unsigned long)n) != R3PN_OK) return R3FMU_ERROR;
     rc = r3pn_init(&m->s, &p);

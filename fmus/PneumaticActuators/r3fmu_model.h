@@ -11,8 +11,8 @@ typedef struct r3fmu_model {
     r3pn_state s;
 } r3fmu_model;
 
-/* Parameters are in v[]: initialise the chambers and compute the outputs for the start inputs. */
-r3fmu_status r3fmu_model_init(r3fmu_model *m, double *v, char *msg, size_t n);
+/* Parameters are in v[], t0 is the start time: initialise the chambers and compute the outputs for the start inputs. */
+r3fmu_status r3fmu_model_init(r3fmu_model *m, double *v, double t0, char *msg, size_t n);
 /* Never called: all parameters are fixed. */
 r3fmu_status r3fmu_model_params_changed(r3fmu_model *m, const double *v, char *msg, size_t n);
 /* One r3pn_step of length h with the inputs in v[]; outputs written into v[]. */

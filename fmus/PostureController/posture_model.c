@@ -20,9 +20,10 @@ static r3fmu_status r3fmu_pc_param_error(const r3pc_params *p, int rc, const cha
     return R3FMU_ERROR;
 }
 
-r3fmu_status r3fmu_model_init(r3fmu_model *m, double *v, char *msg, size_t n) {
+r3fmu_status r3fmu_model_init(r3fmu_model *m, double *v, double t0, char *msg, size_t n) {
     r3pc_params p;
     int rc;
+    (void)t0; /* the model has no time-dependent start */
     r3pc_params_unpack(v + R3FMU_PARAMETER_SLOT0, &p);
     rc = r3pc_init(&m->mem, &p);
     if (rc < 0) return r3fmu_pc_param_error(&p, rc, "r3pc_init", msg, n);

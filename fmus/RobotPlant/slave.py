@@ -3,8 +3,7 @@
 This file is copied into the FMU's ``resources/`` with ``robotplant_table.json`` (the variable table of
 :mod:`fmus.RobotPlant`), a copy of ``plant_exudyn`` and of the robot description; it imports nothing of the
 project but those copies. The generated script of each FMI version (``RobotPlant.py``, written by
-:mod:`fmus.python_fmu`) subclasses its library's slave class and delegates to :class:`PlantSlave`. The
-WrenchSchedule FMU (an external wrench as a time table) is built from this file too (:class:`WrenchSlave`).
+:mod:`fmus.python_fmu`) subclasses its library's slave class and delegates to :class:`PlantSlave`.
 
 Stepping: the plant runs ONE Exudyn solver call (``Robot3Plant.run``) in a worker thread, exactly as under
 the project's own master; its pre-step exchange hands the sensors at t_k to the FMU (the outputs) and waits
@@ -326,60 +325,3 @@ class PlantSlave(TableSlave):
         if self.runner is not None:
             self.runner.stop()
             self.runner = None
-
-
-WRENCH_TABLE_FILE = "wrenchschedule_table.json"
-TIME_TOLERANCE = 1e-9  # s: a row starts at the communication point within this of its time
-
-
-class WrenchSlave(TableSlave):
-    """The WrenchSchedule FMU: a piecewise-constant time table of an external wrench (force, moment).
-
-    Row i (1 <= i <= n_rows, times increasing) holds from ``row_time[i]`` on; before the first row the
-    wrench is zero. The outputs at a communication point t are the row holding at t (exitInitialization: t =
-    the start time; after doStep(t, h): t + h), so a master that hands outputs over after each step (Jacobi)
-    gives its partner over [t_k, t_k + h] the row holding at t_k, as the project's master does."""
-
-    table_file = WRENCH_TABLE_FILE
-
-    def __init__(self, *args: Any, **kw: Any):
-        super().__init__(*args, **kw)
-        self.t = 0.0
-
-    def _time(self) -> float:
-        return self.t
-
-    def _rows(self) -> tuple[list[float], list[list[float]]]:
-        v = self.values
-        n = int(v["n_rows"][0])
-        cap = len(v["row_time"])
-        if not 0 <= n <= cap:
-            raise PlantFmuError(f"WrenchSchedule FMU: n_rows = {n} must be in 0..{cap}")
-        times = [float(x) for x in v["row_time"][:n]]
-        if any(b <= a for a, b in zip(times, times[1:])) or not all(math.isfinite(x) for x in times):
-            raise PlantFmuError("WrenchSchedule FMU: row_time[1..n_rows] must be finite and increasing")
-        rows = [[float(x) for x in v["row_force"][3 * i:3 * i + 3] + v["row_moment"][3 * i:3 * i + 3]]
-                for i in range(n)]
-        return times, rows
-
-    def _publish(self) -> None:
-        w = [0.0] * 6
-        for ti, row in zip(self._times, self._table):
-            if ti <= self.t + TIME_TOLERANCE:
-                w = row
-            else:
-                break
-        self.values["force"][:] = w[:3]
-        self.values["moment"][:] = w[3:]
-
-    def start(self, start_time: float = 0.0) -> None:
-        self._times, self._table = self._rows()
-        self.t = start_time
-        self._publish()
-        self.initialized = True
-
-    def do_step(self, t: float, h: float) -> None:
-        if not h > 0:
-            raise PlantFmuError(f"WrenchSchedule FMU: communication step {h} s must be > 0")
-        self.t = t + h
-        self._publish()

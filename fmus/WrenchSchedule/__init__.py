@@ -1,24 +1,30 @@
-"""WrenchSchedule FMU: an external wrench on the body as a piecewise-constant time table (FMI 3.0 / 2.0,
-Python, built with the plant FMU from the same slave source, ``fmus/RobotPlant/slave.py``: ``WrenchSlave``).
+"""WrenchSchedule FMU: an external wrench on the body as a piecewise-constant time table (FMI 2.0 / 3.0
+Co-Simulation, C on the shared glue ``fmus/c``; the model hooks are ``wrench_model.c``).
 
 It plays a scenario's disturbance (the shove schedule) as a signal in another tool: the SSP export
 (:mod:`cosim.ssp`) writes the schedule's change points as the parameters and connects the outputs to the
-plant FMU's wrench inputs. It needs Python only (no Exudyn).
+plant FMU's wrench inputs. It needs nothing but its binary (no Python).
 
 Parameters: ``n_rows`` (Integer, the rows in use), ``row_time[ROWS]`` (s, increasing), ``row_force[3 ROWS]``
 (N, world frame, row by row x y z), ``row_moment[3 ROWS]`` (N m). Outputs ``force[3]``, ``moment[3]``: the
-row holding at the communication point (zero before the first row).
+row holding at the communication point t, the last row with ``row_time[i] <= t + 1e-9 s`` (zero before
+the first row). All parameters are fixed; exitInitializationMode rejects an ``n_rows`` outside 0..ROWS and
+row times that are not finite and increasing, with a message through the FMI logger naming the row.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 from controller.interface import Signal
-from fmus.variables import FmuVariable, expand
+from fmus.model_description import FmuSpec
+from fmus.variables import FmuVariable
+
+HERE = Path(__file__).resolve().parent
 
 MODEL_IDENTIFIER = "WrenchSchedule"
 ROWS = 64  # rows of the table: a scenario's wrench may change at most this many times
 DESCRIPTION = ("External wrench on the Robot III body (force at the body reference point and a couple, world frame) "
-               "as a piecewise-constant time table; a Python FMU: needs Python 3 (shared libpython) in the process "
-               "that loads it")
+               "as a piecewise-constant time table")
 
 TABLE: tuple[FmuVariable, ...] = (
     FmuVariable(Signal("n_rows", 1, "1", f"rows of the table in use (0..{ROWS})", 0.0, 0.0, float(ROWS)),
@@ -36,12 +42,33 @@ TABLE: tuple[FmuVariable, ...] = (
 )
 
 
-def table_rows() -> list[dict]:
-    """The expanded table as plain rows (the FMU's ``wrenchschedule_table.json``)."""
-    return [{"name": s.name, "base": s.var.signal.name, "element": s.element, "size": s.var.signal.size,
-             "causality": s.var.causality, "variability": s.var.variability, "type": s.var.fmi_type,
-             "start": s.start, "unit": s.unit, "description": s.description, "min": s.min, "max": s.max,
-             "config": None, "choices": None} for s in expand(TABLE)]
+def initial_dependencies() -> dict[str, tuple[str, ...]]:
+    """Knowns of each output at exitInitializationMode: element j of ``force`` / ``moment`` is element j of
+    the row holding at the start time, so it reads ``n_rows``, every ``row_time`` and element j of every row."""
+    out: dict[str, tuple[str, ...]] = {}
+    times = tuple(f"row_time[{i + 1}]" for i in range(ROWS))
+    for sig, rows in (("force", "row_force"), ("moment", "row_moment")):
+        for j in range(3):
+            out[f"{sig}[{j + 1}]"] = ("n_rows",) + times + tuple(f"{rows}[{3 * i + j + 1}]" for i in range(ROWS))
+    return out
+
+
+SPEC = FmuSpec(
+    model_identifier=MODEL_IDENTIFIER,
+    description=DESCRIPTION,
+    table=TABLE,
+    stop_time=1.0,
+    step_size=1e-3,
+    initial_dependencies=initial_dependencies,
+)
+
+MODEL_FILES = (HERE / "r3fmu_model.h", HERE / "wrench_model.c")
+
+
+def model_sources(force: bool = False) -> tuple[list[Path], list[Path]]:
+    """(plain C + headers, generated C): the model hooks only (the table lookup needs no other C API)."""
+    del force  # nothing to regenerate
+    return list(MODEL_FILES), []
 
 
 def parameters(times, wrenches) -> dict[str, float]:

@@ -215,7 +215,7 @@ r3fmu_status r3fmu_exit_init(r3fmu_instance *inst, const char *fn) {
     r3fmu_status st;
     if (r3fmu_not_allowed(inst, fn, R3FMU_S_INIT)) return R3FMU_ERROR;
     msg[0] = '\0';
-    st = r3fmu_model_init(&inst->d.model, inst->d.v, msg, sizeof msg);
+    st = r3fmu_model_init(&inst->d.model, inst->d.v, inst->d.time, msg, sizeof msg);
     if (st != R3FMU_OK) {
         st = r3fmu_hook_result(inst, fn, st, msg);
         if (st >= R3FMU_ERROR) return st;
