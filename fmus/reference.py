@@ -10,7 +10,7 @@ side effect of a build::
     python -m fmus.reference              # compare the builds with the committed files
 
 The scripts are closed-form functions of the step index (no random numbers), so the inputs are the same on
-every machine.
+every machine; an FMU without inputs (WrenchSchedule) gets closed-form parameters instead (``PARAMETERS``).
 """
 from __future__ import annotations
 
@@ -89,8 +89,25 @@ def actuators_script() -> Script:
     return inputs
 
 
+def wrench_script() -> Script:
+    """WrenchSchedule: no inputs; its table (:func:`wrench_parameters`) does the moving."""
+    return lambda k: {}
+
+
+def wrench_parameters() -> dict[str, float]:
+    """WrenchSchedule: all 64 rows, row i from 4.5 i ms on (every other row on a communication point), each
+    element of the wrench its own sine of the row."""
+    from fmus.WrenchSchedule import ROWS, parameters
+
+    i = np.arange(ROWS)
+    return parameters(4.5e-3 * (i + 1), 20.0 * np.sin(0.4 * i[:, None] + 0.9 * np.arange(6)))
+
+
 SCRIPTS: dict[str, Callable[[], Script]] = {"PostureController": controller_script,
-                                            "PneumaticActuators": actuators_script}
+                                            "PneumaticActuators": actuators_script,
+                                            "WrenchSchedule": wrench_script}
+#: parameters set before initialisation (the FMUs not named keep their start values)
+PARAMETERS: dict[str, Callable[[], dict[str, float]]] = {"WrenchSchedule": wrench_parameters}
 
 
 @dataclass
@@ -146,11 +163,21 @@ def run(fmu_path: Path, name: str) -> Trajectory:
             by_vr = dict(zip(reals, rv)) | dict(zip(ints, iv))
             return [t] + [float(by_vr[v.valueReference]) for v in outputs]
 
+        def set_parameters() -> None:
+            for n, x in (PARAMETERS[name]() if name in PARAMETERS else {}).items():
+                if by_name[n].type in real_t:
+                    (fmu.setReal if version == 2 else fmu.setFloat64)([vr[n]], [float(x)])
+                else:
+                    (fmu.setInteger if version == 2 else fmu.setInt32)([vr[n]], [int(x)])
+
+        by_name = {v.name: v for v in md.modelVariables}
         if version == 2:
             fmu.setupExperiment(startTime=0.0)
+            set_parameters()
             set_inputs(0)
             fmu.enterInitializationMode()
         else:
+            set_parameters()
             set_inputs(0)
             fmu.enterInitializationMode(startTime=0.0)
         fmu.exitInitializationMode()

@@ -49,7 +49,7 @@ def harness_args(name: str, version: int, out_dir: Path, platform: str = "linux"
     lib = folder / "binaries" / (d2 if version == 2 else d3) / f"{name}{ext}"
     ins = [v.valueReference for v in md.modelVariables if v.causality == "input"]
     outs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type in ("Real", "Float64")]
-    assert ins == list(range(ins[0], ins[0] + len(ins)))
+    assert ins == list(range(ins[0], ins[0] + len(ins))) if ins else True  # WrenchSchedule: no inputs
     n_block = next((k for k in range(1, len(outs)) if outs[k] != outs[0] + k), len(outs))
     outs = outs[:n_block]
-    return [str(lib), str(version), md.guid, str(ins[0]), str(len(ins)), str(outs[0]), str(len(outs))]
+    return [str(lib), str(version), md.guid, str(ins[0] if ins else 1), str(len(ins)), str(outs[0]), str(len(outs))]

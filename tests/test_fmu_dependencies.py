@@ -28,10 +28,14 @@ def test_outputs_have_no_direct_feedthrough(name, version):
     deps = _md_deps(inst, "outputs")
     outputs = [v.name for v in inst.md.modelVariables if v.causality == "output"]
     assert sorted(deps) == sorted(outputs) and all(d == set() for d in deps.values())
+    inputs = sorted({v.name.split("[")[0] for v in inst.md.modelVariables if v.causality == "input"})
+    if not inputs:  # the WrenchSchedule: nothing to feed through; its outputs follow the clock (test_fmu_wrench.py)
+        assert name == "WrenchSchedule"
+        inst.free()
+        return
     inst.init()
     inst.step(1e-3)
     before = inst.outputs()
-    inputs = sorted({v.name.split("[")[0] for v in inst.md.modelVariables if v.causality == "input"})
     rng = np.random.default_rng(5)
     for sig in inputs:  # new inputs at the communication point t = 1 ms, within each variable's range
         vals = []

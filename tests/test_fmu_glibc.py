@@ -35,7 +35,9 @@ def test_shipped_linux_binary_needs_at_most_glibc_2_17(name, version, tmp_path):
     with zipfile.ZipFile(fmu_file(name, version)) as z:
         z.extract(f"binaries/{folder}/{name}.so", tmp_path)
     need = _needed_versions(tmp_path / "binaries" / folder / f"{name}.so")
-    assert need and "exp" in need  # the binaries do call libm; the check has something to check
+    # the binaries do call libm (the glue fmax; the models exp, except the wrench table's lookup, which needs
+    # none): the check has something to check
+    assert need and "fmax" in need and (name == "WrenchSchedule" or "exp" in need)
     too_new = {s: v for s, v in need.items() if v > tc.MAX_GLIBC}
     assert not too_new, f"{name} FMI {version} needs glibc {max(too_new.values())} for {sorted(too_new)}"
     print(f"{name} FMI {version}: highest GLIBC version needed {'.'.join(map(str, max(need.values())))}")

@@ -19,9 +19,10 @@ def test_build_matches_its_reference_trajectory(name, version):
     compare(traj, reference_file(name))
     columns, ref = read(reference_file(name))
     assert columns[0] == "time" and len(columns) == len(traj.columns)
-    # the script moves the model: a reference of a model at rest would catch little
+    # the script moves the model: a reference of a model at rest would catch little (the WrenchSchedule has 6
+    # outputs, every one moving)
     moving = [c for c in columns[1:] if np.ptp(ref[:, columns.index(c)]) > 1e-3]
-    assert len(moving) >= 20, moving
+    assert len(moving) >= min(20, len(columns) - 1), moving
 
 
 @pytest.mark.parametrize("name", sorted(SCRIPTS))

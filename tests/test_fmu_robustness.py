@@ -11,7 +11,9 @@ import pytest
 from _fmu_support import FMICallException, FMU_NAMES, Instance, status_of
 
 ERROR = 3
-SAMPLE = {"PostureController": ("q[3]", "Kp[2]", "m_est"), "PneumaticActuators": ("qd[3]", "supply_pressure", "substep")}
+#: FMU -> (an input or None when the FMU has none, a Real parameter, a ranged parameter)
+SAMPLE = {"PostureController": ("q[3]", "Kp[2]", "m_est"), "PneumaticActuators": ("qd[3]", "supply_pressure", "substep"),
+          "WrenchSchedule": (None, "row_time[1]", "n_rows")}
 
 
 def _expect_error(inst: Instance, fn, *args, match: str) -> None:
@@ -38,7 +40,7 @@ def test_bad_values_are_rejected_with_the_variable_named(name, version):
     edge of the range and non-finite inputs are the degraded modes of tests/test_fmu_input_edges.py)."""
     inp, par, par2 = SAMPLE[name]
     inst = Instance(name, version)
-    vr_in, vr_par, vr_par2 = inst.vr[inp], inst.vr[par], inst.vr[par2]
+    vr_par, vr_par2 = inst.vr[par], inst.vr[par2]
     sr = _set_real(inst)
     for bad in (math.nan, math.inf, -math.inf):
         _expect_error(inst, sr, [vr_par], [bad], match=par)
@@ -47,15 +49,31 @@ def test_bad_values_are_rejected_with_the_variable_named(name, version):
     too_small = float(var.min) - 1 - abs(float(var.min)) if var.min is not None else None
     bounded = [v for v in (too_big, too_small) if v is not None]
     assert bounded, f"{par2} has no range: pick a ranged parameter for this test"
-    for v in bounded:
-        _expect_error(inst, sr, [vr_par2], [v], match=par2)
-    ranged_in = next(v for v in inst.md.modelVariables if v.causality == "input" and v.max is not None)
-    _expect_error(inst, sr, [ranged_in.valueReference], [float(ranged_in.max) + 10.0], match=ranged_in.name)
-    # a rejected multi-value call changes nothing, even the valid entries before the bad one
-    inst.init()
-    before = np.array(_get_real(inst)([vr_in, vr_par]))
-    _expect_error(inst, sr, [vr_in, vr_par], [0.123, math.nan], match=par)
-    np.testing.assert_array_equal(np.array(_get_real(inst)([vr_in, vr_par])), before)
+    if inst.is_int(par2):
+        si = inst.fmu.setInteger if version == 2 else inst.fmu.setInt32
+        for v in bounded:
+            _expect_error(inst, si, [vr_par2], [int(v)], match=par2)
+    else:
+        for v in bounded:
+            _expect_error(inst, sr, [vr_par2], [v], match=par2)
+    has_inputs = any(v.causality == "input" for v in inst.md.modelVariables)
+    assert has_inputs == (inp is not None), f"{name}: SAMPLE names an input iff the FMU has inputs"
+    if has_inputs:
+        ranged_in = next(v for v in inst.md.modelVariables if v.causality == "input" and v.max is not None)
+        _expect_error(inst, sr, [ranged_in.valueReference], [float(ranged_in.max) + 10.0], match=ranged_in.name)
+    # a rejected multi-value call changes nothing, even the valid entries before the bad one (an input in Step
+    # Mode; before initialisation for an FMU with fixed parameters only)
+    par_b = par if has_inputs else par.replace("[1]", "[2]")  # the entry holding the NaN
+    vrs = [inst.vr[inp], vr_par] if has_inputs else [vr_par, inst.vr[par_b]]
+    if has_inputs:
+        inst.init()
+    before = np.array(_get_real(inst)(vrs)) if has_inputs else None
+    _expect_error(inst, sr, vrs, [0.123, math.nan], match=par_b)
+    if has_inputs:
+        np.testing.assert_array_equal(np.array(_get_real(inst)(vrs)), before)
+    else:
+        inst.init()
+        assert list(_get_real(inst)(vrs)) == [0.0, 0.0]  # the start values: the rejected 0.123 was not taken
     # outputs cannot be set; unknown value references and wrong types are named
     out = next(v.name for v in inst.md.modelVariables if v.causality == "output" and v.type in ("Real", "Float64"))
     _expect_error(inst, sr, [inst.vr[out]], [1.0], match=out)
@@ -70,7 +88,7 @@ def test_bad_values_are_rejected_with_the_variable_named(name, version):
 
 #: the FMUs whose parameters are fixed (the plant's physical constants) and those whose parameters are
 #: tunable (the controller's gains); each test below checks that its FMUs have such parameters
-FIXED_PARAMETER_FMUS = ("PneumaticActuators",)
+FIXED_PARAMETER_FMUS = ("PneumaticActuators", "WrenchSchedule")
 TUNABLE_PARAMETER_FMUS = ("PostureController",)
 
 

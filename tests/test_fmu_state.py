@@ -10,12 +10,27 @@ from controller.description import load_robot
 from _fmu_support import FMU_NAMES, Instance
 
 ROBOT = load_robot()
-WATCH = {"PostureController": ("duty", "tau_cmd", "F", "status"), "PneumaticActuators": ("tau", "p_a", "p_b")}
+WATCH = {"PostureController": ("duty", "tau_cmd", "F", "status"), "PneumaticActuators": ("tau", "p_a", "p_b"),
+         "WrenchSchedule": ("force", "moment")}
+
+
+def _params(inst: Instance, amp: float) -> dict[str, float]:
+    """Parameters set before initialisation: for the WrenchSchedule (no inputs) a table whose row changes every
+    step (amplitude amp distinguishes instances); the other FMUs keep their start values."""
+    if inst.name != "WrenchSchedule":
+        return {}
+    from fmus.WrenchSchedule import ROWS, parameters
+
+    k = np.arange(ROWS)
+    return parameters((k + 1) * 1e-3, amp * np.sin(0.3 * k[:, None] + np.arange(6)))
 
 
 def _drive(inst: Instance, k: int, amp: float) -> None:
-    """Inputs that change every step (amplitude amp distinguishes instances)."""
+    """Inputs that change every step (amplitude amp distinguishes instances; the WrenchSchedule has none: its
+    table, _params, changes the outputs)."""
     ph = 0.1 * k + np.arange(24)
+    if inst.name == "WrenchSchedule":
+        return
     if inst.name == "PneumaticActuators":
         inst.set({"duty": np.clip(0.5 + amp * np.sin(ph), 0, 1), "qd": amp * np.cos(ph)})
     else:
@@ -39,8 +54,8 @@ def _run(inst: Instance, k0: int, n: int, amp: float) -> list[np.ndarray]:
 @pytest.mark.parametrize("name", FMU_NAMES)
 def test_two_instances_are_independent(name, version):
     a, b, ref = Instance(name, version, "a"), Instance(name, version, "b"), Instance(name, version, "ref")
-    for i in (a, b, ref):
-        i.init()
+    for i, amp in ((a, 0.4), (b, 0.1), (ref, 0.4)):
+        i.init(_params(i, amp))
     for k in range(40):  # interleaved, driven differently
         _drive(a, k, 0.4)
         _drive(b, k, 0.1)
@@ -58,7 +73,7 @@ def test_two_instances_are_independent(name, version):
 @pytest.mark.parametrize("name", FMU_NAMES)
 def test_fmu_state_roundtrips_reproduce_the_run(name, version):
     inst = Instance(name, version)
-    inst.init()
+    inst.init(_params(inst, 0.3))
     _run(inst, 0, 30, 0.3)
     fmu = inst.fmu
     t_saved = inst.time
@@ -75,7 +90,7 @@ def test_fmu_state_roundtrips_reproduce_the_run(name, version):
     np.testing.assert_array_equal(np.array(_run(inst, 30, 40, 0.3)), np.array(first))
     # a fresh instance restored from the serialised bytes continues identically
     other = Instance(name, version, "other")
-    other.init()
+    other.init(_params(other, 0.3))
     s2 = (other.fmu.deSerializeFMUstate(blob) if version == 2 else other.fmu.deserializeFMUState(blob))
     (other.fmu.setFMUstate if version == 2 else other.fmu.setFMUState)(s2)
     other.time = t_saved
@@ -89,9 +104,9 @@ def test_fmu_state_roundtrips_reproduce_the_run(name, version):
         other.fmu.freeFMUState(s2)
     # reset: back to Instantiated with the start values; a new run equals the first run of a new instance
     fmu.reset()
-    inst.init()
+    inst.init(_params(inst, 0.3))
     fresh = Instance(name, version, "fresh")
-    fresh.init()
+    fresh.init(_params(fresh, 0.3))
     np.testing.assert_array_equal(np.array(_run(inst, 0, 10, 0.3)), np.array(_run(fresh, 0, 10, 0.3)))
     for i in (inst, other, fresh):
         i.free()

@@ -68,8 +68,13 @@ def _run(cmd: list[str], env: dict[str, str] | None = None) -> None:
     assert "us_per_step" in r.stdout
 
 
+#: the harness drives inputs and keeps the start parameters: the WrenchSchedule (no inputs, an empty table at its
+#: start values) would give zeros on both platforms, which compares nothing
+DRIVEN = tuple(n for n in FMU_NAMES if n != "WrenchSchedule")
+
+
 @pytest.mark.parametrize("version", VERSIONS)
-@pytest.mark.parametrize("name", FMU_NAMES)
+@pytest.mark.parametrize("name", DRIVEN)
 def test_win64_dll_under_wine_equals_linux_binary(name, version, tmp_path):
     _require_tools()
     env = _wine_env()
