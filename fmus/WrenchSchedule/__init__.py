@@ -46,10 +46,11 @@ def initial_dependencies() -> dict[str, tuple[str, ...]]:
     """Knowns of each output at exitInitializationMode: element j of ``force`` / ``moment`` is element j of
     the row holding at the start time, so it reads ``n_rows``, every ``row_time`` and element j of every row."""
     out: dict[str, tuple[str, ...]] = {}
-    times = tuple(f"row_time[{i + 1}]" for i in range(ROWS))
+    times = tuple(element_names("row_time", ROWS))
     for sig, rows in (("force", "row_force"), ("moment", "row_moment")):
-        for j in range(3):
-            out[f"{sig}[{j + 1}]"] = ("n_rows",) + times + tuple(f"{rows}[{3 * i + j + 1}]" for i in range(ROWS))
+        row_names = element_names(rows, 3 * ROWS)
+        for j, name in enumerate(element_names(sig, 3)):
+            out[name] = ("n_rows",) + times + tuple(row_names[3 * i + j] for i in range(ROWS))
     return out
 
 
