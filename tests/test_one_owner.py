@@ -170,3 +170,21 @@ def test_parameter_overrides_have_one_resolver():
                         ({"Kp[x]": 1.0}, "1-based")):
         with pytest.raises(ParameterOverrideError, match=match):
             resolve_overrides("controller", groups, over)
+
+
+def test_the_fmu_model_hooks_are_declared_once():
+    """The three model hooks are declared in the shared glue header only; each model header defines just
+    its plain-data struct, each model C file defines the hooks."""
+    hooks = ("r3fmu_model_init", "r3fmu_model_params_changed", "r3fmu_model_step")
+    glue = (ROOT / "fmus" / "c" / "r3fmu_glue.h").read_text()
+    for h in hooks:
+        assert len(re.findall(rf"\br3fmu_status {h}\(", glue)) == 1, h
+    headers = sorted((ROOT / "fmus").glob("*/r3fmu_model.h"))
+    assert len(headers) >= 3
+    for p in headers:
+        text = p.read_text()
+        assert "typedef struct r3fmu_model" in text, p
+        assert not any(re.search(rf"\b{h}\s*\(", text) for h in hooks), f"{p}: declares a hook again"
+        sources = [c.read_text() for c in p.parent.glob("*.c")]
+        for h in hooks:
+            assert sum(len(re.findall(rf"^r3fmu_status {h}\(", c, re.M)) for c in sources) == 1, (p.parent.name, h)

@@ -22,7 +22,17 @@
 /* Same numbering as fmi2Status / fmi3Status. */
 typedef enum { R3FMU_OK = 0, R3FMU_WARNING = 1, R3FMU_DISCARD = 2, R3FMU_ERROR = 3, R3FMU_FATAL = 4 } r3fmu_status;
 
-#include "r3fmu_model.h"
+#include "r3fmu_model.h" /* the model's struct r3fmu_model (plain data) */
+
+/* The three hooks every model implements (declared once here, defined in the model's C file). msg[n]
+ * receives a message for the logger when a hook does not return R3FMU_OK.
+ * init: parameters and start inputs are in v[], t0 is the start time: initialise the model and write the
+ *       outputs of the start into v[] (exitInitializationMode).
+ * params_changed: a tunable parameter was set in Step Mode: hand the parameters in v[] to the model.
+ * step: one communication step from t to t + h with the inputs in v[]; outputs written into v[]. */
+r3fmu_status r3fmu_model_init(r3fmu_model *m, double *v, double t0, char *msg, size_t n);
+r3fmu_status r3fmu_model_params_changed(r3fmu_model *m, const double *v, char *msg, size_t n);
+r3fmu_status r3fmu_model_step(r3fmu_model *m, double *v, double t, double h, char *msg, size_t n);
 
 enum { R3FMU_PARAMETER = 0, R3FMU_INPUT = 1, R3FMU_OUTPUT = 2 };
 enum { R3FMU_FIXED = 0, R3FMU_TUNABLE = 1, R3FMU_DISCRETE = 2, R3FMU_CONTINUOUS = 3 };
