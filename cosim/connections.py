@@ -22,6 +22,10 @@ from cosim.topics import TOPIC_ACTUATORS, TOPIC_CONTROLLER, TOPIC_PLANT
 
 FMU_ROLES = ("controller", "actuators")
 PY_SOURCES = ("plant", "scenario", "disturbance", "master")
+#: the FMU of each component of the whole system (the SSP export's components; the native master runs the
+#: first two as FMUs and the plant and the disturbance as Python objects); paths: fmus.build.fmu_path
+COMPONENT_FMUS = {"controller": "PostureController", "actuators": "PneumaticActuators", "plant": "RobotPlant",
+                  "disturbance": "WrenchSchedule"}
 
 
 @dataclass(frozen=True)

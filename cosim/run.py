@@ -19,7 +19,7 @@ from typing import Any, Callable, Iterable, Mapping
 import orjson
 
 from controller.description import RobotDescription, load_robot
-from cosim.connections import CONNECTIONS, Connection
+from cosim.connections import COMPONENT_FMUS, CONNECTIONS, FMU_ROLES, Connection
 from cosim.coupling import InterfaceDampedPlant
 from cosim.fmu import ConnectionTableError, CosimError
 from cosim.master import CoSimulation, RunOutcome
@@ -35,8 +35,6 @@ from cosim.scenario import Scenario, ScenarioError, Schedule
 from cosim.values import ValueSyntaxError, parse_value
 
 REPO = Path(__file__).resolve().parents[1]
-FMU_BUILD = REPO / "fmus" / "build"
-FMU_NAMES = {"controller": "PostureController", "actuators": "PneumaticActuators"}
 EXIT_OK, EXIT_CRITERIA, EXIT_ERROR = 0, 1, 2
 #: steps per logging batch in a live run (10 ms: a smooth live view; a run without --live writes BATCH_STEPS)
 LIVE_BATCH_STEPS = 10
@@ -49,7 +47,9 @@ def fmu_paths(fmi: int | str = 3) -> dict[str, Path]:
     v = str(fmi)
     if v not in ("2", "3"):
         raise ScenarioError(f"--fmi must be 2 or 3, got {fmi!r}")
-    return {role: FMU_BUILD / f"fmi{v}" / f"{name}.fmu" for role, name in FMU_NAMES.items()}
+    from fmus.build import fmu_path
+
+    return {role: fmu_path(COMPONENT_FMUS[role], int(v)) for role in FMU_ROLES}
 
 
 def ensure_fmus(fmi: int | str = 3, build: bool = True) -> dict[str, Path]:

@@ -29,7 +29,7 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
-from cosim.connections import CONNECTIONS, Connection
+from cosim.connections import COMPONENT_FMUS, CONNECTIONS, Connection
 from cosim.fmu import element_names
 from cosim.param_overrides import ParameterOverrideError, read_groups, resolve_overrides
 
@@ -41,8 +41,7 @@ NS = {
     "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
 #: SSD component -> the FMU it holds (fmus/build/fmi<v>/<name>.fmu)
-COMPONENTS = {"controller": "PostureController", "actuators": "PneumaticActuators", "plant": "RobotPlant",
-              "disturbance": "WrenchSchedule"}
+COMPONENTS = COMPONENT_FMUS
 #: the plant outputs written as connectors although nothing in the system reads them (what a tool records)
 RECORDED = ("body_pose", "foot_force")
 PARAMETER_SET = "scenario"
@@ -69,12 +68,10 @@ def fmu_files(fmi: int, build: bool = True) -> dict[str, Path]:
     """Component -> FMU path (after ``robot3 build`` unless ``build`` is False)."""
     from cosim.run import ensure_fmus
     from fmus.build import fmu_path
-    from fmus.python_fmu import plant_fmu_path
 
     paths = ensure_fmus(fmi, build)
     out = {"controller": paths["controller"], "actuators": paths["actuators"],
-           "plant": plant_fmu_path(fmi, name=COMPONENTS["plant"]),
-           "disturbance": fmu_path(COMPONENTS["disturbance"], fmi)}
+           "plant": fmu_path(COMPONENTS["plant"], fmi), "disturbance": fmu_path(COMPONENTS["disturbance"], fmi)}
     for comp, step in (("plant", "plant_fmu"), ("disturbance", "fmus")):
         if not out[comp].exists():
             raise SspExportError(f"{out[comp]} is missing: run `robot3 build` (step {step})")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from controller.build_lock import build_lock
 from controller.description import DEFAULT_URDF
-from fmus.build import BUILD_DIR
+from fmus.build import BUILD_DIR, fmu_path
 
 REPO = Path(__file__).resolve().parents[1]
 PLANT_PKG = REPO / "plant_exudyn"
@@ -130,8 +130,8 @@ class {name}(Fmi2Slave):
 
 
 def plant_fmu_path(version: int, build_dir: Path = BUILD_DIR, name: str = NAME) -> Path:
-    """``fmus/build/fmi<v>/<name>.fmu`` (default the plant)."""
-    return build_dir / f"fmi{version}" / f"{name}.fmu"
+    """Where ``robot3 build`` puts the plant FMU (:func:`fmus.build.fmu_path`, the one owner of the layout)."""
+    return fmu_path(name, version, build_dir)
 
 
 def _stage(version: int, stage: Path, name: str = NAME) -> Path:

@@ -188,3 +188,29 @@ def test_the_fmu_model_hooks_are_declared_once():
         sources = [c.read_text() for c in p.parent.glob("*.c")]
         for h in hooks:
             assert sum(len(re.findall(rf"^r3fmu_status {h}\(", c, re.M)) for c in sources) == 1, (p.parent.name, h)
+
+
+def test_fmu_paths_and_names_have_one_owner():
+    """Where an FMU is built: fmus.build.fmu_path only; which FMU a component is: cosim.connections.COMPONENT_FMUS
+    only (no other module spells the build layout ``fmi<v>/<name>.fmu`` or maps a role to an FMU name)."""
+    layout, mapping = [], []
+    fmu_names = {"PostureController", "PneumaticActuators", "RobotPlant", "WrenchSchedule"}
+    for rel, tree in SOURCES:
+        for node in ast.walk(tree):
+            if isinstance(node, ast.JoinedStr) and rel != "fmus/build.py":
+                text = "".join(v.value if isinstance(v, ast.Constant) else "{}" for v in node.values)
+                if text.startswith("fmi{}"):  # the build's version folder (an SSP's resources/ is its own layout)
+                    layout.append(f"{rel}:{node.lineno}")
+            if isinstance(node, ast.Dict) and rel != "cosim/connections.py":
+                vals = {v.value for v in node.values if isinstance(v, ast.Constant) and isinstance(v.value, str)}
+                keys = {k.value for k in node.keys if isinstance(k, ast.Constant) and isinstance(k.value, str)}
+                if len(vals & fmu_names) >= 2 and keys & {"controller", "actuators", "plant"}:
+                    mapping.append(f"{rel}:{node.lineno}")
+    assert not layout, "FMU build paths spelled outside fmus.build.fmu_path: " + ", ".join(layout)
+    assert not mapping, "role -> FMU maps outside cosim.connections.COMPONENT_FMUS: " + ", ".join(mapping)
+    from cosim.connections import COMPONENT_FMUS, FMU_ROLES
+    from cosim.run import fmu_paths
+    from fmus.build import BUILD_DIR, fmu_path
+
+    assert fmu_paths(2) == {r: BUILD_DIR / "fmi2" / f"{COMPONENT_FMUS[r]}.fmu" for r in FMU_ROLES}
+    assert fmu_path("RobotPlant", 3) == BUILD_DIR / "fmi3" / "RobotPlant.fmu"

@@ -16,7 +16,7 @@ import pytest
 
 from cosim.cli import main as robot3
 from cosim.mcap_read import read_run
-from cosim.run import FMU_NAMES
+from cosim.connections import COMPONENT_FMUS, FMU_ROLES
 from cosim.sweep.execute import local_cluster, run_sweep
 from cosim.sweep.plots import plot_sweep
 from cosim.sweep.results import Journal, read_table
@@ -37,7 +37,7 @@ SHORT_SHOVE = [
 @pytest.fixture(scope="module")
 def fmus() -> dict[str, Path]:
     """FMI 2 FMUs by role (built once, file-locked and cached by fmus.build)."""
-    return {role: build_fmu(name, 2) for role, name in FMU_NAMES.items()}
+    return {role: build_fmu(COMPONENT_FMUS[role], 2) for role in FMU_ROLES}
 
 
 @pytest.fixture(scope="module")
