@@ -30,6 +30,7 @@ from controller.description import RobotDescription
 from cosim.connections import CONNECTIONS, PLANT_INPUTS, TOPIC_OF, WRENCH, Connection, Logged, logged_signals
 from cosim.exchange import FMU, PLANT, SCENARIO, ExchangePlan, compile_plan, non_finite
 from cosim.fmu import ConnectionTableError, CosimError, Fmu, Port
+from cosim.master_defaults import MASTER_DEFAULTS
 from cosim.mcap_log import RunLogger
 from cosim.scenario import Schedule
 from cosim.step_log import BATCH_STEPS, StepLogger
@@ -77,7 +78,8 @@ class CoSimulation:
 
     def __init__(self, robot: RobotDescription, plant: Any, controller_fmu: str | Path | Fmu, actuators_fmu: str | Path,
                  schedule: Schedule, *, parameters: Mapping[str, Mapping[str, Any]] | None = None,
-                 logger: RunLogger | None = None, tf_rate: float = 100.0, scene_rate: float = 50.0,
+                 logger: RunLogger | None = None, tf_rate: float = MASTER_DEFAULTS["tf_rate"],
+                 scene_rate: float = MASTER_DEFAULTS["scene_rate"],
                  connections: tuple[Connection, ...] = CONNECTIONS,
                  fault: Mapping[str, float] | None = None, pace: Callable[[float], None] | None = None,
                  log_batch: int = BATCH_STEPS):

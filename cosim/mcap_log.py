@@ -25,6 +25,7 @@ import numpy as np
 import orjson
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
+from cosim.master_defaults import MASTER_DEFAULTS
 from cosim.foxglove import log_message
 from cosim.log_schemas import FOXGLOVE_TOPICS, SchemaError, SignalLayout, foxglove_schema, timestamp_field
 from cosim.mcap_read import Run, RunFileError, read_run
@@ -44,7 +45,8 @@ class LogError(RuntimeError):
 class RunLogger:
     """Writer of one run's MCAP file (context manager; finishes on exit, also after an exception)."""
 
-    def __init__(self, path: str | Path, *, flush_period: float = 0.5, chunk_size: int = 512 * 1024,
+    def __init__(self, path: str | Path, *, flush_period: float = MASTER_DEFAULTS["flush_period"],
+                 chunk_size: int = 512 * 1024,
                  compression: str = "lz4", level: int = 0, crcs: bool = False,
                  context: foxglove.Context | None = None):
         if compression not in COMPRESSIONS:

@@ -30,6 +30,7 @@ import numpy as np
 
 from controller.description import RobotDescription
 from controller.interface import PARAMS
+from cosim.master_defaults import MASTER_DEFAULTS, POSITIVE
 from cosim.scenario import OPTIONAL_KEYS, Scenario, ScenarioError, Schedule, load_scenario
 from cosim.param_overrides import read_groups, resolve_overrides
 
@@ -37,8 +38,7 @@ NAMESPACES = ("controller", "actuators", "plant", "scenario", "master")
 #: master settings and their defaults: macro step (s), /tf and /scene rates (Hz), flush period (s), and the
 #: interface damping (scale of the implicit interface damper of cosim.coupling relative to the actuators'
 #: torque-velocity slope at stick; 0 couples the actuators fully explicitly, unstable at h = 1 ms)
-MASTER_DEFAULTS = {"h": 1e-3, "tf_rate": 100.0, "scene_rate": 50.0, "flush_period": 0.5, "interface_damping": 1.0}
-_POSITIVE = ("h", "tf_rate", "scene_rate", "flush_period")
+_POSITIVE = POSITIVE
 
 
 @dataclass

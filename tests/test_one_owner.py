@@ -214,3 +214,25 @@ def test_fmu_paths_and_names_have_one_owner():
 
     assert fmu_paths(2) == {r: BUILD_DIR / "fmi2" / f"{COMPONENT_FMUS[r]}.fmu" for r in FMU_ROLES}
     assert fmu_path("RobotPlant", 3) == BUILD_DIR / "fmi3" / "RobotPlant.fmu"
+
+
+def test_master_settings_have_one_owner():
+    """The master's settings and defaults live in cosim.master_defaults: no other module assigns them or gives
+    a keyword default that restates one."""
+    from cosim.master_defaults import MASTER_DEFAULTS
+
+    restated = []
+    for rel, tree in SOURCES:
+        if rel == "cosim/master_defaults.py":
+            continue
+        if _module_assignments(tree, "MASTER_DEFAULTS"):
+            restated.append(f"{rel}: MASTER_DEFAULTS")
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                args = node.args.args[len(node.args.args) - len(node.args.defaults):] + node.args.kwonlyargs
+                defaults = list(node.args.defaults) + list(node.args.kw_defaults)
+                for a, d in zip(args, defaults):
+                    if a.arg in MASTER_DEFAULTS and isinstance(d, ast.Constant):
+                        restated.append(f"{rel}:{node.lineno} {node.name}({a.arg}={d.value!r})")
+    assert not restated, restated
+    assert MASTER_DEFAULTS["h"] > 0 and 1 / MASTER_DEFAULTS["tf_rate"] >= MASTER_DEFAULTS["h"]
