@@ -1,7 +1,8 @@
 """ctypes binding of the generated C library ``libr3pn.so`` (for tests, benchmarks and the curve fit).
 
 The structures are built from the same interface table as the C structs (:mod:`.interface`, generated into
-``r3pn_interface.h``); ``Actuators`` wraps one r3pn_state.
+``r3pn_interface.h``); the private state's mirror takes its sizes from the library (:func:`state_type`);
+``Actuators`` wraps one r3pn_state.
 """
 from __future__ import annotations
 
@@ -16,8 +17,6 @@ from .errors import PneumaticsParameterError
 N = itf.N_JOINTS
 NX_JOINT = itf.NX_JOINT
 NX = N * NX_JOINT
-WORK_DOUBLES = 4096  # R3PN_WORK_DOUBLES, R3PN_WORK_INTS of c/pneumatic_actuators.h (the private state)
-WORK_INTS = 64
 MODE_AVERAGED, MODE_SWITCHING = 0, 1
 _FLAGS = {f.name: f.bit for f in itf.FLAGS}
 FLAG_DUTY_CLAMPED, FLAG_NAN_INPUT = _FLAGS["DUTY_CLAMPED"], _FLAGS["NAN_INPUT"]
@@ -43,25 +42,48 @@ class Output(ct.Structure):
     _fields_ = [(s.name, D24) for s in itf.OUTPUTS] + [("flags", ct.c_uint)]
 
 
-class State(ct.Structure):
-    """r3pn_state (private layout, mirrored for sizeof and state inspection)."""
+_STATE_TYPES: dict[str, type] = {}
 
-    _fields_ = [("initialized", ct.c_int), ("par", Params), ("t", ct.c_double), ("x", ct.c_double * NX),
-                ("duty_hold", D24), ("q_hold", D24), ("w", ct.c_double * WORK_DOUBLES),
-                ("iw", ct.c_longlong * WORK_INTS)]
+
+def state_type(lib: ct.CDLL) -> type:
+    """The ctypes mirror of ``lib``'s r3pn_state (private layout, for allocation and state inspection): the
+    lengths of its work arrays come from the library (``r3pn_sizes``), and its size is checked against
+    ``sizeof(r3pn_state)``, so a change of the C cannot leave a stale mirror."""
+    key = str(lib._name)
+    if key not in _STATE_TYPES:
+        nbytes, nw, niw = ct.c_size_t(), ct.c_size_t(), ct.c_size_t()
+        lib.r3pn_sizes(ct.byref(nbytes), ct.byref(nw), ct.byref(niw))
+
+        class State(ct.Structure):
+            """r3pn_state of this library."""
+
+            _fields_ = [("initialized", ct.c_int), ("par", Params), ("t", ct.c_double), ("x", ct.c_double * NX),
+                        ("duty_hold", D24), ("q_hold", D24), ("w", ct.c_double * nw.value),
+                        ("iw", ct.c_longlong * niw.value)]
+
+        if ct.sizeof(State) != nbytes.value:
+            raise RuntimeError(f"{key}: sizeof(r3pn_state) = {nbytes.value} bytes but the ctypes mirror has "
+                               f"{ct.sizeof(State)}; update pneumatics_modelica_export/clib.py state_type to the "
+                               "struct in c/pneumatic_actuators.h")
+        _STATE_TYPES[key] = State
+    return _STATE_TYPES[key]
 
 
 def load(path: str | Path) -> ct.CDLL:
-    """Load libr3pn.so and declare the prototypes."""
+    """Load libr3pn.so and declare the prototypes (the state pointer type is the library's own mirror,
+    :func:`state_type`)."""
     lib = ct.CDLL(str(path))
+    lib.r3pn_sizes.argtypes = [ct.POINTER(ct.c_size_t)] * 3
+    lib.r3pn_sizes.restype = None
+    st = ct.POINTER(state_type(lib))
     lib.r3pn_params_default.argtypes = [ct.POINTER(Params)]
     lib.r3pn_params_default.restype = None
     lib.r3pn_param_error.argtypes = [ct.POINTER(Params), ct.c_char_p, ct.c_ulong]
-    lib.r3pn_init.argtypes = [ct.POINTER(State), ct.POINTER(Params)]
-    lib.r3pn_set_pressures.argtypes = [ct.POINTER(State), ct.POINTER(ct.c_double), ct.POINTER(ct.c_double)]
-    lib.r3pn_step.argtypes = [ct.POINTER(State), ct.POINTER(Input), ct.c_double, ct.POINTER(Output)]
-    lib.r3pn_outputs.argtypes = [ct.POINTER(State), ct.POINTER(Input), ct.POINTER(Output)]
-    lib.r3pn_time.argtypes = [ct.POINTER(State)]
+    lib.r3pn_init.argtypes = [st, ct.POINTER(Params)]
+    lib.r3pn_set_pressures.argtypes = [st, ct.POINTER(ct.c_double), ct.POINTER(ct.c_double)]
+    lib.r3pn_step.argtypes = [st, ct.POINTER(Input), ct.c_double, ct.POINTER(Output)]
+    lib.r3pn_outputs.argtypes = [st, ct.POINTER(Input), ct.POINTER(Output)]
+    lib.r3pn_time.argtypes = [st]
     lib.r3pn_time.restype = ct.c_double
     return lib
 
@@ -75,7 +97,7 @@ class Actuators:
         lib.r3pn_params_default(ct.byref(self.params))
         for k, v in overrides.items():
             setattr(self.params, k, v)
-        self.state = State()
+        self.state = state_type(lib)()
         self.inp = Input()
         self.out = Output()
         msg = ct.create_string_buffer(256)

@@ -31,7 +31,7 @@ def test_bad_parameters_fail_at_init_with_a_named_message(field, value):
     p = clib.Params()
     lib.r3pn_params_default(ct.byref(p))
     setattr(p, field, value)
-    s = clib.State()
+    s = clib.state_type(lib)()
     assert lib.r3pn_init(ct.byref(s), ct.byref(p)) == -2  # R3PN_ERR_PARAM
     assert s.initialized == 0
 
@@ -98,7 +98,7 @@ def test_bad_step_arguments_are_rejected_without_state_change():
     for h in (0.0, -1e-3, math.nan, math.inf):
         assert lib.r3pn_step(ct.byref(act.state), ct.byref(act.inp), h, ct.byref(act.out)) == -3
     assert np.array_equal(act.x, x0)
-    s = clib.State()
+    s = clib.state_type(lib)()
     assert lib.r3pn_step(ct.byref(s), ct.byref(act.inp), 1e-3, ct.byref(act.out)) == -4  # not initialised
     assert lib.r3pn_step(None, ct.byref(act.inp), 1e-3, ct.byref(act.out)) == -1
 
@@ -112,10 +112,10 @@ def test_instances_are_independent_and_state_is_a_memcpy_snapshot():
     for k in range(100):
         c.step(0.8, Q_MID, 0.0, 1e-3)
     assert np.array_equal(a.x, c.x)
-    snap = clib.State()
-    ct.memmove(ct.byref(snap), ct.byref(a.state), ct.sizeof(clib.State))
+    snap = clib.state_type(lib)()
+    ct.memmove(ct.byref(snap), ct.byref(a.state), ct.sizeof(clib.state_type(lib)))
     ref = [a.step(0.2, Q_MID, 0.0, 1e-3).force[J] for J in [3] * 30]
-    ct.memmove(ct.byref(a.state), ct.byref(snap), ct.sizeof(clib.State))
+    ct.memmove(ct.byref(a.state), ct.byref(snap), ct.sizeof(clib.state_type(lib)))
     again = [a.step(0.2, Q_MID, 0.0, 1e-3).force[J] for J in [3] * 30]
     assert ref == again
 
@@ -195,7 +195,13 @@ def test_ctypes_mirror_has_the_c_struct_sizes(tmp_path):
     subprocess.run([CC, *STRICT, "-I", str(C_DIR), "-I", str(export().gen_dir), str(src), "-o", str(exe)], check=True,
                    capture_output=True)
     sizes = [int(v) for v in subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()]
-    assert sizes == [ct.sizeof(c) for c in (clib.State, clib.Params, clib.Input, clib.Output)]
+    assert sizes == [ct.sizeof(c) for c in (clib.state_type(library()), clib.Params, clib.Input, clib.Output)]
+    # the library reports the same state size and its work-array lengths (the mirror takes them from it)
+    nbytes, nw, niw = ct.c_size_t(), ct.c_size_t(), ct.c_size_t()
+    library().r3pn_sizes(ct.byref(nbytes), ct.byref(nw), ct.byref(niw))
+    assert nbytes.value == sizes[0] and nw.value > 0 and niw.value > 0
+    st = clib.state_type(library())
+    assert st.w.size == 8 * nw.value and st.iw.size == 8 * niw.value
 
 
 def _boundary_values(p):

@@ -313,3 +313,10 @@ int r3pn_outputs(r3pn_state *s, const r3pn_input *in, r3pn_output *out)
 }
 
 double r3pn_time(const r3pn_state *s) { return s ? s->t : 0.0; }
+
+void r3pn_sizes(size_t *state_bytes, size_t *work_doubles, size_t *work_ints)
+{
+    if (state_bytes) *state_bytes = sizeof(r3pn_state);
+    if (work_doubles) *work_doubles = R3PN_WORK_DOUBLES;
+    if (work_ints) *work_ints = R3PN_WORK_INTS;
+}

@@ -33,6 +33,8 @@ extern "C" {
 
 /* R3PN_N_JOINTS, R3PN_NX_JOINT, the R3PN_FLAG_* bits and the structs r3pn_params, r3pn_input, r3pn_output
  * are generated from the interface table (pneumatics_modelica_export/interface.py) into the build folder. */
+#include <stddef.h>
+
 #include "r3pn_interface.h"
 
 #define R3PN_NX (R3PN_N_JOINTS * R3PN_NX_JOINT)
@@ -88,6 +90,10 @@ int r3pn_outputs(r3pn_state *s, const r3pn_input *in, r3pn_output *out);
 
 /* Model time of the state (s). */
 double r3pn_time(const r3pn_state *s);
+
+/* Sizes of the private state for bindings that allocate or inspect it (any pointer may be NULL):
+ * sizeof(r3pn_state) in bytes and the lengths of its work arrays w[] and iw[]. */
+void r3pn_sizes(size_t *state_bytes, size_t *work_doubles, size_t *work_ints);
 
 #ifdef __cplusplus
 }
