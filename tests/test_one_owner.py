@@ -170,3 +170,69 @@ def test_parameter_overrides_have_one_resolver():
                         ({"Kp[x]": 1.0}, "1-based")):
         with pytest.raises(ParameterOverrideError, match=match):
             resolve_overrides("controller", groups, over)
+
+
+def test_the_fmu_model_hooks_are_declared_once():
+    """The three model hooks are declared in the shared glue header only; each model header defines just
+    its plain-data struct, each model C file defines the hooks."""
+    hooks = ("r3fmu_model_init", "r3fmu_model_params_changed", "r3fmu_model_step")
+    glue = (ROOT / "fmus" / "c" / "r3fmu_glue.h").read_text()
+    for h in hooks:
+        assert len(re.findall(rf"\br3fmu_status {h}\(", glue)) == 1, h
+    headers = sorted((ROOT / "fmus").glob("*/r3fmu_model.h"))
+    assert len(headers) >= 3
+    for p in headers:
+        text = p.read_text()
+        assert "typedef struct r3fmu_model" in text, p
+        assert not any(re.search(rf"\b{h}\s*\(", text) for h in hooks), f"{p}: declares a hook again"
+        sources = [c.read_text() for c in p.parent.glob("*.c")]
+        for h in hooks:
+            assert sum(len(re.findall(rf"^r3fmu_status {h}\(", c, re.M)) for c in sources) == 1, (p.parent.name, h)
+
+
+def test_fmu_paths_and_names_have_one_owner():
+    """Where an FMU is built: fmus.build.fmu_path only; which FMU a component is: cosim.connections.COMPONENT_FMUS
+    only (no other module spells the build layout ``fmi<v>/<name>.fmu`` or maps a role to an FMU name)."""
+    layout, mapping = [], []
+    fmu_names = {"PostureController", "PneumaticActuators", "RobotPlant", "WrenchSchedule"}
+    for rel, tree in SOURCES:
+        for node in ast.walk(tree):
+            if isinstance(node, ast.JoinedStr) and rel != "fmus/build.py":
+                text = "".join(v.value if isinstance(v, ast.Constant) else "{}" for v in node.values)
+                if text.startswith("fmi{}"):  # the build's version folder (an SSP's resources/ is its own layout)
+                    layout.append(f"{rel}:{node.lineno}")
+            if isinstance(node, ast.Dict) and rel != "cosim/connections.py":
+                vals = {v.value for v in node.values if isinstance(v, ast.Constant) and isinstance(v.value, str)}
+                keys = {k.value for k in node.keys if isinstance(k, ast.Constant) and isinstance(k.value, str)}
+                if len(vals & fmu_names) >= 2 and keys & {"controller", "actuators", "plant"}:
+                    mapping.append(f"{rel}:{node.lineno}")
+    assert not layout, "FMU build paths spelled outside fmus.build.fmu_path: " + ", ".join(layout)
+    assert not mapping, "role -> FMU maps outside cosim.connections.COMPONENT_FMUS: " + ", ".join(mapping)
+    from cosim.connections import COMPONENT_FMUS, FMU_ROLES
+    from cosim.run import fmu_paths
+    from fmus.build import BUILD_DIR, fmu_path
+
+    assert fmu_paths(2) == {r: BUILD_DIR / "fmi2" / f"{COMPONENT_FMUS[r]}.fmu" for r in FMU_ROLES}
+    assert fmu_path("RobotPlant", 3) == BUILD_DIR / "fmi3" / "RobotPlant.fmu"
+
+
+def test_master_settings_have_one_owner():
+    """The master's settings and defaults live in cosim.master_defaults: no other module assigns them or gives
+    a keyword default that restates one."""
+    from cosim.master_defaults import MASTER_DEFAULTS
+
+    restated = []
+    for rel, tree in SOURCES:
+        if rel == "cosim/master_defaults.py":
+            continue
+        if _module_assignments(tree, "MASTER_DEFAULTS"):
+            restated.append(f"{rel}: MASTER_DEFAULTS")
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                args = node.args.args[len(node.args.args) - len(node.args.defaults):] + node.args.kwonlyargs
+                defaults = list(node.args.defaults) + list(node.args.kw_defaults)
+                for a, d in zip(args, defaults):
+                    if a.arg in MASTER_DEFAULTS and isinstance(d, ast.Constant):
+                        restated.append(f"{rel}:{node.lineno} {node.name}({a.arg}={d.value!r})")
+    assert not restated, restated
+    assert MASTER_DEFAULTS["h"] > 0 and 1 / MASTER_DEFAULTS["tf_rate"] >= MASTER_DEFAULTS["h"]
