@@ -12,7 +12,19 @@ import shutil
 from pathlib import Path
 from typing import Sequence
 
+from controller.cgen_toolchain import CSources
+
 DEPS_DIR = Path(__file__).resolve().parent / "build" / "deps"
+
+
+def snapshot_sources(fmu: str, src: CSources) -> tuple[list[Path], list[Path]]:
+    """The FMU build's copies of a library's C sources (call it under the library's build lock): (the
+    hand-written C and every header of its include folders, the generated C). One helper for every FMU
+    that embeds one of the project's C libraries."""
+    headers = sorted({h for d in src.include_dirs for h in Path(d).glob("*.h")}, key=lambda p: (p.name, str(p)))
+    plain = copy(fmu, list(src.handwritten) + headers)
+    generated = copy(fmu, list(src.generated))
+    return plain, generated
 
 
 def copy(fmu: str, files: Sequence[Path]) -> list[Path]:

@@ -120,13 +120,22 @@ def generate_c(model: DiscreteModel, gen_dir: Path) -> None:
     (gen_dir / cgi.SOURCE).write_text(cgi.source_text(load_robot()))
 
 
+def sources(gen_dir: Path) -> tc.CSources:
+    """The pneumatics library's C sources in an export's ``gen_dir`` (:func:`export`): the CasADi-generated
+    model (compiled with GENERATED_EXTRA), the generated interface and the hand-written API; for this
+    package's own library and for the FMU (the controller's counterpart is ``controller.cgen_layout.sources``)."""
+    return tc.CSources(generated=(gen_dir / "r3pn_gen.c",),
+                       handwritten=(gen_dir / cgi.SOURCE, C_DIR / "pneumatic_actuators.c"),
+                       include_dirs=(C_DIR, gen_dir))
+
+
 def compile_library(gen_dir: Path, out_dir: Path) -> tuple[Path, Path]:
     """Compile the generated C and the hand-written API into libr3pn.so and libr3pn.a."""
     objs = []
-    inc = ["-I", str(C_DIR), "-I", str(gen_dir)]
+    src_set = sources(gen_dir)
+    inc = [f"-I{d}" for d in src_set.include_dirs]
     hidden = [*tc.PIC, *tc.HIDDEN, "-DR3PN_BUILD_SHARED"]  # CASADI_SYMBOL_EXPORT: INTERNAL_ENTRY_POINTS
-    for src, extra in ((gen_dir / "r3pn_gen.c", tc.GENERATED_EXTRA), (gen_dir / cgi.SOURCE, []),
-                       (C_DIR / "pneumatic_actuators.c", [])):
+    for src, extra in src_set.compile_jobs():
         obj = out_dir / (src.stem + ".o")
         _run([tc.HOST_CC, *tc.STRICT, *extra, *hidden, *inc, "-c", str(src), "-o", str(obj)])
         objs.append(obj)

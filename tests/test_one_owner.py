@@ -236,3 +236,24 @@ def test_master_settings_have_one_owner():
                         restated.append(f"{rel}:{node.lineno} {node.name}({a.arg}={d.value!r})")
     assert not restated, restated
     assert MASTER_DEFAULTS["h"] > 0 and 1 / MASTER_DEFAULTS["tf_rate"] >= MASTER_DEFAULTS["h"]
+
+
+def test_c_library_sources_have_one_description_and_one_snapshot_helper():
+    """Each C library says its sources once (a controller.cgen_toolchain.CSources: the controller's
+    cgen_layout.sources, the pneumatics' codegen.sources), its own build compiles from it, and every FMU
+    copies them through fmus.snapshot.snapshot_sources (no other module calls snapshot.copy)."""
+    copies = [f"{rel}:{n.lineno}" for rel, tree in SOURCES if rel != "fmus/snapshot.py" for n in ast.walk(tree)
+              if isinstance(n, ast.Attribute) and n.attr == "copy" and isinstance(n.value, ast.Name)
+              and n.value.id == "snapshot"]
+    assert not copies, copies
+    users = {rel for rel, tree in SOURCES for n in ast.walk(tree)
+             if isinstance(n, ast.Attribute) and n.attr == "snapshot_sources"}
+    assert {"fmus/PostureController/__init__.py", "fmus/PneumaticActuators/__init__.py"} <= users, users
+    from controller.cgen_toolchain import CSources
+    from pneumatics_modelica_export import codegen
+
+    src = codegen.sources(Path("/gen"))
+    assert isinstance(src, CSources)
+    jobs = dict(src.compile_jobs())
+    assert set(jobs) == {Path("/gen/r3pn_gen.c"), Path("/gen/r3pn_interface.c"), codegen.C_DIR / "pneumatic_actuators.c"}
+    assert jobs[Path("/gen/r3pn_gen.c")] and not jobs[codegen.C_DIR / "pneumatic_actuators.c"]  # relaxed flags only for CasADi's C

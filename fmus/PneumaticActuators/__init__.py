@@ -129,8 +129,5 @@ def model_sources(force: bool = False) -> tuple[list[Path], list[Path]]:
 
     res = codegen.export(force=force)
     with codegen.build_lock():
-        gen = Path(res.gen_dir)
-        headers = sorted(set(codegen.C_DIR.glob("*.h")) | set(gen.glob("*.h")))
-        plain = snapshot.copy("PneumaticActuators", sorted(codegen.C_DIR.glob("*.c")) + headers)
-        generated = snapshot.copy("PneumaticActuators", sorted(gen.glob("*.c")))
+        plain, generated = snapshot.snapshot_sources("PneumaticActuators", codegen.sources(Path(res.gen_dir)))
     return list(MODEL_FILES) + plain, generated

@@ -72,8 +72,6 @@ def model_sources(force: bool = False) -> tuple[list[Path], list[Path]]:
             src = codegen.sources(build_dir)
             if not all(Path(f).is_file() for f in (*src.handwritten, *src.generated)):
                 continue
-            headers = sorted({h for d in src.include_dirs for h in Path(d).glob("*.h")})
-            plain = snapshot.copy("PostureController", list(src.handwritten) + headers)
-            generated = snapshot.copy("PostureController", list(src.generated))
+            plain, generated = snapshot.snapshot_sources("PostureController", src)
             return list(MODEL_FILES) + plain, generated
     raise FileNotFoundError(f"controller C sources missing under {codegen.BUILD_DIR} after 3 builds")
