@@ -31,6 +31,7 @@ import numpy as np
 
 from controller.description import RobotDescription
 from controller.gait import LIFTOFF, STANCE, SWING, TOUCHDOWN  # leg_state codes: 0 stance, 1 lift-off, 2 swing, 3 touch-down
+from cosim.envelope.limits import convex_hull
 from cosim.mcap_read import Run
 from cosim.metrics import Metric, _plane_frames, contact_slip, foot_normal_forces, rpy_matrices
 from cosim.scenario import Scenario, ScenarioError, Schedule
@@ -261,25 +262,12 @@ def joint_limit_margin(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> t
 
 
 def _hull(points: np.ndarray) -> np.ndarray:
-    """Convex hull of 2-D points, counter-clockwise (collinear points dropped; fewer than 3 points as given)."""
-    pts = sorted(map(tuple, np.asarray(points, dtype=float)))
+    """Counter-clockwise convex hull of 2-D points (:func:`cosim.envelope.limits.convex_hull`); fewer than
+    three points are returned as they are (no polygon: the stability margin is then -inf)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(pts) < 3:
-        return np.array(pts).reshape(-1, 2)
-
-    def cross(o, a, b) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+        return pts
+    return convex_hull(pts)
 
 
 def polygon_margin(point: Sequence[float], vertices: np.ndarray) -> float:

@@ -233,17 +233,25 @@ def run_envelope(spec: EnvelopeSpec, out_dir: str | Path, *, fmus: Mapping[str, 
     return res
 
 
-def write_outputs(res: EnvelopeResult, out: Path, plot: bool = True) -> list[Path]:
-    """``envelope.csv``, ``envelope.json`` and (with ``plot``) ``envelope.png`` of ``res`` into ``out``."""
-    rows = res.rows()
-    files = [out / TABLE_CSV, out / TABLE_JSON]
-    with open(files[0], "w", newline="") as f:
+def write_tables(rows: Sequence[Mapping[str, Any]], records: Sequence[Sequence[RunRecord]], spec: Any, key: str,
+                 csv_path: Path, json_path: Path) -> list[Path]:
+    """An envelope study's table: ``csv_path`` (one row per searched item) and ``json_path`` (the spec and, under
+    ``key``, each row with every run's record); shared by the shove and the walking envelopes."""
+    with open(csv_path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    detail = [{**row, "runs_detail": [r.to_json() for r in d.records]} for row, d in zip(rows, res.directions)]
-    files[1].write_bytes(orjson.dumps({"spec": res.spec.to_dict(), "directions": detail},
-                                      option=orjson.OPT_INDENT_2 | orjson.OPT_SERIALIZE_NUMPY))
+    detail = [{**row, "runs_detail": [r.to_json() for r in recs]} for row, recs in zip(rows, records)]
+    json_path.write_bytes(orjson.dumps({"spec": spec.to_dict(), key: detail},
+                                       option=orjson.OPT_INDENT_2 | orjson.OPT_SERIALIZE_NUMPY))
+    return [csv_path, json_path]
+
+
+def write_outputs(res: EnvelopeResult, out: Path, plot: bool = True) -> list[Path]:
+    """``envelope.csv``, ``envelope.json`` and (with ``plot``) ``envelope.png`` of ``res`` into ``out``."""
+    rows = res.rows()
+    files = write_tables(rows, [d.records for d in res.directions], res.spec, "directions", out / TABLE_CSV,
+                         out / TABLE_JSON)
     if plot:
         from cosim.envelope.plot import plot_envelope
 

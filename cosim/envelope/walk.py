@@ -17,7 +17,6 @@ criteria that failed there and :func:`diagnose`'s verdict, the probes), ``walk_e
 """
 from __future__ import annotations
 
-import csv
 import dataclasses
 import hashlib
 import math
@@ -29,6 +28,7 @@ from typing import Any, Callable, Mapping, Sequence
 import orjson
 
 from cosim.envelope.bisection import Bisection
+from cosim.envelope.study import write_tables
 from cosim.sweep.results import RunRecord
 from cosim.sweep.runner import RunContext, SweepRunError
 from cosim.sweep.spec import Case, case_id
@@ -242,14 +242,7 @@ def run_walk_envelope(spec: WalkEnvelopeSpec, out_dir: str | Path, *, fmus: Mapp
 def write_outputs(res: WalkEnvelopeResult, out: Path, plot: bool = True) -> list[Path]:
     """The table (CSV, JSON with every run's record) and the plot of ``res`` into ``out``."""
     rows = res.rows()
-    files = [out / TABLE_CSV, out / TABLE_JSON]
-    with open(files[0], "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    detail = [{**row, "runs_detail": [r.to_json() for r in g.records]} for row, g in zip(rows, res.gaits)]
-    files[1].write_bytes(orjson.dumps({"spec": res.spec.to_dict(), "gaits": detail},
-                                      option=orjson.OPT_INDENT_2 | orjson.OPT_SERIALIZE_NUMPY))
+    files = write_tables(rows, [g.records for g in res.gaits], res.spec, "gaits", out / TABLE_CSV, out / TABLE_JSON)
     if plot:
         files.append(plot_walk_envelope(rows, out / PLOT, res.spec))
     return files
