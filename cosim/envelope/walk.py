@@ -262,7 +262,10 @@ def plot_walk_envelope(rows: Sequence[Mapping[str, Any]], path: str | Path, spec
     bad = np.array([float(r["first_failing_speed"]) for r in rows])
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     x = np.arange(len(rows))
-    ax.bar(x, top, color="tab:green", alpha=0.8, label="top speed passing every criterion")
+    changed = sorted(k.split("criteria.", 1)[1] + f"={v}" for k, v in (spec.sets if spec is not None else {}).items()
+                     if "criteria." in k)
+    ax.bar(x, top, color="tab:green", alpha=0.8,
+           label="top speed passing every criterion" + (" (changed: " + ", ".join(changed) + ")" if changed else ""))
     has = np.isfinite(bad)
     ax.plot(x[has], bad[has], "x", color="tab:red", ms=10, mew=2, label="first failing speed")
     for i, r in enumerate(rows):
