@@ -19,7 +19,7 @@ import numpy as np
 from fmpy import calloc, free, read_model_description
 
 from cosim.fmu_cache import process_cache
-from fmus.variables import VariableTableError, element_names, split_name  # noqa: F401 (element_names re-exported)
+from fmus.variables import VariableTableError, element_names, group_by_signal, split_name  # noqa: F401 (element_names re-exported)
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 REAL = ("Real", "Float64")
@@ -116,13 +116,7 @@ class Fmu:
 
     def signal_names(self, causality: str) -> dict[str, list[str]]:
         """Variables of a causality grouped by signal: ``{"q": ["q[1]", ...], "dt": ["dt"]}`` in VR order."""
-        groups: dict[str, list[tuple[int, str]]] = {}
-        for v in self.md.modelVariables:
-            if v.causality != causality:
-                continue
-            base, i = split_name(v.name)
-            groups.setdefault(base, []).append((i or 0, v.name))
-        return {b: [n for _, n in sorted(lst)] for b, lst in groups.items()}
+        return {b: [v.name for v in vs] for b, vs in group_by_signal(self.md.modelVariables, causality).items()}
 
     def port(self, names: Sequence[str], causality: str | tuple[str, ...], what: str) -> Port:
         """A preallocated buffer block for ``names`` (all Real, or all Integer)."""

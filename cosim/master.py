@@ -34,7 +34,8 @@ from cosim.master_defaults import MASTER_DEFAULTS
 from cosim.mcap_log import RunLogger
 from cosim.scenario import Schedule
 from cosim.step_log import BATCH_STEPS, StepLogger
-from cosim.param_overrides import parameter_groups, resolve_overrides
+from cosim.param_overrides import resolve_overrides
+from fmus.variables import group_by_signal
 
 
 class SignalError(CosimError):
@@ -106,7 +107,7 @@ class CoSimulation:
         over = self.parameters.get(role, {})
         if not over:
             return ports
-        groups = parameter_groups(fmu.md.modelVariables)
+        groups = group_by_signal(fmu.md.modelVariables, "parameter")
         for name, value in over.items():
             scalars = resolve_overrides(role, groups, {name: value}, Path(fmu.path).name)
             p = fmu.port([s.name for s in scalars], "parameter", f"--set {role}.{name}")

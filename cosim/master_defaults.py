@@ -4,7 +4,9 @@ scenario, ``--set master.NAME=VALUE``, the master's and the run logger's keyword
 - ``h`` (s): the macro step (communication step of every FMU and of the plant);
 - ``tf_rate``, ``scene_rate`` (Hz): how often ``/tf`` and ``/scene`` (with the /log events) are written;
 - ``flush_period`` (s of simulated time): the longest span of the log a killed run may lose;
-- ``interface_damping`` (1): the share of the implicit interface damping (docs/cosimulation.md).
+- ``interface_damping`` (1): the scale of the implicit interface damper of :mod:`cosim.coupling` relative to
+  the actuators' torque-velocity slope at stick (0 couples the actuators fully explicitly, unstable at
+  h = 1 ms; docs/cosimulation.md).
 """
 from __future__ import annotations
 

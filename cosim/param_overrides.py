@@ -12,12 +12,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 import numpy as np
 
 from cosim.scenario import ScenarioError
-from fmus.variables import VariableTableError, split_name
+from fmus.variables import VariableTableError, group_by_signal, split_name
 
 INTEGER_TYPES = ("Integer", "Int32")
 
@@ -36,32 +36,23 @@ class ScalarOverride:
     variable: Any  # the fmpy ModelVariable
 
 
-def parameter_groups(model_variables: Sequence[Any], causality: str = "parameter") -> dict[str, list[Any]]:
-    """The variables of ``causality`` grouped by signal, each group in element order
-    (``{"Kp": [Kp[1], Kp[2], Kp[3]], "mu": [mu]}``)."""
-    groups: dict[str, list[tuple[int, Any]]] = {}
-    for v in model_variables:
-        if v.causality == causality:
-            base, i = split_name(v.name)
-            groups.setdefault(base, []).append((i or 0, v))
-    return {b: [v for _, v in sorted(lst, key=lambda t: t[0])] for b, lst in groups.items()}
-
-
 def read_groups(fmu: str | Path, causality: str = "parameter") -> dict[str, list[Any]]:
-    """:func:`parameter_groups` of an FMU file's modelDescription."""
+    """The variables of ``causality`` of an FMU file's modelDescription by signal
+    (:func:`fmus.variables.group_by_signal`)."""
     from fmpy import read_model_description
 
-    return parameter_groups(read_model_description(str(fmu)).modelVariables, causality)
+    return group_by_signal(read_model_description(str(fmu)).modelVariables, causality)
 
 
-def _is_number(v: Any) -> bool:
+def is_number(v: Any) -> bool:
+    """A real number (int or float, numpy ones too), not a bool."""
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
 
 def resolve_overrides(role: str, groups: Mapping[str, list[Any]], overrides: Mapping[str, Any],
                       fmu_name: str = "", prefix: str = "--set ") -> list[ScalarOverride]:
     """The scalar assignments of ``overrides`` (name -> number or list of numbers) on the parameters
-    ``groups`` (:func:`parameter_groups`); a :class:`ParameterOverrideError` names the first bad one."""
+    ``groups`` (:func:`fmus.variables.group_by_signal`, :func:`read_groups`); a :class:`ParameterOverrideError` names the first bad one."""
     where = f" ({fmu_name})" if fmu_name else ""
     out: list[ScalarOverride] = []
     for name, value in overrides.items():
@@ -83,7 +74,7 @@ def resolve_overrides(role: str, groups: Mapping[str, list[Any]], overrides: Map
             raise ParameterOverrideError(f"{label}: {len(variables)} values or one for all expected, got {len(vals)}")
         for var, v in zip(variables, vals * len(variables) if len(vals) == 1 else vals):
             integer = var.type in INTEGER_TYPES
-            if not _is_number(v) or not math.isfinite(float(v)) or (integer and float(v) != int(v)):
+            if not is_number(v) or not math.isfinite(float(v)) or (integer and float(v) != int(v)):
                 kind = "an integer" if integer else "a number"
                 raise ParameterOverrideError(f"{label}={value!r}: {var.name} takes {kind} "
                                              f"({var.description or 'see the FMU'}; start {var.start})")

@@ -32,13 +32,9 @@ from controller.description import RobotDescription
 from controller.interface import PARAMS
 from cosim.master_defaults import MASTER_DEFAULTS, POSITIVE
 from cosim.scenario import OPTIONAL_KEYS, Scenario, ScenarioError, Schedule, load_scenario
-from cosim.param_overrides import read_groups, resolve_overrides
+from cosim.param_overrides import is_number as _is_number, read_groups, resolve_overrides
 
 NAMESPACES = ("controller", "actuators", "plant", "scenario", "master")
-#: master settings and their defaults: macro step (s), /tf and /scene rates (Hz), flush period (s), and the
-#: interface damping (scale of the implicit interface damper of cosim.coupling relative to the actuators'
-#: torque-velocity slope at stick; 0 couples the actuators fully explicitly, unstable at h = 1 ms)
-_POSITIVE = POSITIVE
 
 
 @dataclass
@@ -56,10 +52,6 @@ class RunSetup:
     @property
     def h(self) -> float:
         return self.master["h"]
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
 
 def _kind(v: Any) -> str:
@@ -130,7 +122,7 @@ def _master(settings: Mapping[str, Any]) -> dict[str, float]:
         if not _is_number(v) or not math.isfinite(float(v)):
             raise ScenarioError(f"--set master.{k}={v!r}: give a finite number, e.g. master.{k}={MASTER_DEFAULTS[k]}")
         master[k] = float(v)
-    for k in _POSITIVE:
+    for k in POSITIVE:
         if not master[k] > 0:
             raise ScenarioError(f"master.{k} = {master[k]} must be > 0 (default {MASTER_DEFAULTS[k]})")
     if master["interface_damping"] < 0:

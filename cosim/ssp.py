@@ -40,8 +40,6 @@ NS = {
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
     "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
-#: SSD component -> the FMU it holds (fmus/build/fmi<v>/<name>.fmu)
-COMPONENTS = COMPONENT_FMUS
 #: the plant outputs written as connectors although nothing in the system reads them (what a tool records)
 RECORDED = ("body_pose", "foot_force")
 PARAMETER_SET = "scenario"
@@ -71,7 +69,7 @@ def fmu_files(fmi: int, build: bool = True) -> dict[str, Path]:
 
     paths = ensure_fmus(fmi, build)
     out = {"controller": paths["controller"], "actuators": paths["actuators"],
-           "plant": fmu_path(COMPONENTS["plant"], fmi), "disturbance": fmu_path(COMPONENTS["disturbance"], fmi)}
+           "plant": fmu_path(COMPONENT_FMUS["plant"], fmi), "disturbance": fmu_path(COMPONENT_FMUS["disturbance"], fmi)}
     for comp, step in (("plant", "plant_fmu"), ("disturbance", "fmus")):
         if not out[comp].exists():
             raise SspExportError(f"{out[comp]} is missing: run `robot3 build` (step {step})")
@@ -172,7 +170,7 @@ def _ssd(name: str, description: str, connectors: Mapping[str, list[tuple[str, s
          "<ssd:SystemStructureDescription " + " ".join(f'xmlns:{k}="{v}"' for k, v in NS.items())
          + f' name={quoteattr(name)} version="1.0">',
          f'  <ssd:System name="robot3" description={quoteattr(description)}>', "    <ssd:Elements>"]
-    for comp, fmu in COMPONENTS.items():
+    for comp, fmu in COMPONENT_FMUS.items():
         x.append(f'      <ssd:Component name="{comp}" type="application/x-fmu-sharedlibrary" '
                  f'source="resources/{fmu}.fmu">')
         x.append("        <ssd:Connectors>")
@@ -208,7 +206,7 @@ def system_connections(connections: tuple[Connection, ...]) -> list[tuple[str, s
     """One SSD connection per scalar of every table connection between two components."""
     out = []
     for c in connections:
-        if c.source in COMPONENTS and c.target in COMPONENTS:
+        if c.source in COMPONENT_FMUS and c.target in COMPONENT_FMUS:
             for a, b in zip(element_names(c.output, c.size), element_names(c.input, c.size)):
                 out.append((c.source, a, c.target, b))
     return out
@@ -240,7 +238,7 @@ def export_ssp(scenario: str, out: str | Path, *, fmi: int = 3, sets: Mapping[st
     params["disturbance"] = wrench_parameters(sch, connections)
     integers = {comp: _integer_variables(path) for comp, path in fmus.items()}
     conns = system_connections(connections)
-    connectors: dict[str, list[tuple[str, str]]] = {comp: [] for comp in COMPONENTS}
+    connectors: dict[str, list[tuple[str, str]]] = {comp: [] for comp in COMPONENT_FMUS}
     for a, ac, b, bc in conns:
         if (ac, "output") not in connectors[a]:
             connectors[a].append((ac, "output"))
@@ -256,7 +254,7 @@ def export_ssp(scenario: str, out: str | Path, *, fmi: int = 3, sets: Mapping[st
     with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", ssd)
         for comp, path in fmus.items():
-            z.write(path, f"resources/{COMPONENTS[comp]}.fmu")
+            z.write(path, f"resources/{COMPONENT_FMUS[comp]}.fmu")
             z.writestr(f"parameters/{comp}.ssv", _ssv(params[comp], integers[comp]))
     return SspSystem(out, ssd, params, conns, h, n, fmi)
 
@@ -285,4 +283,4 @@ def validate_ssd(path: str | Path) -> list[str]:
     return problems
 
 
-__all__ = ["COMPONENTS", "SspExportError", "SspSystem", "export_ssp", "validate_ssd", "escape"]
+__all__ = ["SspExportError", "SspSystem", "export_ssp", "validate_ssd", "escape"]

@@ -29,7 +29,8 @@ from lxml import etree
 
 from controller.interface import N_JOINTS
 from cosim.fmu import Fmu
-from cosim.ssp import COMPONENTS, NS, PARAMETER_SET
+from cosim.connections import COMPONENT_FMUS
+from cosim.ssp import NS, PARAMETER_SET
 from fmus.variables import element_names
 
 RECORD = element_names("body_pose", 6) + element_names("q", N_JOINTS)
@@ -102,7 +103,7 @@ def run_own(ssp: str | Path, mode: str = "gauss-seidel", n_steps: int | None = N
     tmp = tempfile.mkdtemp(prefix="robot3-ssp-")
     with zipfile.ZipFile(ssp) as z:
         z.extractall(tmp)
-    order = [c for c in COMPONENTS if c in sysd.components]  # the table's Gauss-Seidel order
+    order = [c for c in COMPONENT_FMUS if c in sysd.components]  # the table's Gauss-Seidel order
     fmus = {c: Fmu(c, Path(tmp) / sysd.components[c]) for c in order}
     inputs: dict[str, list[tuple[str, str, str]]] = {c: [] for c in order}
     for a, ac, b, bc in sysd.connections:

@@ -27,7 +27,7 @@ import numpy as np
 
 from controller.description import LEG_NAMES, load_robot
 from controller.interface import INPUTS, layout, standing_input
-from fmus.variables import split_name
+from fmus.variables import group_by_signal
 
 REPO = Path(__file__).resolve().parents[1]
 REFERENCE_DIR = REPO / "tests" / "data" / "reference"
@@ -146,13 +146,10 @@ def run(fmu_path: Path, name: str) -> Trajectory:
         vr = {v.name: v.valueReference for v in md.modelVariables}
         script = SCRIPTS[name]()
 
-        by_signal: dict[str, list[tuple[int, str]]] = {}
-        for v in md.modelVariables:
-            base, i = split_name(v.name)
-            by_signal.setdefault(base, []).append((i or 0, v.name))
+        by_signal = group_by_signal(md.modelVariables)
 
         def names(sig: str) -> list[str]:
-            return [n for _, n in sorted(by_signal.get(sig, []))]
+            return [v.name for v in by_signal.get(sig, [])]
 
         def set_inputs(k: int) -> None:
             for sig, val in script(k).items():

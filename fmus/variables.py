@@ -115,6 +115,18 @@ def split_name(name: str) -> tuple[str, int | None]:
     return base, int(rest[:-1])
 
 
+def group_by_signal(model_variables: Sequence, causality: str | None = None) -> dict[str, list]:
+    """Scalar variables (anything with ``name`` and ``causality``, e.g. fmpy's ModelVariable) grouped by the
+    signal they belong to (:func:`split_name`), each group in element order; only those of ``causality``
+    unless it is None: ``{"Kp": [Kp[1], Kp[2], Kp[3]], "mu": [mu]}``."""
+    groups: dict[str, list[tuple[int, object]]] = {}
+    for v in model_variables:
+        if causality is None or v.causality == causality:
+            base, i = split_name(v.name)
+            groups.setdefault(base, []).append((i or 0, v))
+    return {b: [v for _, v in sorted(lst, key=lambda t: t[0])] for b, lst in groups.items()}
+
+
 def scalar_name(signal: Signal, i: int) -> str:
     """``name`` for size-1 signals, else ``name[i+1]`` (1-based, FMI 2 structured naming)."""
     return element_names(signal.name, signal.size)[i]

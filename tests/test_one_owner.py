@@ -152,14 +152,15 @@ def test_parameter_overrides_have_one_resolver():
     assert {"cosim/run_setup.py", "cosim/master.py", "cosim/ssp.py"} <= users, users
     from types import SimpleNamespace
 
-    from cosim.param_overrides import ParameterOverrideError, parameter_groups, resolve_overrides
+    from cosim.param_overrides import ParameterOverrideError, resolve_overrides
+    from fmus.variables import group_by_signal
 
     def var(name, lo=0.0, hi=10.0, typ="Real"):
         return SimpleNamespace(name=name, causality="parameter", type=typ, min=lo, max=hi, start=1.0, unit="",
                                description="")
 
-    groups = parameter_groups([var("Kp[2]"), var("Kp[1]"), var("mu"), var("n", typ="Integer"),
-                               SimpleNamespace(name="q[1]", causality="input")])
+    groups = group_by_signal([var("Kp[2]"), var("Kp[1]"), var("mu"), var("n", typ="Integer"),
+                               SimpleNamespace(name="q[1]", causality="input")], "parameter")
     assert [v.name for v in groups["Kp"]] == ["Kp[1]", "Kp[2]"] and "q" not in groups
     got = resolve_overrides("controller", groups, {"Kp": 3.0, "mu": 0.5, "Kp[2]": 4.0, "n": 2})
     assert [(s.name, s.value) for s in got] == [("Kp[1]", 3.0), ("Kp[2]", 3.0), ("mu", 0.5), ("Kp[2]", 4.0),

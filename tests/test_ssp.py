@@ -11,7 +11,8 @@ from lxml import etree
 
 from cosim.cli import main as robot3
 from cosim.connections import CONNECTIONS
-from cosim.ssp import COMPONENTS, NS, SspExportError, export_ssp, validate_ssd
+from cosim.connections import COMPONENT_FMUS as COMPONENTS
+from cosim.ssp import NS, SspExportError, export_ssp, validate_ssd
 from cosim.ssp_run import read_system
 
 SHOVE = {"scenario": {"settle": 0.1, "shove.duration": 0.1, "shove.force": 30.0}, "plant": {"mu": 0.7},

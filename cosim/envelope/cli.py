@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any, Callable
 
 
 def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> argparse.ArgumentParser:
@@ -85,19 +86,7 @@ def cmd_envelope(args: argparse.Namespace) -> int:
         print(f"robot3 envelope: {exc}", file=sys.stderr)
         return 2
     print(f"robot3 envelope: {spec.directions} directions of {spec.shove_duration:g} s shoves -> {out}", flush=True)
-    try:
-        res = run_envelope(spec, out, fmus=fmus, serial=args.serial, scheduler=args.scheduler, n_workers=args.workers,
-                           timeout_s=args.timeout, mcap=args.mcap, retry_errors=args.retry_errors,
-                           progress=not args.no_progress)
-    except KeyboardInterrupt:
-        print(f"robot3 envelope: interrupted; finished runs are in {out}; run the same command again to continue",
-              file=sys.stderr)
-        return 130
-    print(res.report.summary())
-    print(format_table(res.rows()))
-    for f in res.files:
-        print(f"wrote {f}")
-    return 0
+    return _run_and_report(run_envelope, spec, out, fmus, args, format_table)
 
 
 def cmd_walk_envelope(args: argparse.Namespace) -> int:
@@ -127,10 +116,17 @@ def cmd_walk_envelope(args: argparse.Namespace) -> int:
         return 2
     print(f"robot3 envelope: top walking speed of {', '.join(spec.gaits)} ({spec.walk_time:g} s walks) -> {out}",
           flush=True)
+    return _run_and_report(run_walk_envelope, spec, out, fmus, args, format_table)
+
+
+def _run_and_report(run: Callable[..., Any], spec: Any, out: Path, fmus: Any, args: argparse.Namespace,
+                    format_table: Callable[[Any], str]) -> int:
+    """Run a study (``run_envelope`` or ``run_walk_envelope``) with the command line's execution options and
+    print its report, table and files; 130 when interrupted (the finished runs stay journaled)."""
     try:
-        res = run_walk_envelope(spec, out, fmus=fmus, serial=args.serial, scheduler=args.scheduler,
-                                n_workers=args.workers, timeout_s=args.timeout, mcap=args.mcap,
-                                retry_errors=args.retry_errors, progress=not args.no_progress)
+        res = run(spec, out, fmus=fmus, serial=args.serial, scheduler=args.scheduler, n_workers=args.workers,
+                  timeout_s=args.timeout, mcap=args.mcap, retry_errors=args.retry_errors,
+                  progress=not args.no_progress)
     except KeyboardInterrupt:
         print(f"robot3 envelope: interrupted; finished runs are in {out}; run the same command again to continue",
               file=sys.stderr)
