@@ -379,6 +379,12 @@ def eval_walk(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, pa
     out += [Metric("heading_drift", tr["heading_drift"], *crit("heading_drift_max", "<="), "rad"),
             Metric("lateral_drift", tr["lateral_drift"], *crit("lateral_drift_max", "<="), "m")]
 
+    # air drawn from the supply (the actuators' air_used, summed over the joints) over the window, per metre
+    # travelled along the commanded direction and per second (informational)
+    act = run.signal(TOPIC_ACTUATORS)
+    if "air_used" in act:
+        out += air_metrics(act["t"], act["air_used"], t0, t1, tr["mean_speed"])
+
     # shoves during the walk: how far the body was pushed off its commanded path (informational)
     for i, (ts, _, _) in enumerate(sch.events.get("shoves", [])):
         sw = np.flatnonzero((t >= ts - 1e-9) & (t < min(ts + float(sch.events["shove_period"]), t_end) - 1e-9))
@@ -446,18 +452,27 @@ def eval_walk(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, pa
     return out
 
 
+def air_metrics(t: np.ndarray, air_used: np.ndarray, t0: float, t1: float, mean_speed: float) -> list[Metric]:
+    """``air_per_metre`` (kg/m) and ``air_mass_flow`` (kg/s): the air the joints' valves drew from the supply
+    between ``t0`` and ``t1`` (``air_used``: n x joints, kg since the start, sampled at ``t``), over the distance
+    ``mean_speed (t1 - t0)`` travelled along the commanded direction (NaN if it is not positive) and over the
+    time. The air is linearly interpolated to the window's ends."""
+    total = np.asarray(air_used, dtype=float).reshape(len(t), -1).sum(axis=1)
+    drawn = float(np.interp(t1, t, total) - np.interp(t0, t, total))
+    dist = mean_speed * (t1 - t0)
+    return [Metric("air_per_metre", drawn / dist if dist > 0 else float("nan"), *INFO, "kg/m"),
+            Metric("air_mass_flow", drawn / (t1 - t0), *INFO, "kg/s")]
+
+
 def walk_notes(run: Run) -> list[str]:
     """What the walking evaluation does not measure, said in every walking run's summary.json (``notes``): the
-    air used per metre walked needs the actuators' supply mass flow, which the PneumaticActuators FMU does not
-    output (the log's /actuators topic holds every output it has)."""
+    air used per metre walked needs the actuators' ``air_used`` output (a log of an actuators FMU without it
+    says so here)."""
     outputs = sorted(k for k in run.signal(TOPIC_ACTUATORS) if k not in ("t", "duty"))
-    flows = [k for k in outputs if "mdot" in k or "flow" in k]
-    if flows:
-        return [f"air used per metre walked: not evaluated (the actuators output {', '.join(flows)}; the metric is "
-                "not implemented)"]
-    return [f"air used per metre walked: not evaluated: the actuators FMU has no air mass flow output (its outputs: "
-            f"{', '.join(outputs)}); the chambers' mass flows exist inside the exported Modelica model (mdot_a, "
-            "mdot_b) but are not FMU outputs"]
+    if "air_used" in outputs:
+        return []
+    return [f"air used per metre walked: not evaluated: this log's actuators have no air_used output (their "
+            f"outputs: {', '.join(outputs)}); rebuild the FMUs (robot3 build) and run again"]
 
 
 EVALUATORS: dict[str, Callable[..., list[Metric]]] = {"walk": eval_walk}

@@ -43,7 +43,7 @@ def header_text() -> str:
 #define R3PN_INTERFACE_H
 
 #define R3PN_N_JOINTS {itf.N_JOINTS} /* joints, q order of the robot description */
-#define R3PN_NX_JOINT {itf.NX_JOINT} /* states per joint: p_a, m_a, p_b, m_b, s_a, s_b */
+#define R3PN_NX_JOINT {itf.NX_JOINT} /* states per joint: p_a, m_a, p_b, m_b, s_a, s_b, m_sup */
 #define R3PN_N_PARAMS {len(itf.API)} /* fields of r3pn_params */
 #define R3PN_N_PR {len(itf.RUNTIME)} /* run-time parameter vector of the generated model */
 

@@ -110,7 +110,7 @@ class Actuators:
 
     @property
     def x(self) -> np.ndarray:
-        """State as a 24 x 6 array (p_a, m_a, p_b, m_b, s_a, s_b)."""
+        """State as a 24 x NX_JOINT array (p_a, m_a, p_b, m_b, s_a, s_b, m_sup)."""
         return np.ctypeslib.as_array(self.state.x).reshape(N, NX_JOINT).copy()
 
     def set_pressures(self, p_a, p_b) -> None:

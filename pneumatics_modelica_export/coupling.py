@@ -19,7 +19,7 @@ import numpy as np
 from controller.description import RobotDescription, load_robot
 
 from .codegen import make_model
-from .discrete import DiscreteModel, OUTPUT_ORDER
+from .discrete import STATE_SHORT, DiscreteModel, OUTPUT_ORDER
 
 
 @lru_cache(maxsize=1)
@@ -50,5 +50,7 @@ def torque_velocity_slope(q: np.ndarray | None = None, qd: np.ndarray | None = N
     q = r.nominal_q if q is None else np.asarray(q, dtype=float)
     qd = np.zeros(n) if qd is None else np.asarray(qd, dtype=float)
     # a physically valid chamber state (atmospheric, valves half open); the slope does not depend on it
-    x = np.tile([r.supply.atmosphere, 1e-6, r.supply.atmosphere, 1e-6, 0.5, 0.5], n)
+    x0 = {"p_a": r.supply.atmosphere, "m_a": 1e-6, "p_b": r.supply.atmosphere, "m_b": 1e-6, "s_a": 0.5, "s_b": 0.5,
+          "m_sup": 0.0}
+    x = np.tile([x0[k] for k in STATE_SHORT], n)
     return np.array(f(x, 0.5 * np.ones(n), q, qd)).ravel()

@@ -18,7 +18,8 @@ and explicit RK4 keeps the generated C free of linear solves.
 Within a macro step the joint angle seen by the model is q + qd (t - t_start), so that the chamber volume
 and its rate dV/dt = A r(q) qd stay consistent.
 
-State order per joint (the C API's R3PN_NX_JOINT = 6): p_a, m_a, p_b, m_b, s_a, s_b.
+State order per joint (the C API's R3PN_NX_JOINT = 7): p_a, m_a, p_b, m_b, s_a, s_b, m_sup (the air drawn
+from the supply, kg).
 """
 from __future__ import annotations
 
@@ -31,12 +32,14 @@ from controller.description.model import RobotDescription
 from controller.interface import N_JOINTS
 
 from .frontend import ExplicitOde
+from .interface import NX_JOINT
 from .modelica_data import JOINT_PARAMS, RUNTIME_PARAMS, global_params, joint_params
 
 STATE_ORDER = ("cylinder.chamberA.p", "cylinder.chamberA.m_in", "cylinder.chamberB.p", "cylinder.chamberB.m_in",
-               "valveA.s", "valveB.s")
-STATE_SHORT = ("p_a", "m_a", "p_b", "m_b", "s_a", "s_b")
-OUTPUT_ORDER = ("tau", "p_a", "p_b", "F", "x", "mdot_a", "mdot_b", "V_a", "V_b")
+               "valveA.s", "valveB.s", "m_drawn")
+STATE_SHORT = ("p_a", "m_a", "p_b", "m_b", "s_a", "s_b", "m_sup")
+NX = len(STATE_ORDER)  # states per joint (interface.NX_JOINT, checked in joint_function)
+OUTPUT_ORDER = ("tau", "p_a", "p_b", "F", "x", "mdot_a", "mdot_b", "V_a", "V_b", "m_supply")
 PWM_SUBSAMPLES = 4  # PWM samples per RK4 stage (see rk4_substep)
 
 
@@ -44,11 +47,11 @@ PWM_SUBSAMPLES = 4  # PWM samples per RK4 stage (see rk4_substep)
 class DiscreteModel:
     """CasADi functions of the discretised model (the ones that are generated as C)."""
 
-    joint_ode: ca.Function      # (t, x6, u3, pj, pr) -> (xdot6, y9)
-    joint_substep: ca.Function  # (t, x6, duty, q, qd, h, pj, pr) -> x6
-    substep: ca.Function        # r3pn_gen_substep: (t, x[144], duty[24], q[24], qd[24], h, pr) -> x[144]
+    joint_ode: ca.Function      # (t, x7, u3, pj, pr) -> (xdot7, y10)
+    joint_substep: ca.Function  # (t, x7, duty, q, qd, h, pj, pr) -> x7
+    substep: ca.Function        # r3pn_gen_substep: (t, x[168], duty[24], q[24], qd[24], h, pr) -> x[168]
     substep_avg: ca.Function    # r3pn_gen_substep_avg: the same for averaged mode (one sample per stage)
-    output: ca.Function         # r3pn_gen_output: (t, x[144], duty[24], q[24], qd[24], pr) -> y[9x24]
+    output: ca.Function         # r3pn_gen_output: (t, x[168], duty[24], q[24], qd[24], pr) -> y[10x24]
     pj: np.ndarray              # per-joint parameters, one row per JOINT_PARAMS entry, one column per joint
     pr_default: np.ndarray      # RUNTIME_PARAMS defaults from the description (averaged mode)
 
@@ -61,7 +64,7 @@ def joint_function(ode: ExplicitOde, robot: RobotDescription | None = None) -> t
     if missing:
         raise KeyError(f"Modelica parameters {sorted(missing)} have no value from the description")
     t = ca.SX.sym("t")
-    x = ca.SX.sym("x", 6)
+    x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", 3)
     pj = ca.SX.sym("pj", len(JOINT_PARAMS))
     pr = ca.SX.sym("pr", len(RUNTIME_PARAMS))
@@ -73,8 +76,11 @@ def joint_function(ode: ExplicitOde, robot: RobotDescription | None = None) -> t
             pvals.append(pr[RUNTIME_PARAMS.index(n)])
         else:
             pvals.append(ca.SX(g[n]))
+    if len(ode.state_names) != NX or NX != NX_JOINT:
+        raise KeyError(f"JointActuator states are {ode.state_names}; expected {STATE_ORDER} "
+                       f"(interface.NX_JOINT = {NX_JOINT})")
     perm = [ode.state_names.index(s) for s in STATE_ORDER]
-    x_model = ca.SX.zeros(6)
+    x_model = ca.SX.zeros(NX)
     for k, i in enumerate(perm):
         x_model[i] = x[k]
     if list(ode.input_names) != ["duty", "q", "qd"]:
@@ -98,7 +104,7 @@ def rk4_substep(f: ca.Function, subsamples: int = PWM_SUBSAMPLES) -> ca.Function
     common-subexpression elimination, so only the PWM/valve part is evaluated several times).
     ``subsamples=1`` is the averaged-mode variant (no time dependence: one evaluation per stage)."""
     t, h, duty, q, qd = (ca.SX.sym(n) for n in ("t", "h", "duty", "q", "qd"))
-    x = ca.SX.sym("x", 6)
+    x = ca.SX.sym("x", NX)
     pj = ca.SX.sym("pj", f.size1_in(3))
     pr = ca.SX.sym("pr", f.size1_in(4))
 
@@ -121,16 +127,16 @@ def rk4_substep(f: ca.Function, subsamples: int = PWM_SUBSAMPLES) -> ca.Function
 
 
 def _map24(step1: ca.Function, pj: np.ndarray, name: str) -> ca.Function:
-    """The 24-joint sub-step (t, x[144], duty, q, qd, h, pr) -> x[144] of a one-joint sub-step."""
+    """The 24-joint sub-step (t, x[168], duty, q, qd, h, pr) -> x[168] of a one-joint sub-step."""
     t, h = ca.MX.sym("t"), ca.MX.sym("h")
-    x = ca.MX.sym("x", 6 * N_JOINTS)
+    x = ca.MX.sym("x", NX * N_JOINTS)
     duty, q, qd = (ca.MX.sym(n, N_JOINTS) for n in ("duty", "q", "qd"))
     pr = ca.MX.sym("pr", step1.size1_in(7))
     ones = ca.DM.ones(1, N_JOINTS)
     step24 = step1.map(N_JOINTS, "serial")
-    Xn = step24(t * ones, ca.reshape(x, 6, N_JOINTS), duty.T, q.T, qd.T, h * ones, ca.DM(pj),
+    Xn = step24(t * ones, ca.reshape(x, NX, N_JOINTS), duty.T, q.T, qd.T, h * ones, ca.DM(pj),
                 ca.repmat(pr, 1, N_JOINTS))
-    return ca.Function(name, [t, x, duty, q, qd, h, pr], [ca.reshape(Xn, 6 * N_JOINTS, 1)],
+    return ca.Function(name, [t, x, duty, q, qd, h, pr], [ca.reshape(Xn, NX * N_JOINTS, 1)],
                        ["t", "x", "duty", "q", "qd", "h", "pr"], ["x_next"])
 
 
@@ -143,10 +149,10 @@ def build_discrete(ode: ExplicitOde, robot: RobotDescription | None = None) -> D
     substep = _map24(step1, pj, "substep")
     substep_avg = _map24(rk4_substep(f, subsamples=1), pj, "substep_avg")
     t = ca.MX.sym("t")
-    x = ca.MX.sym("x", 6 * N_JOINTS)
+    x = ca.MX.sym("x", NX * N_JOINTS)
     duty, q, qd = (ca.MX.sym(n, N_JOINTS) for n in ("duty", "q", "qd"))
     pr = ca.MX.sym("pr", len(RUNTIME_PARAMS))
-    X = ca.reshape(x, 6, N_JOINTS)
+    X = ca.reshape(x, NX, N_JOINTS)
     ones = ca.DM.ones(1, N_JOINTS)
     out24 = f.map(N_JOINTS, "serial")
     U = ca.vertcat(duty.T, q.T, qd.T)
@@ -161,7 +167,7 @@ def stiffness_report(model: DiscreteModel, n_samples: int = 400, seed: int = 0) 
     piston over the stroke, duty in [0, 1]); returns the largest |lambda| (1/s), the implied RK4
     stability limit on the sub-step (s) and the fastest time constant 1/|lambda|_max (s)."""
     f = model.joint_ode
-    x = ca.SX.sym("x", 6)
+    x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", 3)
     t = ca.SX.sym("t")
     pj_s = ca.SX.sym("pj", model.pj.shape[0])
@@ -182,7 +188,7 @@ def stiffness_report(model: DiscreteModel, n_samples: int = 400, seed: int = 0) 
                 return rng.uniform(p_lo, p_hi)
             return p_hi * (1 - rng.uniform(0, 2e-3)) if rng.uniform() < 0.5 else p_lo * (1 + rng.uniform(0, 2e-3))
         s_a = rng.choice([0.0, 1.0, rng.uniform(0, 1)])
-        xs = [pressure(), 0.0, pressure(), 0.0, s_a, 1.0 - s_a]
+        xs = [pressure(), 0.0, pressure(), 0.0, s_a, 1.0 - s_a, 0.0]
         us = [rng.uniform(0, 1), qmid + rng.uniform(-1.0, 1.0), 0.0]  # includes both stroke ends
         ev = np.linalg.eigvals(np.array(jac(0.0, xs, us, pj, pr)))
         ev = ev[np.abs(ev) > 1e-9]

@@ -34,7 +34,7 @@ __all__ = ["N_JOINTS", "NX_JOINT", "DEFAULT_SUBSTEP", "JOINT_PARAMS", "Param", "
            "Signal", "INPUTS", "OUTPUTS", "Flag", "FLAGS", "param", "name_of", "defaults", "validate",
            "input_starts", "flags_text"]
 #: states per joint: p_a, m_a, p_b, m_b and the two spool positions
-NX_JOINT = 6
+NX_JOINT = 7  # p_a, m_a, p_b, m_b, s_a, s_b, m_sup (discrete.STATE_ORDER)
 #: default internal RK4 sub-step (s); docs/pneumatics.md gives the stiffness and accuracy argument
 DEFAULT_SUBSTEP = 2e-4
 #: JointActuator parameters that differ per joint (the linkage and the PWM carrier's phase), in this order
@@ -174,6 +174,8 @@ OUTPUTS: tuple[Signal, ...] = (
     Signal("p_b", "Pa", "rod-chamber absolute pressure"),
     Signal("force", "N", "piston force of one cylinder (positive extending)"),
     Signal("x", "m", "piston position (0 retracted .. stroke)"),
+    Signal("air_used", "kg", "air mass drawn from the supply by the joint's valve pair since the start "
+           "(both valves, all the joint's cylinders)"),
 )
 
 

@@ -69,14 +69,16 @@ def robot3_actuators_modelica(robot: RobotDescription | None = None) -> str:
              '    input Real qd[24](each unit="rad/s") "Joint velocities";\n',
              '    output Real tau[24](each unit="N.m") "Joint torques";\n',
              '    output Real p_a[24](each unit="Pa") "Cap-chamber pressures";\n',
-             '    output Real p_b[24](each unit="Pa") "Rod-chamber pressures";\n']
+             '    output Real p_b[24](each unit="Pa") "Rod-chamber pressures";\n',
+             '    output Real m_supply[24](each unit="kg") "Air drawn from the supply per joint since t = 0";\n']
     for j, jp in zip(r.joints, joint_params(r)):
         mods = ", ".join(f"{k}={jp[k]!r}" for k in JOINT_PARAMS)
         lines.append(f'    JointActuator {j.name}({mods}, switching=switching,\n      {gmods}) "joint {j.name}";\n')
     lines.append("  equation\n")
     for i, j in enumerate(r.joints, start=1):
         lines.append(f"    {j.name}.duty = duty[{i}]; {j.name}.q = q[{i}]; {j.name}.qd = qd[{i}];\n")
-        lines.append(f"    tau[{i}] = {j.name}.tau; p_a[{i}] = {j.name}.p_a; p_b[{i}] = {j.name}.p_b;\n")
+        lines.append(f"    tau[{i}] = {j.name}.tau; p_a[{i}] = {j.name}.p_a; p_b[{i}] = {j.name}.p_b; "
+                     f"m_supply[{i}] = {j.name}.m_supply;\n")
     lines.append("  end Robot3Actuators;\n")
     lines.append(END)
     return "".join(lines)

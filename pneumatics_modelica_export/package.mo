@@ -217,6 +217,7 @@ package pneumatics_modelica_export "Robot III pneumatics: PWM-driven 3-way valve
     output Real mdot_b(unit="kg/s") "Mass flow into the rod chamber of one cylinder";
     output Real V_a(unit="m3") "Cap-chamber volume";
     output Real V_b(unit="m3") "Rod-chamber volume";
+    output Real m_supply(unit="kg") "Air mass drawn from the supply by the joint's two valves since t = 0";
     parameter Real n_cyl(unit="1") "Number of cylinders";
     parameter Length a "Linkage pin distance a";
     parameter Length b "Linkage pin distance b";
@@ -254,6 +255,7 @@ package pneumatics_modelica_export "Robot III pneumatics: PWM-driven 3-way valve
     FlowMultiplier splitA(n=n_cyl) "Cap-side valve flow shared by the cap chambers";
     FlowMultiplier splitB(n=n_cyl) "Rod-side valve flow shared by the rod chambers";
     Linkage linkage(a=a, b=b, phi0=phi0, sgn=sgn, n_cyl=n_cyl, stroke=stroke) "Mounting geometry";
+    Real m_drawn(unit="kg", start=0.0, fixed=true) "Air mass that left the supply through both valves since t = 0";
   equation
     valveA.duty = duty;
     valveB.duty = duty;
@@ -276,6 +278,9 @@ package pneumatics_modelica_export "Robot III pneumatics: PWM-driven 3-way valve
     mdot_b = cylinder.chamberB.port.m_flow;
     V_a = cylinder.chamberA.V;
     V_b = cylinder.chamberB.V;
+    // the supply paths' flows feed all n_cyl cylinders of the joint (the valves' flows, before the split)
+    der(m_drawn) = valveA.supplyPath.m_flow + valveB.supplyPath.m_flow;
+    m_supply = m_drawn;
   end JointActuator;
 
 // BEGIN GENERATED Robot3Actuators (python -m pneumatics_modelica_export.modelica_data; do not edit)
@@ -287,6 +292,7 @@ package pneumatics_modelica_export "Robot III pneumatics: PWM-driven 3-way valve
     output Real tau[24](each unit="N.m") "Joint torques";
     output Real p_a[24](each unit="Pa") "Cap-chamber pressures";
     output Real p_b[24](each unit="Pa") "Rod-chamber pressures";
+    output Real m_supply[24](each unit="kg") "Air drawn from the supply per joint since t = 0";
     JointActuator LF_bcz(n_cyl=1.0, a=0.03, b=0.09, phi0=1.570796, sgn=1.0, pwm_phase=0.0, switching=switching,
       p_supply=790800.0, p_atm=101300.0, T=293.15, kappa=1.4, C=3e-09, delay_open=0.003, delay_close=0.003, f_pwm=50.0, V_dead=3.5e-06, R_gas=287.0, b_crit=0.3, r_lam=0.999, bore=0.01905, rod=0.00635, stroke=0.038, F_s=10.0, F_c=6.0, v_s=0.01, b_v=40.0) "joint LF_bcz";
     JointActuator LF_bcy(n_cyl=1.0, a=0.03, b=0.09, phi0=1.570796, sgn=1.0, pwm_phase=0.5, switching=switching,
@@ -337,53 +343,53 @@ package pneumatics_modelica_export "Robot III pneumatics: PWM-driven 3-way valve
       p_supply=790800.0, p_atm=101300.0, T=293.15, kappa=1.4, C=3e-09, delay_open=0.003, delay_close=0.003, f_pwm=50.0, V_dead=3.5e-06, R_gas=287.0, b_crit=0.3, r_lam=0.999, bore=0.01905, rod=0.00635, stroke=0.038, F_s=10.0, F_c=6.0, v_s=0.01, b_v=40.0) "joint RR_ft";
   equation
     LF_bcz.duty = duty[1]; LF_bcz.q = q[1]; LF_bcz.qd = qd[1];
-    tau[1] = LF_bcz.tau; p_a[1] = LF_bcz.p_a; p_b[1] = LF_bcz.p_b;
+    tau[1] = LF_bcz.tau; p_a[1] = LF_bcz.p_a; p_b[1] = LF_bcz.p_b; m_supply[1] = LF_bcz.m_supply;
     LF_bcy.duty = duty[2]; LF_bcy.q = q[2]; LF_bcy.qd = qd[2];
-    tau[2] = LF_bcy.tau; p_a[2] = LF_bcy.p_a; p_b[2] = LF_bcy.p_b;
+    tau[2] = LF_bcy.tau; p_a[2] = LF_bcy.p_a; p_b[2] = LF_bcy.p_b; m_supply[2] = LF_bcy.m_supply;
     LF_bcx.duty = duty[3]; LF_bcx.q = q[3]; LF_bcx.qd = qd[3];
-    tau[3] = LF_bcx.tau; p_a[3] = LF_bcx.p_a; p_b[3] = LF_bcx.p_b;
+    tau[3] = LF_bcx.tau; p_a[3] = LF_bcx.p_a; p_b[3] = LF_bcx.p_b; m_supply[3] = LF_bcx.m_supply;
     LF_cf.duty = duty[4]; LF_cf.q = q[4]; LF_cf.qd = qd[4];
-    tau[4] = LF_cf.tau; p_a[4] = LF_cf.p_a; p_b[4] = LF_cf.p_b;
+    tau[4] = LF_cf.tau; p_a[4] = LF_cf.p_a; p_b[4] = LF_cf.p_b; m_supply[4] = LF_cf.m_supply;
     LF_ft.duty = duty[5]; LF_ft.q = q[5]; LF_ft.qd = qd[5];
-    tau[5] = LF_ft.tau; p_a[5] = LF_ft.p_a; p_b[5] = LF_ft.p_b;
+    tau[5] = LF_ft.tau; p_a[5] = LF_ft.p_a; p_b[5] = LF_ft.p_b; m_supply[5] = LF_ft.m_supply;
     LM_bcy.duty = duty[6]; LM_bcy.q = q[6]; LM_bcy.qd = qd[6];
-    tau[6] = LM_bcy.tau; p_a[6] = LM_bcy.p_a; p_b[6] = LM_bcy.p_b;
+    tau[6] = LM_bcy.tau; p_a[6] = LM_bcy.p_a; p_b[6] = LM_bcy.p_b; m_supply[6] = LM_bcy.m_supply;
     LM_bcx.duty = duty[7]; LM_bcx.q = q[7]; LM_bcx.qd = qd[7];
-    tau[7] = LM_bcx.tau; p_a[7] = LM_bcx.p_a; p_b[7] = LM_bcx.p_b;
+    tau[7] = LM_bcx.tau; p_a[7] = LM_bcx.p_a; p_b[7] = LM_bcx.p_b; m_supply[7] = LM_bcx.m_supply;
     LM_cf.duty = duty[8]; LM_cf.q = q[8]; LM_cf.qd = qd[8];
-    tau[8] = LM_cf.tau; p_a[8] = LM_cf.p_a; p_b[8] = LM_cf.p_b;
+    tau[8] = LM_cf.tau; p_a[8] = LM_cf.p_a; p_b[8] = LM_cf.p_b; m_supply[8] = LM_cf.m_supply;
     LM_ft.duty = duty[9]; LM_ft.q = q[9]; LM_ft.qd = qd[9];
-    tau[9] = LM_ft.tau; p_a[9] = LM_ft.p_a; p_b[9] = LM_ft.p_b;
+    tau[9] = LM_ft.tau; p_a[9] = LM_ft.p_a; p_b[9] = LM_ft.p_b; m_supply[9] = LM_ft.m_supply;
     LR_bct.duty = duty[10]; LR_bct.q = q[10]; LR_bct.qd = qd[10];
-    tau[10] = LR_bct.tau; p_a[10] = LR_bct.p_a; p_b[10] = LR_bct.p_b;
+    tau[10] = LR_bct.tau; p_a[10] = LR_bct.p_a; p_b[10] = LR_bct.p_b; m_supply[10] = LR_bct.m_supply;
     LR_cf.duty = duty[11]; LR_cf.q = q[11]; LR_cf.qd = qd[11];
-    tau[11] = LR_cf.tau; p_a[11] = LR_cf.p_a; p_b[11] = LR_cf.p_b;
+    tau[11] = LR_cf.tau; p_a[11] = LR_cf.p_a; p_b[11] = LR_cf.p_b; m_supply[11] = LR_cf.m_supply;
     LR_ft.duty = duty[12]; LR_ft.q = q[12]; LR_ft.qd = qd[12];
-    tau[12] = LR_ft.tau; p_a[12] = LR_ft.p_a; p_b[12] = LR_ft.p_b;
+    tau[12] = LR_ft.tau; p_a[12] = LR_ft.p_a; p_b[12] = LR_ft.p_b; m_supply[12] = LR_ft.m_supply;
     RF_bcz.duty = duty[13]; RF_bcz.q = q[13]; RF_bcz.qd = qd[13];
-    tau[13] = RF_bcz.tau; p_a[13] = RF_bcz.p_a; p_b[13] = RF_bcz.p_b;
+    tau[13] = RF_bcz.tau; p_a[13] = RF_bcz.p_a; p_b[13] = RF_bcz.p_b; m_supply[13] = RF_bcz.m_supply;
     RF_bcy.duty = duty[14]; RF_bcy.q = q[14]; RF_bcy.qd = qd[14];
-    tau[14] = RF_bcy.tau; p_a[14] = RF_bcy.p_a; p_b[14] = RF_bcy.p_b;
+    tau[14] = RF_bcy.tau; p_a[14] = RF_bcy.p_a; p_b[14] = RF_bcy.p_b; m_supply[14] = RF_bcy.m_supply;
     RF_bcx.duty = duty[15]; RF_bcx.q = q[15]; RF_bcx.qd = qd[15];
-    tau[15] = RF_bcx.tau; p_a[15] = RF_bcx.p_a; p_b[15] = RF_bcx.p_b;
+    tau[15] = RF_bcx.tau; p_a[15] = RF_bcx.p_a; p_b[15] = RF_bcx.p_b; m_supply[15] = RF_bcx.m_supply;
     RF_cf.duty = duty[16]; RF_cf.q = q[16]; RF_cf.qd = qd[16];
-    tau[16] = RF_cf.tau; p_a[16] = RF_cf.p_a; p_b[16] = RF_cf.p_b;
+    tau[16] = RF_cf.tau; p_a[16] = RF_cf.p_a; p_b[16] = RF_cf.p_b; m_supply[16] = RF_cf.m_supply;
     RF_ft.duty = duty[17]; RF_ft.q = q[17]; RF_ft.qd = qd[17];
-    tau[17] = RF_ft.tau; p_a[17] = RF_ft.p_a; p_b[17] = RF_ft.p_b;
+    tau[17] = RF_ft.tau; p_a[17] = RF_ft.p_a; p_b[17] = RF_ft.p_b; m_supply[17] = RF_ft.m_supply;
     RM_bcy.duty = duty[18]; RM_bcy.q = q[18]; RM_bcy.qd = qd[18];
-    tau[18] = RM_bcy.tau; p_a[18] = RM_bcy.p_a; p_b[18] = RM_bcy.p_b;
+    tau[18] = RM_bcy.tau; p_a[18] = RM_bcy.p_a; p_b[18] = RM_bcy.p_b; m_supply[18] = RM_bcy.m_supply;
     RM_bcx.duty = duty[19]; RM_bcx.q = q[19]; RM_bcx.qd = qd[19];
-    tau[19] = RM_bcx.tau; p_a[19] = RM_bcx.p_a; p_b[19] = RM_bcx.p_b;
+    tau[19] = RM_bcx.tau; p_a[19] = RM_bcx.p_a; p_b[19] = RM_bcx.p_b; m_supply[19] = RM_bcx.m_supply;
     RM_cf.duty = duty[20]; RM_cf.q = q[20]; RM_cf.qd = qd[20];
-    tau[20] = RM_cf.tau; p_a[20] = RM_cf.p_a; p_b[20] = RM_cf.p_b;
+    tau[20] = RM_cf.tau; p_a[20] = RM_cf.p_a; p_b[20] = RM_cf.p_b; m_supply[20] = RM_cf.m_supply;
     RM_ft.duty = duty[21]; RM_ft.q = q[21]; RM_ft.qd = qd[21];
-    tau[21] = RM_ft.tau; p_a[21] = RM_ft.p_a; p_b[21] = RM_ft.p_b;
+    tau[21] = RM_ft.tau; p_a[21] = RM_ft.p_a; p_b[21] = RM_ft.p_b; m_supply[21] = RM_ft.m_supply;
     RR_bct.duty = duty[22]; RR_bct.q = q[22]; RR_bct.qd = qd[22];
-    tau[22] = RR_bct.tau; p_a[22] = RR_bct.p_a; p_b[22] = RR_bct.p_b;
+    tau[22] = RR_bct.tau; p_a[22] = RR_bct.p_a; p_b[22] = RR_bct.p_b; m_supply[22] = RR_bct.m_supply;
     RR_cf.duty = duty[23]; RR_cf.q = q[23]; RR_cf.qd = qd[23];
-    tau[23] = RR_cf.tau; p_a[23] = RR_cf.p_a; p_b[23] = RR_cf.p_b;
+    tau[23] = RR_cf.tau; p_a[23] = RR_cf.p_a; p_b[23] = RR_cf.p_b; m_supply[23] = RR_cf.m_supply;
     RR_ft.duty = duty[24]; RR_ft.q = q[24]; RR_ft.qd = qd[24];
-    tau[24] = RR_ft.tau; p_a[24] = RR_ft.p_a; p_b[24] = RR_ft.p_b;
+    tau[24] = RR_ft.tau; p_a[24] = RR_ft.p_a; p_b[24] = RR_ft.p_b; m_supply[24] = RR_ft.m_supply;
   end Robot3Actuators;
 // END GENERATED Robot3Actuators
   annotation(Documentation(info="<html>

@@ -20,6 +20,7 @@ import numpy as np
 from controller.description import load_robot
 from pneumatics_modelica_export import clib
 from pneumatics_modelica_export.codegen import export
+from pneumatics_modelica_export.discrete import STATE_ORDER
 from pneumatics_modelica_export.frontend import causalise, load_dae
 from pneumatics_modelica_export.modelica_data import global_params, joint_params
 
@@ -60,25 +61,42 @@ def _reference_integrator(reltol: float):
     return ca.integrator("ref", "cvodes", {"x": x, "p": p, "t": s, "ode": dt * xdot}, 0.0, 1.0, opts)
 
 
+#: the supply-air integral: a state of the model that feeds back into nothing
+SUPPLY_STATE = "m_drawn"
+SUPPLY_FLOWS = ("valveA.supplyPath.m_flow", "valveB.supplyPath.m_flow")
+
+
 @functools.lru_cache(maxsize=4)
 def _idas_integrator(reltol: float):
     """IDAS on the *implicit* pymoca residual (der_x and the algebraic variables as IDAS algebraic
     unknowns, solved by IDAS's own Newton): independent of the causalisation too. Algebraic variables are
-    excluded from the error test (their scales span 1e-6 kg/s to 1e6 Pa)."""
+    excluded from the error test (their scales span 1e-6 kg/s to 1e6 Pa). The supply-air integral
+    (``SUPPLY_STATE``, and the output equal to it) is left out of the DAE and integrated instead as IDAS's
+    quadrature of the two supply paths' algebraic flows: its states are x without it, its quadrature qf."""
     dae = _dae()
     s = ca.SX.sym("s")
     t_off, dt, t_pwm, duty, q0, qd = (ca.SX.sym(n) for n in ("t_off", "dt", "t_pwm", "duty", "q0", "qd"))
-    x = ca.vertcat(*dae.x)
-    z = ca.vertcat(*dae.der_x, *dae.alg)
+    k_sup = dae.state_names.index(SUPPLY_STATE)
+    keep = [k for k in range(len(dae.x)) if k != k_sup]
+    x_sup, dx_sup = dae.x[k_sup], dae.der_x[k_sup]
+    out_sup = [a for a, n in zip(dae.alg, dae.alg_names) if n == "m_supply"]
+    alg = [a for a, n in zip(dae.alg, dae.alg_names) if n != "m_supply"]
+    x = ca.vertcat(*[dae.x[k] for k in keep])
+    z = ca.vertcat(*[dae.der_x[k] for k in keep], *alg)
     u = {"duty": duty, "q": q0 + qd * (t_off + dt * s), "qd": qd}
-    res = ca.vertcat(*dae.residual)
+    dropped = ca.vertcat(x_sup, dx_sup, *out_sup)
+    rows = [r for r in dae.residual if not ca.depends_on(r, dropped)]
+    assert len(rows) == len(dae.residual) - 1 - len(out_sup)
+    res = ca.vertcat(*rows)
     res = ca.substitute(res, ca.vertcat(*dae.u), ca.vertcat(*[u[n] for n in dae.input_names]))
     res = ca.substitute(res, dae.t, t_pwm)  # time appears only in the PWM carrier
+    flow = sum(dae.alg[dae.alg_names.index(n)] for n in SUPPLY_FLOWS)
     p = ca.vertcat(t_off, dt, t_pwm, duty, q0, qd, *dae.p)
     opts = {"abstol": 1e-4, "reltol": reltol, "calc_ic": False, "suppress_algebraic": True,
             "max_num_steps": 100000}
-    return ca.integrator("ref_idas", "idas", {"x": x, "z": z, "p": p, "t": s, "ode": dt * ca.vertcat(*dae.der_x),
-                                              "alg": res}, 0.0, 1.0, opts)
+    return ca.integrator("ref_idas", "idas", {"x": x, "z": z, "p": p, "t": s,
+                                              "ode": dt * ca.vertcat(*[dae.der_x[k] for k in keep]),
+                                              "alg": res, "quad": dt * flow}, 0.0, 1.0, opts)
 
 
 def model_params(joint: int, **overrides: float) -> dict[str, float]:
@@ -90,16 +108,14 @@ def model_params(joint: int, **overrides: float) -> dict[str, float]:
 
 def reference_run(joint: int, x0: np.ndarray, segments, q0: float, qd: float, switching: bool,
                   reltol: float = 1e-10, solver: str = "cvodes", **overrides: float) -> tuple[np.ndarray, np.ndarray]:
-    """Reference run (``solver`` cvodes or idas) of the DAE from state x0 (C order p_a m_a p_b m_b s_a s_b) over duty ``segments``
-    [(t_end, duty), ...] sampled every 1 ms. Returns times (s) and states (n x 6, C order)."""
+    """Reference run (``solver`` cvodes or idas) of the DAE from state x0 (C order p_a m_a p_b m_b s_a s_b m_sup) over duty ``segments``
+    [(t_end, duty), ...] sampled every 1 ms. Returns times (s) and states (n x NX_JOINT, C order)."""
     dae = _dae()
     I = _reference_integrator(reltol) if solver == "cvodes" else _idas_integrator(reltol)
     par = model_params(joint, switching=1.0 if switching else 0.0, **overrides)
     pm = np.array([par[n] for n in dae.param_names])
-    c_order = ("cylinder.chamberA.p", "cylinder.chamberA.m_in", "cylinder.chamberB.p", "cylinder.chamberB.m_in",
-               "valveA.s", "valveB.s")
-    perm = [dae.state_names.index(n) for n in c_order]
-    x = np.zeros(6)
+    perm = [dae.state_names.index(n) for n in STATE_ORDER]  # the C order
+    x = np.zeros(len(STATE_ORDER))
     x[perm] = x0
     f_pwm, phase = par["f_pwm"], par["pwm_phase"]  # the carrier time * f_pwm + phase (interleaved PWM)
     t, ts, xs = 0.0, [0.0], [x0.copy()]
@@ -122,9 +138,17 @@ def reference_run(joint: int, x0: np.ndarray, segments, q0: float, qd: float, sw
                 ode = _ode()
                 uk = dict(duty=duty, q=q0 + qd * t, qd=qd)
                 uk = [uk[n] for n in dae.input_names]
-                z0 = np.concatenate([np.array(ode.f(0.5 * (t + t1), x, uk, pm)[0]).ravel(),
-                                     np.array(ode.alg(0.5 * (t + t1), x, uk, pm)).ravel()])
-                r = I(x0=x, z0=z0, p=pk)
+                k_sup = dae.state_names.index(SUPPLY_STATE)
+                keep = [k for k in range(len(dae.x)) if k != k_sup]
+                xdot0 = np.array(ode.f(0.5 * (t + t1), x, uk, pm)[0]).ravel()
+                alg0 = np.array(ode.alg(0.5 * (t + t1), x, uk, pm)).ravel()
+                alg0 = alg0[[k for k, n in enumerate(dae.alg_names) if n != "m_supply"]]
+                z0 = np.concatenate([xdot0[keep], alg0])
+                r = I(x0=x[keep], z0=z0, p=pk)
+                x_next = x.copy()
+                x_next[keep] = np.array(r["xf"]).ravel()
+                x_next[k_sup] = x[k_sup] + float(r["qf"])
+                r = {"xf": x_next}
             x = np.array(r["xf"]).ravel()
             if any(abs(t1 - g) < 1e-12 for g in grid):
                 ts.append(t1)

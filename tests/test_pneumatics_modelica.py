@@ -8,6 +8,7 @@ import pytest
 
 from _pneumatics_support import ROBOT, _dae, _ode, model_params
 from pneumatics_modelica_export.errors import PneumaticsParameterError, StaleModelicaError
+from pneumatics_modelica_export.interface import NX_JOINT
 from pneumatics_modelica_export.modelica_data import (PACKAGE_MO, check_package, global_params,
                                                       robot3_actuators_modelica, validate_params)
 
@@ -95,7 +96,7 @@ def test_robot3_actuators_translates_with_description_values():
     from pneumatics_modelica_export.frontend import PACKAGE_DIR, PACKAGE_NAME, _pymoca_model
 
     m = _pymoca_model(PACKAGE_DIR, f"{PACKAGE_NAME}.Robot3Actuators")
-    assert len(m.states) == 24 * 6
+    assert len(m.states) == 24 * NX_JOINT
     vals = {p.symbol.name(): p.value for p in m.parameters}
     g = global_params()
     for j in ROBOT.joints:

@@ -11,7 +11,7 @@ from controller.description import load_robot
 from controller.description.model import rpy_matrix
 from cosim.metrics import rpy_matrices
 from cosim.scenario import Scenario, Schedule
-from cosim.walk_metrics import (LIFTOFF, STANCE, SWING, TOUCHDOWN, commanded_path, distance_to_polyline,
+from cosim.walk_metrics import (LIFTOFF, STANCE, SWING, TOUCHDOWN, air_metrics, commanded_path, distance_to_polyline,
                                 eval_walk, intervals, joint_limit_margin, polygon_margin, posture_errors, rms,
                                 settle_after, stability_margin, stance_force_min, stance_slips, swing_clearances,
                                 travel_metrics, walk_window)
@@ -326,9 +326,13 @@ def _synthetic_walk(robot):
     return plant, ctl, sch
 
 
+AIR_RATE = 2.0e-5  # kg/s per joint drawn by the synthetic actuators
+
+
 class _Run:
     def __init__(self, plant: dict, controller: dict):
-        self._topics = {"/plant": plant, "/controller": controller}
+        actuators = {"t": plant["t"], "air_used": np.outer(plant["t"], np.full(24, AIR_RATE))}
+        self._topics = {"/plant": plant, "/controller": controller, "/actuators": actuators}
 
     def signal(self, topic: str) -> dict:
         return self._topics[topic]
@@ -351,6 +355,9 @@ def test_eval_walk_on_a_synthetic_tripod_walk(robot):
     assert m["mean_speed"].value == pytest.approx(u @ d / (t1 - t0), rel=1e-9)
     assert m["speed_error"].value == pytest.approx(u @ d / (t1 - t0) / V_CMD - 1.0, rel=1e-6)
     assert m["speed_error"].passed
+    # the air: 24 joints at AIR_RATE over the window's distance along the command
+    assert m["air_mass_flow"].value == pytest.approx(24 * AIR_RATE, rel=1e-9)
+    assert m["air_per_metre"].value == pytest.approx(24 * AIR_RATE / (u @ d / (t1 - t0)), rel=1e-9)
     assert m["heading_drift"].value == pytest.approx(YR * (t1 - START), rel=1e-9)
     d_all = np.array([V_TRUE, VY]) * (t1 - START)
     assert m["lateral_drift"].value == pytest.approx(abs(np.array([-u[1], u[0]]) @ d_all), rel=1e-9)
@@ -378,3 +385,16 @@ def test_eval_walk_too_short_is_not_evaluated(robot):
     out = eval_walk(sc, robot, _Run(plant, ctl), sch, {})
     assert out and all(not x.evaluated for x in out)
     assert all("whole gait cycles" in x.reason for x in out)
+
+
+def test_air_metrics_of_a_constant_draw():
+    # 24 joints drawing 1e-5 kg/s each from t = 0.2 s (zero before), sampled at 1 ms; the window 1 .. 3 s at
+    # 0.1 m/s: 2 s x 2.4e-4 kg/s = 4.8e-4 kg over 0.2 m -> 2.4e-3 kg/m, whatever the sampling
+    t = np.arange(0.0, 4.0, H)
+    rate = np.full(24, 1e-5)
+    air = np.outer(np.clip(t - 0.2, 0.0, None), rate)
+    m = {x.name: x.value for x in air_metrics(t, air, 1.0005, 3.0005, 0.1)}
+    assert m["air_mass_flow"] == pytest.approx(24e-5, rel=1e-12)
+    assert m["air_per_metre"] == pytest.approx(24e-5 * 2.0 / 0.2, rel=1e-12)
+    # no travel along the command: not a number, not a division by zero
+    assert np.isnan({x.name: x.value for x in air_metrics(t, air, 1.0, 3.0, 0.0)}["air_per_metre"])

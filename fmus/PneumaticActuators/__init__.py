@@ -1,8 +1,8 @@
 """PneumaticActuators FMU: the Robot III valves, cylinders and linkages (pneumatics C API, r3pn_) as FMI 2/3 CS.
 
 Inputs ``duty[24]`` (cap-side valve duty, the rod-side valve is complementary), ``q[24]``, ``qd[24]``;
-outputs ``tau[24]``, the chamber pressures ``p_a[24]``/``p_b[24]``, piston force and position and the
-``flags`` of the last step; parameters: the run-time fields of ``r3pn_params`` (supply pressure, drive
+outputs ``tau[24]``, the chamber pressures ``p_a[24]``/``p_b[24]``, piston force and position, the air
+drawn from the supply since the start ``air_used[24]`` (kg) and the ``flags`` of the last step; parameters: the run-time fields of ``r3pn_params`` (supply pressure, drive
 mode, internal RK4 sub-step, gas, valve and volume data).  All parameters are ``fixed`` (set before
 exitInitializationMode): the C API has no way to change them without re-initialising the chambers.
 
@@ -55,7 +55,7 @@ def _table() -> tuple[FmuVariable, ...]:
 TABLE = _table()
 
 #: FMU output (``interface.OUTPUTS``) -> row of the exported model's output function (``discrete.OUTPUT_ORDER``)
-_MODEL_ROW = {"tau": "tau", "p_a": "p_a", "p_b": "p_b", "force": "F", "x": "x"}
+_MODEL_ROW = {"tau": "tau", "p_a": "p_a", "p_b": "p_b", "force": "F", "x": "x", "air_used": "m_supply"}
 #: r3pn_init's settling step is min(1 ms, 1 / lambda(C, kappa, T, V_dead), valve lags)
 #: (pneumatic_actuators.c, r3pn_init and r3pn_lambda_estimate): these parameters shape the settled state too
 _SETTLE_STEP_PARAMS = ("sonic_conductance", "heat_capacity_ratio", "temperature", "dead_volume", "valve_delay_open",

@@ -158,8 +158,9 @@ int r3pn_init(r3pn_state *s, const r3pn_params *p)
         for (k = 0; k < R3PN_NX_JOINT; ++k) {
             if (!r3pn_finite(s->x[i * R3PN_NX_JOINT + k])) return R3PN_ERR_INTERNAL;
         }
-        s->x[i * R3PN_NX_JOINT + 1] = 0.0; /* net inflow masses count from t = 0 */
+        s->x[i * R3PN_NX_JOINT + 1] = 0.0; /* net inflow masses and the supply air count from t = 0 */
         s->x[i * R3PN_NX_JOINT + 3] = 0.0;
+        s->x[i * R3PN_NX_JOINT + 6] = 0.0;
         s->x[i * R3PN_NX_JOINT + 4] = 0.5;
         s->x[i * R3PN_NX_JOINT + 5] = 0.5;
     }
@@ -230,12 +231,13 @@ static int r3pn_write_outputs(r3pn_state *s, const double *duty, const double *q
     res[0] = y;
     if (r3pn_gen_output(arg, res, s->iw, s->w, 0) != 0) return R3PN_ERR_INTERNAL;
     for (i = 0; i < R3PN_N_JOINTS; ++i) {
-        const double *yi = y + R3PN_GEN_N_OUT * i; /* tau p_a p_b F x mdot_a mdot_b V_a V_b */
+        const double *yi = y + R3PN_GEN_N_OUT * i; /* tau p_a p_b F x mdot_a mdot_b V_a V_b m_supply */
         out->tau[i] = yi[0];
         out->p_a[i] = yi[1];
         out->p_b[i] = yi[2];
         out->force[i] = yi[3];
         out->x[i] = yi[4];
+        out->air_used[i] = yi[9];
         if (yi[4] < 0.0 || yi[4] > R3PN_GEN_STROKE) flags |= R3PN_FLAG_END_STOP;
     }
     out->flags = flags;
