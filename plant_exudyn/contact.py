@@ -66,6 +66,13 @@ class Linearisation:
     delta: np.ndarray  # (k, 3) deflections at x_L
     centres: np.ndarray  # (S, 3) all site centres at x_L
     foot_jv: np.ndarray  # (L, 3, n) foot-centre Jacobians (sensors)
+    # jac and foot_jv stacked (k + L, 3, n): one batched product per state gives the sites' and the foot
+    # centres' motion (each block is the same product as on its own)
+    stacked: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.stacked is None:
+            self.stacked = np.concatenate([self.jac, self.foot_jv])
 
 
 class ContactModel:
@@ -94,6 +101,7 @@ class ContactModel:
         # re-linearisation bounds the motion in between to about relinearise_dx times the body size)
         self.margin = 5e-3 + 2.0 * self.h
         self._legs = np.arange(self.n_feet)
+        self._xv = np.empty((kin.n, 2))  # (x - x_L, v) of the state being evaluated (C order, as column_stack)
         self.reset()
 
     def reset(self) -> None:
@@ -107,14 +115,16 @@ class ContactModel:
         self.lin: Linearisation | None = None
         self.changed = True  # the law (set or linearisation) changed since it was last written to the solver
         self.pending = False  # the last check wanted a change the solver did not solve for (see begin_step)
-        self._cache = None  # (linearisation, x, v, end_values) of the last evaluation
+        self._cache = None  # (linearisation, state bytes, end_values, foot motion) of the last evaluation
         self._since = 0
         self._snapshot = None
+        self._shared = False  # active, slip, slip_dir, delta are the snapshot's arrays (copy before writing)
         self._t0 = None
 
     def set_state(self, active: np.ndarray, delta: np.ndarray) -> None:
         """Preset the contact set and deflections (reset with preload): ``active`` sites stick with
         deflections ``delta`` (S, 3)."""
+        self._own()
         self.active[:] = active
         self.slip[:] = False
         self.delta[:] = delta
@@ -126,11 +136,22 @@ class ContactModel:
     def end_values(self, x: np.ndarray, v: np.ndarray):
         """Gap, normal force, stick-law tangential force, tangential velocity and deflection of the
         candidate sites at state (x, v) from the linear law (cached for the last state)."""
+        return self._evaluate(x, v)[0]
+
+    def _evaluate(self, x: np.ndarray, v: np.ndarray):
+        """(end_values, foot-centre motion (L, 3, 2)) at state (x, v), cached for the last state (a state is
+        the same if its bytes are)."""
         lin, law = self.lin, self.law
         c = self._cache
-        if c is not None and c[0] is lin and np.array_equal(c[1], x) and np.array_equal(c[2], v):
-            return c[3]
-        both = lin.jac @ np.column_stack((x - lin.x, v))  # (k, 3, 2): displacement and velocity
+        key = x.tobytes() + v.tobytes()
+        if c is not None and c[0] is lin and c[1] == key:
+            return c[2], c[3]
+        xv = self._xv
+        np.subtract(x, lin.x, out=xv[:, 0])
+        xv[:, 1] = v
+        motion = lin.stacked @ xv  # (k + L, 3, 2): displacement and velocity of the sites, then the feet
+        k = len(lin.sites)
+        both, feet = motion[:k], motion[k:]
         n = lin.normal
         dnv = np.einsum("kij,ki->kj", both, n)  # normal parts (k, 2)
         dn, vn = dnv[:, 0], dnv[:, 1]
@@ -141,8 +162,8 @@ class ContactModel:
         delta = lin.delta + tang[:, :, 0]
         ft = -law.k_t * delta - law.d_t * vt
         out = (gap, fn, ft, vt, delta)
-        self._cache = (lin, x.copy(), v.copy(), out)
-        return out
+        self._cache = (lin, key, out, feet)
+        return out, feet
 
     def linearisation(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """K, D (n x n) and F (n) of the contact law for the current set (zeros if no site is in contact)."""
@@ -172,13 +193,13 @@ class ContactModel:
         if self._t0 is not None and abs(t0 - self._t0) < 1e-12 and self._snapshot is not None:
             (self.active, self.slip, self.slip_dir, self.delta, self.lin, self._since,
              self.changed) = self._snapshot
-            self.active, self.slip = self.active.copy(), self.slip.copy()
-            self.slip_dir, self.delta = self.slip_dir.copy(), self.delta.copy()
+            self._shared = True
             self.changed = True
         else:
             self._since += 1
-            self._snapshot = (self.active.copy(), self.slip.copy(), self.slip_dir.copy(), self.delta.copy(),
-                              self.lin, self._since, self.changed)
+            # the snapshot shares the arrays; whatever writes them first copies them (_own)
+            self._snapshot = (self.active, self.slip, self.slip_dir, self.delta, self.lin, self._since, self.changed)
+            self._shared = True
         self._t0 = t0
         self.switched[:] = 0
         lin = self.lin
@@ -192,6 +213,13 @@ class ContactModel:
             self._consistent(x0, v0)
         return relin or self.changed
 
+    def _own(self) -> None:
+        """Copy the set and deflection arrays before writing them if the step's snapshot shares them."""
+        if self._shared:
+            self.active, self.slip = self.active.copy(), self.slip.copy()
+            self.slip_dir, self.delta = self.slip_dir.copy(), self.delta.copy()
+            self._shared = False
+
     def _consistent(self, x0: np.ndarray, v0: np.ndarray) -> None:
         """Make the set consistent with the law at the step start: no pulling normal force, no free site
         inside the terrain (and pressing), no sticking force outside the cone."""
@@ -204,6 +232,7 @@ class ContactModel:
         mag = np.sqrt((ft * ft).sum(axis=1))
         slide = act & ~off & ~self.slip[i] & (mag > law.mu * fn)
         if off.any() or on.any() or slide.any():
+            self._own()
             self.active[i[off]] = False
             self.active[i[on]] = True
             self.slip[i[off | on]] = False
@@ -214,6 +243,7 @@ class ContactModel:
 
     def _linearise(self, x0: np.ndarray) -> None:
         law, kin, nf = self.law, self.kin, self.n_feet
+        self._own()
         old = self.lin
         if old is not None:  # carry the deflections to x0 (return mapping for slipping sites)
             _, fn, _, vt, delta = self.end_values(x0, np.zeros_like(x0))
@@ -293,6 +323,7 @@ class ContactModel:
         if not change.any():
             return 0
         idx = i[change]
+        self._own()
         self.active[i[separate]] = False
         self.active[i[touch]] = True
         self.slip[i[separate | touch | to_stick]] = False
@@ -309,9 +340,8 @@ class ContactModel:
         terrain points below the feet (c - (g + r) n), forces on every site (zero for sites not in contact),
         in-contact and slip flags."""
         lin, law, nf = self.lin, self.law, self.n_feet
-        fv = lin.foot_jv @ np.column_stack((x - lin.x, v))  # (L, 3, 2)
+        (gap, fn, ft, _, _), fv = self._evaluate(x, v)  # fv: (L, 3, 2) foot-centre displacement and velocity
         feet = lin.centres[:nf] + fv[:, :, 0]
-        gap, fn, ft, _, _ = self.end_values(x, v)
         i = lin.sites
         act = self.active[i]
         f = fn[:, None] * lin.normal + ft

@@ -69,6 +69,7 @@ class Robot3Plant:
         self._shove_point = np.zeros(3)
         self._shove_moment = np.zeros(3)
         self._shove_q = None  # the shove's generalized force at _x0 (None: not computed for this state)
+        self._shove_set = self._moment_set = False  # a nonzero force or moment / moment is held
         self._stops = np.zeros(self.n_joints, dtype=np.int8)  # -1 lower engaged, +1 upper, 0 none
         self._servo_kp = np.zeros(self.n_joints)
         self._servo_kd = np.zeros(self.n_joints)
@@ -78,8 +79,10 @@ class Robot3Plant:
         self._tvec = np.zeros(lay.n)  # generalized force buffer (jointForceVector)
         self._f_contact = np.zeros(lay.n)  # the contact law's F (linear element), without the shove
         self._shove_on = False  # the linear element's force vector holds a shove
-        self.timing = {"exchange": 0.0, "sensors": 0.0, "contact": 0.0, "apply": 0.0, "run": 0.0, "steps": 0,
-                       "contact_iterations": 0}
+        # wall-clock split (s) and counts, accumulated over runs; "solver": Exudyn's solver alone (its own CPU
+        # time without the Python user functions, from its timers), "run": the solver runs' wall time in all
+        self.timing = {"exchange": 0.0, "sensors": 0.0, "contact": 0.0, "apply": 0.0, "run": 0.0, "solver": 0.0,
+                       "steps": 0, "contact_iterations": 0}
         self._build()
         self.reset()
 
@@ -176,6 +179,7 @@ class Robot3Plant:
         self._shove_force[:] = 0.0
         self._shove_point[:] = 0.0
         self._shove_moment[:] = 0.0
+        self._shove_set = self._moment_set = False
         self._stops[:] = 0
         self._any_stop = False
         self._servo_kp[:] = 0.0
@@ -229,6 +233,8 @@ class Robot3Plant:
             raise PlantConfigError("set_shove: force_xyz_world, point_body and moment_world must be 3 finite values "
                                    "each")
         self._shove_force[:], self._shove_point[:], self._shove_moment[:] = f, p, m
+        self._shove_set = bool(f.any() or m.any())
+        self._moment_set = bool(m.any())
         self._shove_q = None
 
     # ------------------------------------------------------------------ per step
@@ -250,9 +256,9 @@ class Robot3Plant:
             shove_changed = True
         else:
             shove_changed = self._shove_on
-        if np.any(self._shove_force) or np.any(self._shove_moment):
+        if self._shove_set:
             if self._shove_q is None:  # once per state (a changed contact set rewrites it at the same state)
-                mom = self._shove_moment if np.any(self._shove_moment) else None
+                mom = self._shove_moment if self._moment_set else None
                 self._shove_q = self.kin.body_point_force(self._x0, self._shove_point, self._shove_force, mom)
             mbs.SetObjectParameter(self._linear, "forceVector", self._f_contact + self._shove_q)
             self._shove_on = True
@@ -411,12 +417,16 @@ class Robot3Plant:
         ok, err_text = True, ""
         try:
             ok = exu.SolveDynamic(self.mbs, s, solverType=exu.DynamicSolverType.GeneralizedAlpha,
-                                  updateInitialValues=True, storeSolver=False)
+                                  updateInitialValues=True, storeSolver=True)
         except Exception as exc:  # Exudyn raises when it gives up
             ok, err_text = False, str(exc)
         finally:
             self.timing["run"] += time.perf_counter() - t0
             ps, self._pre_step = self._pre_step, None
+            solver = self.mbs.sys.pop("dynamicSolver", None)
+            self.mbs.sys.pop("simulationSettings", None)
+            if solver is not None:  # Exudyn's own CPU time of the run, without the Python user functions
+                self.timing["solver"] += max(0.0, solver.timer.total - solver.timer.python)
         sd = self.mbs.systemData
         t_now = float(sd.GetTime())
         self.timing["steps"] += ps["k"]

@@ -29,7 +29,9 @@ def simulation_settings(cfg: PlantConfig) -> exu.SimulationSettings:
     ti.adaptiveStepRecoverySteps = 10
     s.solution.file.write = False
     s.solution.sensors.active = False
-    s.show.computationTime = False
+    # Exudyn's CPU-time statistics: the plant reads the solver's own time (total minus the Python user functions)
+    # after each run (Robot3Plant.timing["solver"]); printed only when verbose
+    s.show.computationTime = True
     s.show.statistics = False
     s.parallel.numberOfThreads = 1
     s.linearSolver.solverType = exu.LinearSolverType.EigenDense

@@ -114,6 +114,9 @@ def main() -> int:
         print(f"  plant solver steps per macro step {pt['steps'] / steps:.2f}, contact-set repeats per step "
               f"{pt.get('contact_iterations', 0) / steps:.3f}, contact model {pt.get('contact', 0) / steps * 1e6:.1f} "
               f"us/step, sensors {pt.get('sensors', 0) / steps * 1e6:.1f} us/step")
+    if pt.get("solver"):  # Exudyn's own CPU time without the plant's Python user functions, same run
+        print(f"  Exudyn's solver alone {pt['solver'] / steps * 1e6:8.1f} us/step: plant-to-solver ratio "
+              f"{t['plant'] / pt['solver']:.2f} (goal <= 1.3)")
     print(f"  RTF target >= 1: {'met' if s['real_time_factor'] >= 1 else 'NOT met'}")
     print(f"  MCAP {res.mcap} ({res.mcap.stat().st_size / 1e6:.1f} MB), end-to-end wall {s['wall_time']:.1f} s")
     if a.reference:
