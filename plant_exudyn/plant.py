@@ -17,6 +17,7 @@ Sign conventions (checked by tests/test_plant_dynamics.py and tests/test_plant_s
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from typing import TYPE_CHECKING, Callable, Optional, Sequence
@@ -83,6 +84,7 @@ class Robot3Plant:
         # time without the Python user functions, from its timers), "run": the solver runs' wall time in all
         self.timing = {"exchange": 0.0, "sensors": 0.0, "contact": 0.0, "apply": 0.0, "run": 0.0, "solver": 0.0,
                        "steps": 0, "contact_iterations": 0}
+        self._initial_states: dict = {}  # reset's initial states by arguments (_initial_state)
         self._build()
         self.reset()
 
@@ -148,7 +150,7 @@ class Robot3Plant:
                                        f"{body_pose!r}")
         if preload and body_pose is not None:
             raise PlantConfigError("reset: preload=True needs the default standing pose; omit body_pose")
-        init = initial_state(self, q, None if body_pose is None else pose, preload)
+        init = self._initial_state(q, None if body_pose is None else pose, preload)
         x = np.concatenate([init.pose[:3], init.pose[5:2:-1], init.q])  # tree order: x y z yaw pitch roll q
         v = np.zeros(self.layout.n)
         if qd0 is not None:
@@ -190,6 +192,18 @@ class Robot3Plant:
             self.contact.set_state(init.active, init.delta)
         self._begin_step(0.0, coords, coords_t)  # contact outputs for sensors() at t = 0
         self._apply(coords)
+
+    def _initial_state(self, q: np.ndarray, pose: Optional[np.ndarray], preload: bool):
+        """``initial_state`` for these arguments, computed once per plant (the configuration, terrain and
+        description are fixed, so the same arguments give the same state: a sweep worker resets a kept plant
+        for every run).  A copy is returned, so a caller never changes the kept one."""
+        key = (q.tobytes(), None if pose is None else pose.tobytes(), bool(preload))
+        init = self._initial_states.get(key)
+        if init is None:
+            init = self._initial_states[key] = initial_state(self, q, pose, preload)
+        return dataclasses.replace(init, pose=init.pose.copy(), q=init.q.copy(),
+                                   active=None if init.active is None else init.active.copy(),
+                                   delta=None if init.delta is None else init.delta.copy())
 
     @property
     def time(self) -> float:
