@@ -9,6 +9,8 @@ the three agree by construction, as fmpy's ``apply_start_values`` is one path.
 """
 from __future__ import annotations
 
+import functools
+
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,10 +40,19 @@ class ScalarOverride:
 
 def read_groups(fmu: str | Path, causality: str = "parameter") -> dict[str, list[Any]]:
     """The variables of ``causality`` of an FMU file's modelDescription by signal
-    (:func:`fmus.variables.group_by_signal`)."""
+    (:func:`fmus.variables.group_by_signal`); the file is parsed once per process while its size and
+    modification time stay the same (a sweep checks every case against the same FMUs)."""
+    p = Path(fmu)
+    st = p.stat()
+    groups = _read_groups(str(p.resolve()), st.st_size, st.st_mtime_ns, causality)
+    return {k: list(v) for k, v in groups.items()}
+
+
+@functools.lru_cache(maxsize=32)
+def _read_groups(path: str, size: int, mtime_ns: int, causality: str) -> dict[str, list[Any]]:
     from fmpy import read_model_description
 
-    return group_by_signal(read_model_description(str(fmu)).modelVariables, causality)
+    return group_by_signal(read_model_description(path).modelVariables, causality)
 
 
 def is_number(v: Any) -> bool:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import importlib.metadata as im
 import platform
 import time
@@ -88,7 +89,12 @@ def parse_sets(items: Iterable[str]) -> dict[str, dict[str, Any]]:
 
 
 def package_versions() -> dict[str, str]:
-    """Versions of Python and the packages a run depends on (for the run's metadata)."""
+    """Versions of Python and the packages a run depends on (for the run's metadata; read once per process)."""
+    return dict(_package_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _package_versions() -> dict[str, str]:
     out = {"python": platform.python_version(), "platform": platform.platform()}
     for pkg in ("robot3-posture", "numpy", "scipy", "fmpy", "exudyn", "casadi", "mcap", "foxglove-sdk", "protobuf",
                 "orjson", "matplotlib"):
@@ -141,7 +147,8 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
                  plant_wrapper: Callable[[Any], Any] | None = None, fault: Mapping[str, float] | None = None,
                  robot: RobotDescription | None = None, mcap_name: str = "run.mcap",
                  connections: tuple[Connection, ...] = CONNECTIONS, live: LiveOptions | None = None,
-                 on_live: Callable[[str], None] | None = None, controller: str = "fmu") -> RunResult:
+                 on_live: Callable[[str], None] | None = None, controller: str = "fmu",
+                 reuse: Any = None) -> RunResult:
     """Run scenario ``name`` and write its MCAP log, summary.json and plots into ``out_dir``
     (default ``results/<scenario>`` under the current directory).
 
@@ -154,6 +161,9 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
     ``plant_wrapper`` wraps the plant object (fault injection of plant signals in tests).
     ``controller`` "target": the controller runs as the Cortex-M4F program in qemu (processor in the loop,
     :class:`cosim.target.pil.TargetController`, with the PostureController FMU's variables) instead of the FMU.
+    ``reuse``: the plant and FMU instances a sweep worker keeps between runs (:class:`cosim.sweep.reuse.WorkerReuse`:
+    ``plant(robot, config)`` and ``fmu(role, path)``); the run resets them and its results are those of fresh
+    instances.
     """
     from plant_exudyn import Robot3Plant
 
@@ -186,7 +196,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
         outcome: RunOutcome
         plant_timing: dict[str, float] = {}
         try:
-            plant = Robot3Plant(robot, cfg)
+            plant = Robot3Plant(robot, cfg) if reuse is None else reuse.plant(robot, cfg)
             plant.reset(preload=True)  # start standing: the contacts already carry the weight at t = 0
             if master["interface_damping"] > 0:
                 from pneumatics_modelica_export.coupling import torque_velocity_slope
@@ -194,7 +204,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
                 plant = InterfaceDampedPlant(plant, master["interface_damping"] * torque_velocity_slope(robot=robot))
             if plant_wrapper is not None:
                 plant = plant_wrapper(plant)
-            ctrl = paths["controller"]
+            ctrl = paths["controller"] if reuse is None else reuse.fmu("controller", paths["controller"])
             if controller == "target":
                 from cosim.target.pil import TargetController
 

@@ -7,19 +7,25 @@ run), writes its MCAP into the run's scratch folder in the worker's local direct
 ``mcap/`` folder when per-run logs are requested, deleted otherwise) and makes no plots. The summary it
 returns is small: the verdict, ``{metric name: value}``, the run error if the run did not complete, and
 the names of the criteria that failed. ``fault.controller=T`` (or ``fault.actuators=T``) injects a real
-FMU error from simulated time T on through the master's fault hook.
+FMU error from simulated time T on through the master's fault hook. Unless the context says otherwise
+(``RunContext.reuse``, or the environment variable ``ROBOT3_SWEEP_REUSE=0``), the run uses the plant, the controller FMU instance and the robot description the
+worker process keeps between runs (:mod:`cosim.sweep.reuse`), with the results of fresh ones.
 """
 from __future__ import annotations
 
+import os
 import re
 import shutil
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from cosim.sweep.reuse import process_reuse
 from cosim.sweep.runner import RunContext
 from cosim.sweep.spec import Case
 
 _FMI_VERSION = re.compile(rb'fmiVersion\s*=\s*"(\d)')
+#: environment variable: "0" makes every run build fresh plant and FMU instances (benchmarks, comparisons)
+REUSE_ENV = "ROBOT3_SWEEP_REUSE"
 #: ``fault.controller=T`` / ``fault.actuators=T``: the master's fault hook (that FMU's DoStep gets a negative
 #: step size from simulated time T on, a real FMI error) to check what a sweep does with failing runs
 FAULT_PREFIX = "fault."
@@ -103,8 +109,10 @@ def run_cosim(case: Case, ctx: RunContext) -> dict[str, Any]:
         raise FileNotFoundError(f"the sweep shipped no FMU for {missing}; pass fmus=default_fmus(...) to run_sweep")
     sets, fault = split_case(case)
     fmi = fmi_version(ctx.fmus["controller"])
+    reuse = process_reuse() if ctx.reuse and os.environ.get(REUSE_ENV, "1") != "0" else None
     res = run_scenario(case.scenario, fmi=fmi, out_dir=ctx.tmpdir, sets=sets, fmus=dict(ctx.fmus), build=False,
-                       plots=False, fault=fault or None)
+                       plots=False, fault=fault or None, reuse=reuse,
+                       robot=None if reuse is None else reuse.robot())
     s = res.summary
     if ctx.mcap_path is not None and res.mcap.exists():
         ctx.mcap_path.parent.mkdir(parents=True, exist_ok=True)

@@ -30,6 +30,7 @@ from typing import Any, Callable, Mapping, Sequence
 import orjson
 
 from cosim.sweep.results import SPEC_FILE, Journal, RunRecord, ThrottledTable
+from cosim.sweep.reuse import process_reuse
 from cosim.sweep.runner import FMUCache, FMUCachePlugin, execute_case
 from cosim.sweep.spec import Case, SweepSpec
 
@@ -40,6 +41,10 @@ LOCAL_CLUSTER_CONFIG = {
     # no statistical profiler thread sampling the run every 10 ms (its gain was within noise on the shared machine)
     "distributed.worker.profile.enabled": False,
 }
+
+
+#: thread-pool sizes of the numeric libraries, set to 1 in the local cluster's worker processes
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def default_workers() -> int:
@@ -60,6 +65,9 @@ def local_cluster(n_workers: int | None = None, **kwargs: Any) -> Any:
     root = str(Path(__file__).resolve().parents[2])
     path = os.environ.get("PYTHONPATH", "")
     env = {"PYTHONPATH": root + (os.pathsep + path if path else "")}
+    # one thread per worker process: a BLAS or OpenMP pool per worker would put several busy threads on each
+    # core the workers already fill (the runs' matrices are small; their products do not use the pool)
+    env.update({name: "1" for name in THREAD_ENV})
     env.update(kwargs.pop("env", {}))
     with dask.config.set(LOCAL_CLUSTER_CONFIG):
         return LocalCluster(
@@ -282,6 +290,8 @@ def run_cases(
     finally:  # also on Ctrl-C: the table then holds every journaled run
         report.wall_s = time.perf_counter() - t0
         table.flush()
+        if serial:  # the instances this process kept refer to the cache's folders, deleted next
+            process_reuse().release()
         cache.cleanup()
     return report
 

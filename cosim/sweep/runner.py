@@ -45,6 +45,7 @@ class RunContext:
     tmpdir: Path  # private scratch folder of this run, inside the worker's local directory
     mcap_path: Path | None  # where to write this run's MCAP log, or None for no log
     worker: str
+    reuse: bool = True  # the run may use the instances the worker keeps between runs (cosim.sweep.reuse)
 
 
 #: a run function: (case, context) -> summary mapping with at least "passed" (bool) and "metrics" (mapping)

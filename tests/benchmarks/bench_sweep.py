@@ -1,11 +1,17 @@
-"""Benchmark: runs per minute of a 40-run sweep of shortened shoves, serial versus 2 local workers.
+"""Benchmark: runs per minute of a 40-run sweep of shortened shoves, serial versus 2 local workers, and the
+set-up each run costs.
 
 Both sweeps run the same 40 cases (shove force swept over 40 values, duration shortened) in this one call,
 each into its own fresh output folder: first serially in this process, then on a Dask LocalCluster of two
 single-threaded worker processes (cluster start-up included in the timing, and also shown without it).
-Prints runs/min and the ratio.
+Prints runs/min and the ratio (goal of issue 24: at least 1.8x on 2 workers).
 
-    python tests/benchmarks/bench_sweep.py [--runs 40] [--duration 0.04] [--workers 2] [--fmi 2]
+Set-up per run: a third, serial sweep of a quarter of the cases at twice the simulated duration; a run's
+wall time is set-up + duration x cost per simulated second, so set-up = 2 t(D) - t(2 D) from the two serial
+sweeps' mean run times (goal: at most 0.1 s).  Runs on a worker reuse its plant and controller FMU instance
+(cosim.sweep.reuse) unless ``--fresh``.
+
+    python tests/benchmarks/bench_sweep.py [--runs 40] [--duration 0.04] [--workers 2] [--fmi 2] [--fresh]
 """
 from __future__ import annotations
 
@@ -18,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from cosim.sweep.adapter import default_fmus  # noqa: E402
+from cosim.sweep.adapter import REUSE_ENV, default_fmus  # noqa: E402
 from cosim.sweep.execute import local_cluster, run_sweep  # noqa: E402
 from cosim.sweep.spec import build_spec  # noqa: E402
 
@@ -35,14 +41,21 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=0.04, help="simulated seconds per run (one shove at 10 ms)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--fmi", type=int, default=2, choices=(2, 3))
+    ap.add_argument("--fresh", action="store_true", help="no reuse of plant and FMU instances between runs")
     a = ap.parse_args()
-    spec = build_spec(
-        "shove",
-        grids=[f"scenario.shove.force=20:60:{a.runs}"],
-        sets=[f"scenario.duration={a.duration}", "scenario.settle=0.01", "scenario.shove.count=1",
-              "scenario.shove.duration=0.01", f"scenario.shove.period={a.duration - 0.01:.6g}",
-              f"scenario.criteria.return_time={min(0.02, a.duration - 0.01):.6g}"],
-    )
+    if a.fresh:
+        os.environ[REUSE_ENV] = "0"  # read by every run, also on the cluster's workers (they inherit it)
+
+    def shoves(runs: int, duration: float):
+        return build_spec(
+            "shove",
+            grids=[f"scenario.shove.force=20:60:{runs}"],
+            sets=[f"scenario.duration={duration}", "scenario.settle=0.01", "scenario.shove.count=1",
+                  "scenario.shove.duration=0.01", f"scenario.shove.period={duration - 0.01:.6g}",
+                  f"scenario.criteria.return_time={min(0.02, duration - 0.01):.6g}"],
+        )
+
+    spec = shoves(a.runs, a.duration)
     fmus = default_fmus(a.fmi)
     print(f"{a.runs} shortened shoves ({a.duration} s simulated each), {spec.size()} cases; machine: "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}", flush=True)
@@ -53,6 +66,15 @@ def main() -> int:
         wall = time.perf_counter() - t0
         rates["serial"] = 60.0 * rep.ran / wall
         _line("serial", rep, wall)
+        mean_d = sum(r.duration_s for r in rep.records) / max(1, rep.ran)
+        t0 = time.perf_counter()
+        rep2 = run_sweep(shoves(max(2, a.runs // 4), 2 * a.duration), Path(tmp) / "serial-2d", fmus=fmus,
+                         serial=True, progress=False)
+        _line(f"serial {2 * a.duration:g} s", rep2, time.perf_counter() - t0)
+        mean_2d = sum(r.duration_s for r in rep2.records) / max(1, rep2.ran)
+        print(f"{'':>10}  set-up per run {2 * mean_d - mean_2d:.3f} s (2 x {mean_d:.3f} - {mean_2d:.3f} s; goal <= 0.1 s), "
+              f"{(mean_2d - mean_d) / a.duration:.2f} s per simulated second; reuse "
+              f"{'off' if a.fresh else 'on'}", flush=True)
         from distributed import Client
 
         t0 = time.perf_counter()

@@ -1,0 +1,87 @@
+"""A sweep worker's kept plant and FMU instances (cosim.sweep.reuse) give the results of fresh ones, bit for bit.
+
+Each run is the ``shove`` scenario shortened to 30 ms (one 10 ms shove after 10 ms), FMI 2 and 3.  The
+reference runs on fresh instances (``RunContext.reuse=False``); the reused runs come after a run with
+another shove force and after one with other controller parameters and another plant configuration, so the
+kept instances have been stepped, re-initialized and restored before.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.connections import COMPONENT_FMUS, FMU_ROLES
+from cosim.fmu_cache import ExtractedFmus
+from cosim.mcap_read import read_run
+from cosim.sweep.adapter import run_cosim
+from cosim.sweep.reuse import WorkerReuse, process_reuse
+from cosim.sweep.runner import RunContext
+from cosim.sweep.spec import Case
+from cosim.topics import TOPIC_CONTROLLER, TOPIC_PLANT
+from fmus.build import build_fmu
+
+SHORT = {"scenario.settle": 0.01, "scenario.duration": 0.03, "scenario.shove.count": 1,
+         "scenario.shove.duration": 0.01, "scenario.shove.period": 0.02, "scenario.criteria.return_time": 0.015}
+
+
+def _case(i: int, **params) -> Case:
+    return Case(case_id=f"c{i}", scenario="shove", index=i, sample=0, params={**SHORT, **params})
+
+
+def _run(case: Case, fmus: dict, tmp: Path, reuse: bool) -> tuple[dict, dict]:
+    mcap = tmp / f"{case.case_id}-{reuse}.mcap"
+    work = tmp / f"work-{case.case_id}-{reuse}"
+    work.mkdir()
+    out = run_cosim(case, RunContext(fmus=fmus, tmpdir=work, mcap_path=mcap, worker="test", reuse=reuse))
+    run = read_run(mcap)
+    return out, {topic: run.signal(topic) for topic in (TOPIC_PLANT, TOPIC_CONTROLLER)}
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_reused_instances_equal_fresh(version, tmp_path):
+    files = {role: build_fmu(COMPONENT_FMUS[role], version) for role in FMU_ROLES}
+    extracted = ExtractedFmus(tmp_path / "fmus")
+    fmus = {role: extracted.folder(p.read_bytes(), p.name) for role, p in files.items()}
+    target = _case(0, **{"scenario.shove.force": 60.0})
+    fresh, fresh_log = _run(target, fmus, tmp_path, reuse=False)
+    keep = process_reuse()
+    try:
+        others = [_case(1, **{"scenario.shove.force": 20.0}),
+                  _case(2, **{"scenario.shove.force": 40.0, "controller.Kp[1]": 2500.0, "plant.mu": 0.6})]
+        for c in others:
+            _run(c, fmus, tmp_path, reuse=True)
+        assert len(keep._plants) == 2 and len(keep._fmus) == 1  # two plant configurations, one controller
+        reused, reused_log = _run(target, fmus, tmp_path, reuse=True)
+    finally:
+        keep.release()
+    assert reused == fresh
+    assert fresh["metrics"]["shove1.peak_displacement"] > 1e-4  # the shove moved the robot
+    for topic, sig in fresh_log.items():
+        for name, arr in sig.items():
+            np.testing.assert_array_equal(reused_log[topic][name], arr, err_msg=f"{topic}.{name}")
+
+
+def test_restored_state_is_keyed_by_parameters(tmp_path):
+    """Other parameter values re-initialize the kept instance (no state restored for them) and their run
+    differs; the first values' state is restored afterwards."""
+    files = {role: build_fmu(COMPONENT_FMUS[role], 2) for role in FMU_ROLES}
+    extracted = ExtractedFmus(tmp_path / "fmus")
+    fmus = {role: extracted.folder(p.read_bytes(), p.name) for role, p in files.items()}
+    keep = process_reuse()
+    try:
+        a, _ = _run(_case(0), fmus, tmp_path, reuse=True)
+        b, _ = _run(_case(1, **{"controller.Kp[1]": 1500.0}), fmus, tmp_path, reuse=True)
+        ctrl = next(iter(keep._fmus.values()))
+        assert len(ctrl._states) == 2
+        a2, _ = _run(_case(2), fmus, tmp_path, reuse=True)
+    finally:
+        keep.release()
+    assert a2 == a and b != a
+
+
+def test_release_frees_everything():
+    keep = WorkerReuse()
+    keep.release()
+    assert keep._plants == {} and keep._fmus == {}
