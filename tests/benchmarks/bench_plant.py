@@ -8,7 +8,7 @@ torque plus a joint PD (the same test-only law as tests/test_plant_statics.py).
 
 Columns: ms/step (wall time of the run per step), plant (the same without the caller's exchange function:
 what the plant costs), alone (Exudyn's solver alone in the same run: its own CPU-time statistics, total
-minus the time in the plant's Python user functions), ratio = plant / alone (the goal of issue 24: at most
+minus the time in the plant's Python user functions), ratio = plant / alone (the goal: at most
 1.3), contact (the contact model's linearisations and active-set checks), sens+apply (sensors and writing
 the inputs), caller (the caller's exchange function).  A reference plant without the solver timer shows
 "-" for alone and ratio.

@@ -4,7 +4,7 @@ set-up each run costs.
 Both sweeps run the same 40 cases (shove force swept over 40 values, duration shortened) in this one call,
 each into its own fresh output folder: first serially in this process, then on a Dask LocalCluster of two
 single-threaded worker processes (cluster start-up included in the timing, and also shown without it).
-Prints runs/min and the ratio (goal of issue 24: at least 1.8x on 2 workers).
+Prints runs/min and the ratio (the goal: at least 1.8x on 2 workers).
 
 Set-up per run: a third, serial sweep of a quarter of the cases at twice the simulated duration; a run's
 wall time is set-up + duration x cost per simulated second, so set-up = 2 t(D) - t(2 D) from the two serial
