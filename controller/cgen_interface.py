@@ -14,6 +14,7 @@ from typing import Sequence
 import numpy as np
 
 from controller import interface as itf
+from controller import numerics as num
 
 PREFIX = "r3pc"
 
@@ -125,6 +126,24 @@ def memory_start(n_memory: int) -> np.ndarray:
     return start
 
 
+def _clock_defines(real: str) -> str:
+    """The sample clock of the step (controller/step.py, step 11) as defines: where the clock, the started flag
+    and the held outputs are in the memory vector, the sample period in the parameter vector, and the clock
+    comparison's tolerance of this precision (a caller can then tell a held call before evaluating it)."""
+    mem = itf.layout(memory_signals()) if memory_signals() else {}
+    if not {"clock", "started", "y_held"} <= set(mem):
+        return "/* no sample clock in interface.MEMORY */"
+    with num.precision(real):
+        tol = num.tol("clock")
+    return f"""/** Sample clock (controller/step.py step 11): memory indices of the clock, the started flag and the held
+ *  outputs, the sample period's index in the parameter vector, the clock comparison's tolerance (s). */
+#define R3PC_MEMORY_CLOCK_INDEX {mem["clock"].start}
+#define R3PC_MEMORY_STARTED_INDEX {mem["started"].start}
+#define R3PC_MEMORY_Y_HELD_INDEX {mem["y_held"].start}
+#define R3PC_PARAM_SAMPLE_PERIOD_INDEX {itf.layout(itf.PARAMS)["sample_period"].start}
+#define R3PC_CLOCK_TOL {tol!r}"""
+
+
 def header_text(n_memory: int, work: WorkSizes, casadi_int: str, real: str = "double") -> str:
     """Text of the generated ``r3pc_interface.h``; ``real`` is the generated code's casadi_real."""
     n_in, n_out, n_par = (itf.total_size(t) for t in (itf.INPUTS, itf.OUTPUTS, itf.PARAMS))
@@ -167,6 +186,7 @@ typedef {real} r3pc_real;
 /** Index of the status entry in the flat output vector. */
 #define R3PC_OUTPUT_STATUS_INDEX {lay_out["status"].start}
 #define R3PC_INPUT_DT_INDEX {itf.layout(itf.INPUTS)["dt"].start}
+{_clock_defines(real)}
 
 /* Work-array sizes of the generated r3pc_posture_step (at least 1 so the arrays are valid C99). */
 #define R3PC_SZ_ARG {max(1, work.sz_arg)}
