@@ -110,8 +110,12 @@ def _cmd_info(args: argparse.Namespace) -> int:
             print(f"robot3 info: {exc}", file=sys.stderr)
             return 2
         print(f"{args.mcap}: {'finished' if run.finished else 'NOT finished (truncated)'}")
+        groups = run.signal_groups()
         for t in run.topics:
             print(f"  {t:<14} {run.schemas[t]:<26} {run.count(t):>8} messages")
+            for g in (g for g, topic in groups.items() if topic == t):
+                fields = [f for f in run.signal(g) if f != "t"]
+                print(f"    group {g:<12} {len(fields):>3} fields: {', '.join(fields)}")
         for name in run.metadata:
             print(f"  metadata {name}: {run.meta(name)}")
         print(f"  attachments: {', '.join(run.attachments)}")

@@ -3,8 +3,9 @@ the URDF attachment (the reader is :mod:`cosim.mcap_read`).
 
 Layout (docs/logging.md): ``/tf`` (``foxglove.FrameTransforms``, every frame of the
 robot in one message, at ``tf_rate``), ``/scene`` (``foxglove.SceneUpdate``, at ``scene_rate``), ``/log``
-(``foxglove.Log``), all protobuf with the official schemas; each signal topic (:mod:`cosim.log_schemas`)
-carries one protobuf message per macro step with all its fields. Metadata records and attachments go
+(``foxglove.Log``), all protobuf with the official schemas; the combined signal topic ``/signals``
+(:mod:`cosim.signal_groups`) carries one protobuf message per macro step with every signal; single signal
+topics (:mod:`cosim.log_schemas`, one message per step with all its fields) can be declared too. Metadata records and attachments go
 through the SDK's ``MCAPWriter`` too.
 
 A :class:`RunLogger` owns one foxglove-sdk ``Context``: its channels log to the MCAP file and to any other
@@ -29,6 +30,7 @@ from cosim.master_defaults import MASTER_DEFAULTS
 from cosim.foxglove import log_message
 from cosim.log_schemas import FOXGLOVE_TOPICS, SchemaError, SignalLayout, foxglove_schema, timestamp_field
 from cosim.mcap_read import Run, RunFileError, read_run
+from cosim.signal_groups import CombinedLayout
 from cosim.topics import TOPIC_LOG
 
 #: the writer, and the reader (cosim.mcap_read) importable from here too
@@ -88,6 +90,19 @@ class RunLogger:
         self._layouts[topic] = lay
         self._add_channel(topic, foxglove.Schema(name=lay.name, encoding="protobuf", data=lay.schema_data()),
                           lay.metadata)
+
+    def add_signal_groups(self, topic: str, groups: Mapping[str, Mapping[str, int]]) -> CombinedLayout:
+        """Declare the combined signal topic (:mod:`cosim.signal_groups`): one message per macro step with
+        every group's fields; returns its layout (its messages go through :meth:`encoded_batch`)."""
+        if topic in self._channels:
+            raise LogError(f"topic {topic!r} is already declared")
+        try:
+            lay = CombinedLayout(topic, groups)
+        except SchemaError as exc:
+            raise LogError(str(exc)) from None
+        self._add_channel(topic, foxglove.Schema(name=lay.name, encoding="protobuf", data=lay.schema_data()),
+                          lay.metadata)
+        return lay
 
     def add_metadata(self, name: str, data: Mapping[str, object]) -> None:
         """A metadata record; values are stored as strings (JSON for non-strings)."""

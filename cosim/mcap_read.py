@@ -5,9 +5,10 @@ never finished (a killed run) is read up to its last complete record (``run.fini
 the writer's flushes that is everything up to the last flush. A file that is not MCAP at all is a
 :class:`RunFileError`.
 
-``run.signal("/plant")["body_pos"]`` is an (N, 3) array (the fast numpy path of
-:class:`cosim.log_schemas.SignalLayout` when the channel declares its field sizes, else decoded with the
-channel's protobuf schema). ``run.messages("/scene")`` decodes with the schema stored in the file and
+``run.signal("/plant")["body_pos"]`` is an (N, 3) array: the ``/plant`` group of the combined ``/signals``
+message (:class:`cosim.signal_groups.CombinedLayout`, every group decoded in one numpy pass), or in a log
+written before the combined message the ``/plant`` topic (:class:`cosim.log_schemas.SignalLayout`); either
+decoded with the channel's protobuf schema when its metadata declares no field sizes. ``run.messages("/scene")`` decodes with the schema stored in the file and
 returns dicts in the form of Foxglove's JSON schemas (every field present, times as ``{sec, nsec}``,
 enums as integers, bytes as base64), the form the official JSON schemas validate. JSON-encoded channels
 (files of earlier robot3 versions) read as before.
@@ -27,6 +28,7 @@ from mcap.records import Attachment, Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from cosim.log_schemas import SignalLayout
+from cosim.signal_groups import CombinedLayout, group_field
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
@@ -56,7 +58,9 @@ class Run:
         return sorted(self.schemas)
 
     def count(self, topic: str) -> int:
-        """Number of messages on ``topic`` (0 if absent)."""
+        """Number of messages on ``topic``, or of a signal group's combined topic (0 if absent)."""
+        if topic not in self.raw:
+            topic = self.signal_groups().get(topic, topic)
         return len(self.raw.get(topic, []))
 
     def _decoder(self, topic: str) -> Callable[[bytes], dict]:
@@ -82,12 +86,30 @@ class Run:
         """Log times of a topic's messages (s)."""
         return np.array([t for t, _ in self.raw.get(topic, [])], dtype=np.int64) * 1e-9
 
+    def signal_groups(self) -> dict[str, str]:
+        """Signal group -> the combined topic that carries it (:mod:`cosim.signal_groups`), from the channels'
+        metadata (``robot3.fields``)."""
+        out: dict[str, str] = {}
+        for topic, (encoding, schema, meta) in self.channels.items():
+            if encoding != "protobuf":
+                continue
+            lay = CombinedLayout.from_metadata(topic, meta)
+            if lay is not None:
+                out.update({g: topic for g in lay.groups})
+        return out
+
     def signal(self, topic: str) -> dict[str, np.ndarray]:
-        """A batched signal topic as arrays: ``t`` (N,) in s and each field (N, size) (NaN for JSON null)."""
+        """A signal group or a signal topic as arrays: ``t`` (N,) in s and each field (N, size) (NaN for JSON
+        null). ``topic`` names a group of the combined ``/signals`` message (``/plant``, ``/controller``,
+        ``/actuators``), or, in a log written before it, the signal topic of that name."""
         if topic in self._cache:
             return self._cache[topic]
         if topic not in self.raw:
-            raise KeyError(f"topic {topic!r} is not in {self.path}; topics: {self.topics}")
+            combined = self.signal_groups()
+            if topic in combined:
+                return self._group(combined[topic], topic)
+            raise KeyError(f"signal {topic!r} is not in {self.path}; topics: {self.topics}, signal groups: "
+                           f"{sorted(combined)}")
         out: dict[str, np.ndarray] = {"t": self.times(topic)}
         encoding, _, meta = self.channels[topic]
         lay = SignalLayout.from_metadata(topic, meta) if encoding == "protobuf" else None
@@ -102,6 +124,21 @@ class Run:
                         out[f] = np.array([[np.nan if v is None else v for v in m[f]] for m in msgs], dtype=float)
         self._cache[topic] = out
         return out
+
+    def _group(self, topic: str, group: str) -> dict[str, np.ndarray]:
+        """Every group of the combined ``topic`` decoded at once (cached per group); returns ``group``'s."""
+        _, _, meta = self.channels[topic]
+        lay = CombinedLayout.from_metadata(topic, meta)
+        payloads = [d for _, d in self.raw[topic]]
+        groups = lay.decode(payloads) if lay is not None else None
+        if groups is None:  # another layout than the metadata declares: the schema decides
+            msgs = self.messages(topic)
+            groups = {g: {f: np.array([m[group_field(g)][f] for m in msgs], dtype=float).reshape(len(msgs), n)
+                          for f, n in zip(sl.fields, sl.sizes)} for g, sl in lay.groups.items()}
+        t = self.times(topic)
+        for g, fields in groups.items():
+            self._cache[g] = {"t": t, **fields}
+        return self._cache[group]
 
     def meta(self, name: str) -> dict[str, object]:
         """A metadata record with JSON values decoded where they parse."""

@@ -5,12 +5,14 @@ actuators' received duty, the applied torque) and the schedule. Per macro step, 
 copies the exchanged buffers and the plant's sensors into one row of a preallocated array (one
 ``np.concatenate`` into that row, while the sensors the plant just computed are still in the caches).
 Every ``batch`` steps (:data:`BATCH_STEPS`), and at the end of the run, :meth:`StepLogger.flush` encodes
-the batch's messages with numpy (:meth:`cosim.log_schemas.SignalLayout.encode_rows`,
-:meth:`cosim.foxglove.TfTree.encoded_batch`) and hands them to the :class:`RunLogger`. Doing the logging
+the batch's messages with numpy (:meth:`cosim.signal_groups.CombinedLayout.encode_rows`: one ``/signals``
+message per step with every group, :meth:`cosim.foxglove.TfTree.encoded_batch`) and hands them to the
+:class:`RunLogger`. Doing the logging
 work in bursts keeps it out of the plant solver's way: run between two solver steps, the same Python code
 runs about four times slower (its caches are cold; measured in docs/logging.md).
 
-Topics (one message per macro step), as :func:`cosim.connections.logged_signals` declares them: ``/plant``
+Signal groups of the ``/signals`` message (every macro step), as :func:`cosim.connections.logged_signals`
+declares them: ``/plant``
 (sensors, the actuators' torque, the disturbance's wrench), ``/controller`` (every controller output and
 every input it received but q, qd: the commands and the IMU), ``/actuators`` (every actuator output and the
 duty it received);
@@ -32,7 +34,7 @@ from cosim.foxglove import TfTree, quat_from_rpy, scene_update
 from cosim.log_schemas import timestamp_field
 from cosim.mcap_log import RunLogger
 from cosim.walk_metrics import STANCE, TOUCHDOWN
-from cosim.topics import TOPIC_CONTROLLER, TOPIC_PLANT, TOPIC_SCENE, TOPIC_TF
+from cosim.topics import TOPIC_CONTROLLER, TOPIC_PLANT, TOPIC_SCENE, TOPIC_SIGNALS, TOPIC_TF
 
 #: macro steps per batch (0.2 s of simulated time at h = 1 ms): each batch's encoding and writing starts cold
 #: (measured in the shove: logging 23 % of the plant's time with batches of 20 steps, 18 % with 50, 11 % with
@@ -119,8 +121,9 @@ class StepLogger:
         self._state = {"status": 0, "shove_on": False, "status_next": 0}
         #: the last FOOTHOLDS_PER_LEG touch-down points of each leg (world frame), for /scene
         self._footholds: list[list[np.ndarray]] = [[] for _ in range(self._n_legs)]
-        for topic, fields in topics.items():
-            log.add_signal_topic(topic, {name: size for name, size, _ in fields})
+        self._layout = log.add_signal_groups(TOPIC_SIGNALS, {topic: {name: size for name, size, _ in fields}
+                                                             for topic, fields in topics.items()})
+        self._leaf_cols = [col[(g, f)] for g, f, _ in self._layout.leaves]
 
     def write(self, k: int, s: Any) -> None:
         """Log macro step ``k`` (time k h) with the plant's sensors ``s``: one copy of the exchanged buffers
@@ -140,8 +143,7 @@ class StepLogger:
         ks, rows, col, log = np.array(self._ks), self._rows[:n], self._col, self.log
         t_ns = (ks * self.h_ns).tolist()
         stamps = [timestamp_field(t) for t in t_ns]
-        for topic, names in self._fields.items():  # in each topic's declared order
-            log.signal_batch(topic, t_ns, [rows[:, col[(topic, f)]] for f in names], stamps)
+        log.encoded_batch(TOPIC_SIGNALS, t_ns, self._layout.encode_rows([rows[:, c] for c in self._leaf_cols], stamps))
         tf = np.flatnonzero(ks % self.tf_every == 0)
         if tf.size:  # the TF tree from the plant's body pose and joint angles
             pos, rpy = rows[tf, col[(TOPIC_PLANT, "body_pos")]], rows[tf, col[(TOPIC_PLANT, "body_rpy")]]

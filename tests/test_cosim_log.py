@@ -19,6 +19,7 @@ from controller.description import load_robot
 from controller.description.model import rpy_matrix
 from cosim.foxglove import TfTree, _convex_hull_xy, quat_from_rpy
 from cosim.log_schemas import FOXGLOVE_TOPICS, SignalLayout, foxglove_schema, timestamp_field
+from cosim.signal_groups import CombinedLayout
 from cosim.mcap_log import LogError, RunLogger
 from cosim.mcap_read import RunFileError, protobuf_decoder, read_run
 from cosim.scenario import load_scenario
@@ -111,6 +112,51 @@ def test_signal_wire_format_is_what_the_protobuf_library_reads():
     assert lay.decode([b"\x00" * lay.fixed_size]) is None  # not this layout: the reader falls back to the schema
     with pytest.raises(ValueError, match="b: 23 values, declared 24"):
         lay.encode([np.zeros(3), np.zeros(23), np.zeros(1)], timestamp_field(0))
+
+
+def test_combined_signal_message_is_what_the_protobuf_library_reads(tmp_path):
+    """CombinedLayout's batch encoding against google.protobuf's parser of the schema it declares, its numpy
+    decoder, and the reader's groups (through a RunLogger file)."""
+    groups = {"/plant": {"a": 3, "b": 24}, "/controller": {"a": 1, "c": 2}, "/actuators": {"d": 5}}
+    lay = CombinedLayout("/signals", groups)
+    dec = protobuf_decoder(lay.name, lay.schema_data())
+    rng = np.random.default_rng(4)
+    t_ns = [0, 999_999_999, 1_000_000_000, 12_345_678_901_234]
+    cols = [rng.normal(size=(len(t_ns), n)) for _, _, n in lay.leaves]
+    cols[1][1, 5] = np.nan
+    payloads = lay.encode_rows(cols, [timestamp_field(t) for t in t_ns])
+    for i, (t, p) in enumerate(zip(t_ns, payloads)):
+        m = dec(p)
+        assert m["timestamp"] == {"sec": t // 10**9, "nsec": t % 10**9}
+        for (g, f, _), c in zip(lay.leaves, cols):
+            np.testing.assert_array_equal(m[g.strip("/")][f], c[i])
+    fast = lay.decode(payloads)
+    for (g, f, _), c in zip(lay.leaves, cols):
+        np.testing.assert_array_equal(fast[g][f], c)
+    assert lay.decode([b"\x00" * lay.fixed_size]) is None
+    with RunLogger(tmp_path / "c.mcap") as log:
+        log.encoded_batch("/signals", t_ns, log.add_signal_groups("/signals", groups).encode_rows(
+            cols, [timestamp_field(t) for t in t_ns]))
+    run = read_run(tmp_path / "c.mcap")
+    assert run.topics == ["/signals"] and run.count("/controller") == len(t_ns)
+    np.testing.assert_array_equal(run.signal("/controller")["c"], cols[3])
+    np.testing.assert_array_equal(run.signal("/plant")["t"], np.array(t_ns) * 1e-9)
+    with pytest.raises(KeyError, match="signal groups: \\['/actuators', '/controller', '/plant'\\]"):
+        run.signal("/nope")
+
+
+def test_log_with_one_topic_per_part_still_reads(tmp_path):
+    """A log written before the combined message (one signal topic per part) reads through the same calls."""
+    with RunLogger(tmp_path / "old.mcap") as log:
+        log.add_signal_topic("/plant", {"body_pos": 3})
+        log.add_signal_topic("/controller", {"cop": 2})
+        for k in range(3):
+            log.signals("/plant", k * 1000, {"body_pos": [k, 2.0 * k, 3.0]})
+            log.signals("/controller", k * 1000, {"cop": [0.5 * k, 0.0]})
+    run = read_run(tmp_path / "old.mcap")
+    assert run.signal_groups() == {} and run.count("/plant") == 3
+    np.testing.assert_array_equal(run.signal("/plant")["body_pos"][:, 1], [0.0, 2.0, 4.0])
+    np.testing.assert_array_equal(run.signal("/controller")["cop"][:, 0], [0.0, 0.5, 1.0])
 
 
 def test_killed_run_is_readable_up_to_last_flush(logged, tmp_path):
@@ -277,7 +323,8 @@ def test_step_logger_batches_copy_every_step_and_write_every_topic(tmp_path):
         slog.close()
     run = read_run(tmp_path / "s.mcap")
     c, a, p = run.signal("/controller"), run.signal("/actuators"), run.signal("/plant")
-    assert run.count("/plant") == run.count("/controller") == run.count("/actuators") == n
+    assert run.count("/signals") == run.count("/plant") == run.count("/controller") == run.count("/actuators") == n
+    assert run.topics == ["/log", "/scene", "/signals", "/tf"]  # one combined signal message per step
     assert run.count("/tf") == len(range(0, n, 10)) and run.count("/scene") == len(range(0, n, 20))
     np.testing.assert_array_equal(np.round(c["t"] * 1e9).astype(np.int64), np.arange(n) * 1_000_000)
     np.testing.assert_array_equal(c["cop"], [r[0][0:2] for r in ref])

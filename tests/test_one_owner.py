@@ -67,7 +67,7 @@ def test_topic_names_are_defined_once():
     from cosim import topics
 
     names = {v for k, v in vars(topics).items() if k.startswith("TOPIC_")}
-    assert names == {"/plant", "/controller", "/actuators", "/tf", "/scene", "/log"}
+    assert names == {"/signals", "/plant", "/controller", "/actuators", "/tf", "/scene", "/log"}
     found = []
     for rel, tree in SOURCES:
         if rel == "cosim/topics.py":
