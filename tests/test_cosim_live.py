@@ -3,7 +3,7 @@
 A real WebSocket client (the ``websockets`` package, the SDK's subprotocol) connects during a short,
 real-time-paced run in a subprocess (port 0: the server picks a free port and the command prints it),
 subscribes to every channel the server advertises as it advertises them, and decodes what arrives with the
-advertised schemas: the six topics with their schema names, protobuf messages that decode to a standing
+advertised schemas: the four topics with their schema names, protobuf messages that decode to a standing
 robot, /tf messages valid against the official Foxglove JSON schema, simulated time never ahead of the
 wall clock, and the same run's MCAP written as usual.
 """
@@ -29,14 +29,14 @@ from _cosim_support import official_schema
 pytestmark = pytest.mark.slow
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
-TOPICS = {"/plant": "robot3.Plant", "/controller": "robot3.Controller", "/actuators": "robot3.Actuators",
+TOPICS = {"/signals": "robot3.Signals",
           "/tf": "foxglove.FrameTransforms", "/scene": "foxglove.SceneUpdate", "/log": "foxglove.Log"}
 
 
 async def _listen(url: str, enough: int,
                   timeout: float) -> tuple[dict[int, dict], dict[int, list[tuple[int, float, bytes]]]]:
     """Connect, subscribe to every advertised channel, collect (log time, wall time, payload) per channel
-    until /plant has ``enough`` messages, the server closes or ``timeout`` s passed."""
+    until /signals has ``enough`` messages, the server closes or ``timeout`` s passed."""
     import websockets
 
     channels: dict[int, dict] = {}
@@ -46,7 +46,7 @@ async def _listen(url: str, enough: int,
         end = time.monotonic() + timeout
         plant = None
         while time.monotonic() < end and (plant is None or len(received.get(plant, [])) < enough):
-            plant = next((i for i, ch in channels.items() if ch["topic"] == "/plant"), None)
+            plant = next((i for i, ch in channels.items() if ch["topic"] == "/signals"), None)
             try:
                 frame = await asyncio.wait_for(ws.recv(), timeout=max(0.05, end - time.monotonic()))
             except (asyncio.TimeoutError, websockets.ConnectionClosed):
@@ -92,21 +92,22 @@ def test_live_run_streams_every_topic_to_a_websocket_client(tmp_path):
     assert {t: by_topic[t]["schemaName"] for t in TOPICS} == TOPICS
     assert all(by_topic[t]["encoding"] == "protobuf" for t in TOPICS)
     got = {by_topic_id["topic"]: received.get(cid, []) for cid, by_topic_id in channels.items()}
-    for topic in ("/plant", "/controller", "/actuators", "/tf", "/scene"):
+    for topic in ("/signals", "/tf", "/scene"):
         assert len(got[topic]) >= 5, (topic, len(got[topic]))
     decode = {t: protobuf_decoder(by_topic[t]["schemaName"], base64.b64decode(by_topic[t]["schema"])) for t in TOPICS}
     robot = load_robot()
-    plant = [decode["/plant"](p) for _, _, p in got["/plant"]]
-    z = np.array([m["body_pos"][2] for m in plant])
+    signals = [decode["/signals"](p) for _, _, p in got["/signals"]]
+    z = np.array([m["plant"]["body_pos"][2] for m in signals])
+    assert all(len(m["controller"]["duty"]) == len(m["actuators"]["duty"]) == 24 for m in signals)
     assert np.all(np.abs(z - robot.nominal_body_height) < 0.02)  # the robot stands while we watch
-    log_times = np.array([t for t, _, _ in got["/plant"]])
+    log_times = np.array([t for t, _, _ in got["/signals"]])
     assert np.all(np.diff(log_times) == 1_000_000)  # every macro step, in order, none dropped
     validator = jsonschema.Draft7Validator(official_schema("foxglove.FrameTransforms"))
     for _, _, p in got["/tf"]:
         m = decode["/tf"](p)
         assert validator.is_valid(m) and len(m["transforms"]) == 31
     # real-time pacing: simulated time never runs ahead of the wall clock (one logging batch of slack)
-    (t0, w0, _), (t1, w1, _) = got["/plant"][0], got["/plant"][-1]
+    (t0, w0, _), (t1, w1, _) = got["/signals"][0], got["/signals"][-1]
     assert (t1 - t0) * 1e-9 <= (w1 - w0) + 0.1
     run = read_run(tmp_path / "run.mcap")
     assert run.finished and run.count("/plant") == 4000
