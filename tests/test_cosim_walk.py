@@ -66,7 +66,14 @@ def test_posture_bounds_while_walking(walked):
 def test_outputs_of_a_walking_run(walked):
     names = {p.name for p in walked.plots}
     assert {"gait_diagram.png", "walk_tracking.png", "summary.png"} <= names
-    assert any("air used per metre" in n for n in walked.summary["notes"])
+    # the air drawn from the supply: per metre is the flow over the speed along the command, and the joints'
+    # drawn air only grows (the supply pressure is above every chamber's)
+    m = {x["name"]: x["value"] for x in walked.summary["metrics"]}
+    assert m["air_mass_flow"] > 0
+    assert m["air_per_metre"] == pytest.approx(m["air_mass_flow"] / m["mean_speed"], rel=1e-9)
+    total = walked.run.signal("/actuators")["air_used"].sum(axis=1)
+    assert total[0] >= 0 and np.all(np.diff(total) >= 0)
+    assert not any("air used per metre" in n for n in walked.summary["notes"])
     scene = walked.run.messages("/scene")
     # while walking, the swing targets and touch-down points are drawn as spheres beside the COP
     assert max(len(s["entities"][0]["spheres"]) for s in scene) > 3
