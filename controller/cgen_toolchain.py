@@ -21,6 +21,11 @@ from typing import Sequence
 STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 #: extra flag for CasADi-generated files only (their functions take unused arguments)
 GENERATED_EXTRA = ["-Wno-unused-parameter"]
+#: the pneumatics library and the FMU binaries (x86-64 Linux and Windows): libm functions do not set errno,
+#: which nothing reads, so sqrt is the SSE2 instruction alone (correctly rounded: the same result) instead of
+#: the instruction plus a test and a library call for negative arguments; the pneumatics step is about 12 %
+#: faster (tests/benchmarks/bench_pneumatics.py)
+HOST_OPT = ["-fno-math-errno"]
 #: objects of shared libraries and FMU binaries: only the explicitly exported API is visible
 HIDDEN = ["-fvisibility=hidden"]
 #: position-independent code for ELF shared objects (not used for Windows DLLs)
@@ -112,7 +117,7 @@ def have_tool(tool: str) -> bool:
 def fingerprint() -> str:
     """Every flag list and compiler version of this module, as one string: build caches hash it, so a
     changed flag or compiler rebuilds whatever depends on it."""
-    flags = (STRICT, GENERATED_EXTRA, HIDDEN, PIC, LIBM, PORTABLE_LINUX, M4_FLAGS, M4_LINK, M4_BARE_METAL_LINK, SHARED,
+    flags = (STRICT, GENERATED_EXTRA, HOST_OPT, HIDDEN, PIC, LIBM, PORTABLE_LINUX, M4_FLAGS, M4_LINK, M4_BARE_METAL_LINK, SHARED,
              MINGW_LINK)
     tools = (HOST_CC, ARM_CC, MINGW_CC)
     header = hashlib.sha256(GLIBC_COMPAT_HEADER.read_bytes()).hexdigest()[:16]

@@ -10,7 +10,7 @@ writes ``fmus/build/fmi<v>/<Name>.fmu`` containing
   and compiling with no preprocessor definitions (``python -m fmpy compile`` rebuilds the binary);
 - ``binaries/linux64`` (FMI 2) or ``binaries/x86_64-linux`` (FMI 3) built with gcc, and ``win64`` /
   ``x86_64-windows`` cross-compiled with ``x86_64-w64-mingw32-gcc`` when that compiler is on the PATH,
-  all with the project's flags (``controller.cgen_toolchain``: STRICT and HIDDEN, GENERATED_EXTRA only for
+  all with the project's flags (``controller.cgen_toolchain``: STRICT, HOST_OPT and HIDDEN, GENERATED_EXTRA only for
   CasADi-generated files); the Linux binaries force-include ``PORTABLE_LINUX``'s header so that they need
   nothing newer than glibc 2.17 (``MAX_GLIBC``).
 
@@ -48,8 +48,9 @@ FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.
                3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 GLUE_FILES = {2: ("r3fmu_glue.h", "r3fmu_core.c", "r3fmu_fmi2.c"), 3: ("r3fmu_glue.h", "r3fmu_core.c", "r3fmu_fmi3.c")}
 PLATFORMS = {  # name -> (compiler, FMI 2 folder, FMI 3 folder, extension, extra compile, extra link)
-    "linux": (tc.HOST_CC, "linux64", "x86_64-linux", ".so", tuple(tc.PIC + tc.PORTABLE_LINUX), tuple(tc.LIBM)),
-    "windows": (tc.MINGW_CC, "win64", "x86_64-windows", ".dll", (), tuple(tc.MINGW_LINK + tc.LIBM)),
+    "linux": (tc.HOST_CC, "linux64", "x86_64-linux", ".so", tuple(tc.HOST_OPT + tc.PIC + tc.PORTABLE_LINUX),
+              tuple(tc.LIBM)),
+    "windows": (tc.MINGW_CC, "win64", "x86_64-windows", ".dll", tuple(tc.HOST_OPT), tuple(tc.MINGW_LINK + tc.LIBM)),
 }
 TOKEN_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
 

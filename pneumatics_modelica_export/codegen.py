@@ -137,7 +137,7 @@ def compile_library(gen_dir: Path, out_dir: Path) -> tuple[Path, Path]:
     hidden = [*tc.PIC, *tc.HIDDEN, "-DR3PN_BUILD_SHARED"]  # CASADI_SYMBOL_EXPORT: INTERNAL_ENTRY_POINTS
     for src, extra in src_set.compile_jobs():
         obj = out_dir / (src.stem + ".o")
-        _run([tc.HOST_CC, *tc.STRICT, *extra, *hidden, *inc, "-c", str(src), "-o", str(obj)])
+        _run([tc.HOST_CC, *tc.STRICT, *tc.HOST_OPT, *extra, *hidden, *inc, "-c", str(src), "-o", str(obj)])
         objs.append(obj)
     so = out_dir / "libr3pn.so"
     a = out_dir / "libr3pn.a"

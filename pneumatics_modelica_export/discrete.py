@@ -102,19 +102,25 @@ def rk4_substep(f: ca.Function, subsamples: int = PWM_SUBSAMPLES) -> ca.Function
     edge as a discontinuity (4th order between edges), and an edge inside a sub-step is resolved to
     h / PWM_SUBSAMPLES (the parts of the right-hand side that do not depend on time are shared by
     common-subexpression elimination, so only the PWM/valve part is evaluated several times).
-    ``subsamples=1`` is the averaged-mode variant (no time dependence: one evaluation per stage)."""
+    ``subsamples=1`` is the averaged-mode variant: the drive-mode parameter ``switching`` is the constant 0
+    in it (the C API calls it only in that mode), so the PWM carrier drops out and the right-hand side,
+    without time dependence, is evaluated once per stage."""
     t, h, duty, q, qd = (ca.SX.sym(n) for n in ("t", "h", "duty", "q", "qd"))
     x = ca.SX.sym("x", NX)
     pj = ca.SX.sym("pj", f.size1_in(3))
     pr = ca.SX.sym("pr", f.size1_in(4))
+    pr_model = pr
+    if subsamples == 1:
+        k_sw = RUNTIME_PARAMS.index("switching")
+        pr_model = ca.vertcat(pr[:k_sw], ca.SX(0.0), pr[k_sw + 1:])
 
     def rhs(dt, xx):
         u = ca.vertcat(duty, q + qd * dt, qd)
         if subsamples == 1:
-            return f(t + 0.5 * h, xx, u, pj, pr)[0]
+            return f(t + 0.5 * h, xx, u, pj, pr_model)[0]
         acc = 0
         for k in range(subsamples):
-            acc = acc + f(t + (k + 0.5) * h / subsamples, xx, u, pj, pr)[0]
+            acc = acc + f(t + (k + 0.5) * h / subsamples, xx, u, pj, pr_model)[0]
         return acc / subsamples
 
     k1 = rhs(0.0, x)
