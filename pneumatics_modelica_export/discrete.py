@@ -1,19 +1,20 @@
 """Fixed-step discretisation of the explicit joint-actuator ODE and the 24-joint functions.
 
-Integration method: classical explicit RK4 with a fixed sub-step (default 0.2 ms in both drive modes; in
-switching mode each stage averages the right-hand side over PWM_SUBSAMPLES instants of the sub-step, see
-``rk4_substep``; in averaged mode, where the right-hand side does not depend on time, the separately generated
-``substep_avg`` evaluates it once per stage: the same sub-step to round-off, about a quarter fewer operations).
-The measured stiffness (``stiffness_report``) decides it: the largest eigenvalue magnitude of the pressure
-dynamics is about 6.4e3 1/s (time constant ~0.16 ms, set by the laminar patch of the ISO 6358 flow near
-pressure ratio 1 in the dead volume; the closed form kRT/V_dead * C rho_ref phi(r_lam)/(1 - r_lam) gives the
-same), so RK4 (stability limit |lambda h| < 2.78, i.e. h < 0.43 ms) is stable
-with margin at 0.2 ms (|lambda h| = 1.3; r3pn_param_error rejects |lambda h| > 2), while the chamber fill time
-is ~20 ms. Measured against CVODES (tests/test_pneumatics_reference.py, max relative pressure error): 2.6e-7
-at 0.1 ms and 1.1e-6 at 0.2 ms between PWM edges, 1.9e-3 and 3.5e-3 with PWM edges off the sub-step grid
-(switching mode, edge resolution h / PWM_SUBSAMPLES); 0.2 ms halves the co-simulation's actuator cost.
-A semi-implicit method would allow larger steps, but PWM edges (every 20 ms * duty) and the 3 ms valve lags need sub-steps well below 1 ms anyway,
-and explicit RK4 keeps the generated C free of linear solves.
+Integration method: classical explicit RK4 with a fixed sub-step, by default 0.2 ms in switching mode and
+1/3 ms (three per 1 ms macro step) in averaged mode. In switching mode each stage averages the right-hand
+side over PWM_SUBSAMPLES instants of the sub-step (see ``rk4_substep``); in averaged mode, where the
+right-hand side does not depend on time, the separately generated ``substep_avg`` evaluates it once per
+stage. The measured stiffness (``stiffness_report``) decides the sub-step: the largest eigenvalue magnitude
+of the pressure dynamics is about 6.4e3 1/s (time constant ~0.16 ms, set by the laminar patch of the ISO
+6358 flow near pressure ratio 1 in the dead volume; the closed form kRT/V_dead * C rho_ref phi(r_lam)/(1 -
+r_lam) gives the same), so RK4 (stability limit |lambda h| < 2.785, i.e. h < 0.43 ms) is stable at 0.2 ms
+(|lambda h| = 1.3) and at 1/3 ms (2.14; r3pn_param_error rejects |lambda h| > 2.5), while the chamber fill
+time is ~20 ms. Measured against CVODES (tests/test_pneumatics_reference.py, max relative pressure error,
+docs/pneumatics.md for the table): about 1e-6 at 0.2 ms and 2e-6 at 1/3 ms between PWM edges, 3.5e-3 with
+PWM edges off the 0.2 ms grid (switching mode, edge resolution h / PWM_SUBSAMPLES), which is why the
+switching drive keeps the shorter sub-step.
+A semi-implicit method would allow larger steps, but PWM edges (every 20 ms * duty) and the 3 ms valve lags
+need sub-steps well below 1 ms anyway, and explicit RK4 keeps the generated C free of linear solves.
 
 Within a macro step the joint angle seen by the model is q + qd (t - t_start), so that the chamber volume
 and its rate dV/dt = A r(q) qd stay consistent.

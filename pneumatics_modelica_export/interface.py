@@ -30,13 +30,17 @@ from controller.interface import N_JOINTS
 
 from .errors import PneumaticsParameterError
 
-__all__ = ["N_JOINTS", "NX_JOINT", "DEFAULT_SUBSTEP", "JOINT_PARAMS", "Param", "PARAMS", "API", "RUNTIME",
+__all__ = ["N_JOINTS", "NX_JOINT", "DEFAULT_SUBSTEP", "DEFAULT_SUBSTEP_AVERAGED", "JOINT_PARAMS", "Param", "PARAMS", "API", "RUNTIME",
            "Signal", "INPUTS", "OUTPUTS", "Flag", "FLAGS", "param", "name_of", "defaults", "validate",
            "input_starts", "flags_text"]
 #: states per joint: p_a, m_a, p_b, m_b and the two spool positions
 NX_JOINT = 7  # p_a, m_a, p_b, m_b, s_a, s_b, m_sup (discrete.STATE_ORDER)
-#: default internal RK4 sub-step (s); docs/pneumatics.md gives the stiffness and accuracy argument
+#: default internal RK4 sub-step of the switching drive (s): a quarter of it resolves a PWM edge; docs/pneumatics.md
+#: gives the stiffness and accuracy argument
 DEFAULT_SUBSTEP = 2e-4
+#: default internal RK4 sub-step of the cycle-averaged drive (s): three sub-steps per 1 ms macro step, the fewest
+#: that keep RK4 stable on the fastest pressure eigenvalue (|lambda h| = 2.14 of 2.78; docs/pneumatics.md)
+DEFAULT_SUBSTEP_AVERAGED = 1e-3 / 3
 #: JointActuator parameters that differ per joint (the linkage and the PWM carrier's phase), in this order
 JOINT_PARAMS = ("n_cyl", "a", "b", "phi0", "sgn", "pwm_phase")
 
@@ -109,8 +113,10 @@ PARAMS: tuple[Param, ...] = (
           min=0.0, min_open=True),
     Param("V_dead", "dead_volume", "m3", "dead volume per chamber", lambda r: r.cylinder.dead_volume, min=0.0,
           min_open=True),
-    Param(None, "substep", "s", "internal fixed RK4 sub-step (at most this)", lambda r: DEFAULT_SUBSTEP, min=0.0,
-          max=1e-3, min_open=True),
+    Param(None, "substep", "s", "internal fixed RK4 sub-step of the switching drive (at most this)",
+          lambda r: DEFAULT_SUBSTEP, min=0.0, max=1e-3, min_open=True),
+    Param(None, "substep_averaged", "s", "internal fixed RK4 sub-step of the cycle-averaged drive (at most this)",
+          lambda r: DEFAULT_SUBSTEP_AVERAGED, min=0.0, max=1e-3, min_open=True),
     Param("switching", "drive_mode", "1", "0: cycle-averaged duty, 1: true PWM switching", lambda r: 0.0, min=0.0,
           max=1.0, integer=True),
     # fixed at export (baked into the generated C)
@@ -202,7 +208,8 @@ def flags_text() -> str:
 
 
 def defaults(robot: RobotDescription, switching: bool = False, modelica_only: bool = False) -> dict[str, float]:
-    """Every shared parameter's value from the description, by key (Modelica name, or ``substep``);
+    """Every shared parameter's value from the description, by key (Modelica name, or ``substep``,
+    ``substep_averaged``);
     validated (:func:`validate`). ``modelica_only``: only the JointActuator parameters, in table order."""
     p = {q.key: float(q.value(robot)) for q in PARAMS if q.modelica is not None or not modelica_only}
     p["switching"] = 1.0 if switching else 0.0

@@ -21,6 +21,7 @@ SUP_ATM, SUP_PS = ROBOT.supply.atmosphere, ROBOT.supply.pressure_abs
 
 @pytest.mark.parametrize("field,value", [("dead_volume", -1e-6), ("dead_volume", 0.0), ("supply_pressure", 5e4),
                                          ("temperature", float("nan")), ("substep", 0.0), ("substep", 2e-3),
+                                         ("substep_averaged", 0.0), ("substep_averaged", 2e-3),
                                          ("sonic_conductance", -1.0), ("pwm_frequency", 0.0),
                                          ("heat_capacity_ratio", 2.0), ("drive_mode", 3),
                                          ("valve_delay_open", 1e-5), ("valve_delay_close", 0.0)])
@@ -37,9 +38,14 @@ def test_bad_parameters_fail_at_init_with_a_named_message(field, value):
 
 
 def test_substep_too_large_for_the_pressure_dynamics_is_rejected():
-    with pytest.raises(PneumaticsParameterError, match="r3pn_params.substep.*dead_volume"):
+    # a 7x smaller dead volume: |lambda| about 4.5e4 1/s, both default sub-steps beyond |lambda h| <= 2.5
+    with pytest.raises(PneumaticsParameterError, match=r"r3pn_params\.substep = .*dead_volume") as e:
         clib.Actuators(library(), dead_volume=5e-7)
-    clib.Actuators(library(), dead_volume=5e-7, substep=2e-5)  # small enough sub-step
+    lam = float(str(e.value).rsplit("about ", 1)[1].split()[0])
+    assert lam == pytest.approx(6.4e3 * 3.5e-6 / 5e-7, rel=0.02)  # the closed form of docs/pneumatics.md
+    with pytest.raises(PneumaticsParameterError, match=r"r3pn_params\.substep_averaged = .*dead_volume"):
+        clib.Actuators(library(), dead_volume=5e-7, substep=2e-5)
+    clib.Actuators(library(), dead_volume=5e-7, substep=2e-5, substep_averaged=0.99 * 2.5 / lam)
 
 
 def test_non_finite_state_is_rolled_back_and_flagged():

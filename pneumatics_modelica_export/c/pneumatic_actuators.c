@@ -43,35 +43,48 @@ static double r3pn_lambda_estimate(const r3pn_params *p)
            (d.dead_volume / p->dead_volume);
 }
 
-static int r3pn_fail(char *msg, unsigned long len, const char *field, double v, const char *range)
+/* Largest |lambda h| accepted for a sub-step h: RK4 is stable on the negative real axis up to 2.785; the margin
+ * covers the estimate's scaling of lambda from the exported value (r3pn_lambda_estimate). */
+#define R3PN_LAMBDA_H_MAX 2.5
+
+/* The checks of one sub-step (the switching drive's substep or the averaged drive's substep_averaged). */
+static int r3pn_substep_error(const r3pn_params *p, const char *field, double h, char *msg, unsigned long len)
 {
-    if (msg && len > 0) {
-        snprintf(msg, (size_t)len, "r3pn_params.%s = %g is invalid: must be %s", field, v, range);
+    double lam = r3pn_lambda_estimate(p);
+    if (p->valve_delay_open < h) {
+        if (msg && len > 0) {
+            snprintf(msg, (size_t)len, "r3pn_params.valve_delay_open = %g is invalid: must be >= %s = %g "
+                     "(RK4 stability of the spool lag)", p->valve_delay_open, field, h);
+        }
+        return R3PN_ERR_PARAM;
     }
-    return R3PN_ERR_PARAM;
+    if (p->valve_delay_close < h) {
+        if (msg && len > 0) {
+            snprintf(msg, (size_t)len, "r3pn_params.valve_delay_close = %g is invalid: must be >= %s = %g "
+                     "(RK4 stability of the spool lag)", p->valve_delay_close, field, h);
+        }
+        return R3PN_ERR_PARAM;
+    }
+    if (lam * h > R3PN_LAMBDA_H_MAX) {
+        if (msg && len > 0) {
+            snprintf(msg, (size_t)len, "r3pn_params.%s = %g is invalid: must be <= %g s for this "
+                     "dead_volume/sonic_conductance (RK4 stability, fastest pressure eigenvalue about %g 1/s)",
+                     field, h, R3PN_LAMBDA_H_MAX / lam, lam);
+        }
+        return R3PN_ERR_PARAM;
+    }
+    return R3PN_OK;
 }
 
 int r3pn_param_error(const r3pn_params *p, char *msg, unsigned long len)
 {
+    int rc;
     if (!p) return R3PN_ERR_NULL;
     if (msg && len > 0) msg[0] = '\0';
     if (r3pn_itf_check(p, msg, len) != 0) return R3PN_ERR_PARAM; /* the interface table's ranges */
-    if (p->valve_delay_open < p->substep)
-        return r3pn_fail(msg, len, "valve_delay_open", p->valve_delay_open, ">= substep (RK4 stability of the spool lag)");
-    if (p->valve_delay_close < p->substep)
-        return r3pn_fail(msg, len, "valve_delay_close", p->valve_delay_close, ">= substep (RK4 stability of the spool lag)");
-    {
-        double lam = r3pn_lambda_estimate(p);
-        if (lam * p->substep > 2.0) {
-            if (msg && len > 0) {
-                snprintf(msg, (size_t)len, "r3pn_params.substep = %g is invalid: must be <= %g s for this "
-                         "dead_volume/sonic_conductance (RK4 stability, fastest pressure eigenvalue about %g 1/s)",
-                         p->substep, 2.0 / lam, lam);
-            }
-            return R3PN_ERR_PARAM;
-        }
-    }
-    return R3PN_OK;
+    rc = r3pn_substep_error(p, "substep", p->substep, msg, len);
+    if (rc != R3PN_OK) return rc;
+    return r3pn_substep_error(p, "substep_averaged", p->substep_averaged, msg, len);
 }
 
 /* One RK4 sub-step of all joints: x <- substep(t, x, duty, q, qd, h); in averaged mode (pr packed with
@@ -261,7 +274,8 @@ int r3pn_step(r3pn_state *s, const r3pn_input *in, double h, r3pn_output *out)
     memcpy(x0, s->x, sizeof x0);
     t0 = s->t;
     r3pn_itf_pack(&s->par, s->par.drive_mode, pr);
-    n = (int)ceil(h / s->par.substep - 1e-9);
+    hs = s->par.drive_mode == R3PN_MODE_SWITCHING ? s->par.substep : s->par.substep_averaged;
+    n = (int)ceil(h / hs - 1e-9);
     if (n < 1) n = 1;
     hs = h / n;
     for (k = 0; k < n; ++k) {
