@@ -2,14 +2,19 @@
 
 - export time: Modelica -> pymoca -> causalised ODE -> RK4 functions, C generation, compilation;
 - stiffness: largest |eigenvalue| of df/dx, RK4 sub-step limit, chamber fill time;
-- cost of one 1 ms step of the 24-joint model in generated C (pure C timing loop, no Python),
-  averaged and switching modes, us per step and real-time ratio;
+- cost of one 1 ms step of the 24-joint model in generated C (pure C timing loop, no Python; the thread's
+  CPU time, the best of several runs), averaged and switching modes, us per step and real-time ratio;
+  with ``--reference GITREF`` (e.g. ``main``) the same loop also runs against the library that revision
+  exports (extracted with ``git archive`` into a temporary directory and built there), the two
+  interleaved in the same run, so that the before/after figures compare on a shared machine;
 - accuracy of the switching mode against CVODES when PWM edges do not fall on the sub-step grid.
 
-Run: python tests/benchmarks/bench_pneumatics.py
+Run: python tests/benchmarks/bench_pneumatics.py [--reference GITREF] [--repeat N]
 """
 from __future__ import annotations
 
+import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -25,6 +30,9 @@ from controller.cgen_toolchain import HOST_CC as CC, LIBM, STRICT  # noqa: E402
 from pneumatics_modelica_export.codegen import (C_DIR, compile_library, export,  # noqa: E402
                                                 generate_c, make_model)
 from pneumatics_modelica_export.discrete import stiffness_report  # noqa: E402
+from pneumatics_modelica_export.interface import DEFAULT_SUBSTEP, DEFAULT_SUBSTEP_AVERAGED  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
 
 BENCH_C = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -44,20 +52,58 @@ int main(int argc, char **argv) {
     p.drive_mode = argc > 1 ? atoi(argv[1]) : 0;
     if (r3pn_init(&s, &p) != R3PN_OK) return 2;
     for (i = 0; i < R3PN_N_JOINTS; ++i) { in.q[i] = 0.0; in.qd[i] = 0.1; }
-    clock_gettime(CLOCK_MONOTONIC, &t0);
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t0);
     for (k = 0; k < n; ++k) {
         for (i = 0; i < R3PN_N_JOINTS; ++i) in.duty[i] = 0.5 + 0.4 * ((k / 50 + i) % 2 ? 1.0 : -1.0);
         if (r3pn_step(&s, &in, 1e-3, &out) != R3PN_OK) return 3;
         sink += out.tau[k % R3PN_N_JOINTS];
     }
-    clock_gettime(CLOCK_MONOTONIC, &t1);
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t1);
     printf("%.3f %g\n", ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / 1e3 / n, sink);
     return 0;
 }
 """
 
 
+def reference_library(ref: str, tmp: Path) -> tuple[Path, Path]:
+    """(static library, generated-code folder) of the pneumatics export of git revision ``ref``, built in
+    ``tmp`` from that revision's tree (``git archive``), in a separate interpreter."""
+    tree = tmp / "tree"
+    tree.mkdir()
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", ref], check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
+    code = "from pneumatics_modelica_export.codegen import export; r = export(); print(r.static_lib); print(r.gen_dir)"
+    out = subprocess.run([sys.executable, "-c", code], cwd=tree, check=True, capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(tree)}).stdout.split()
+    return Path(out[-2]), Path(out[-1])
+
+
+def bench_program(static_lib: Path, gen_dir: Path, exe: Path) -> Path:
+    """BENCH_C compiled against one export's static library."""
+    src = exe.with_suffix(".c")
+    src.write_text(BENCH_C)
+    subprocess.run([CC, *STRICT, "-I", str(C_DIR), "-I", str(gen_dir), str(src), str(static_lib), *LIBM,
+                    "-o", str(exe)], check=True)
+    return exe
+
+
+def step_costs(programs: dict[str, Path], repeat: int) -> dict[tuple[str, int], float]:
+    """Best us per 1 ms step of each program in each drive mode, the programs interleaved."""
+    best: dict[tuple[str, int], float] = {}
+    for _ in range(repeat):
+        for mode in (0, 1):
+            for name, exe in programs.items():
+                us = float(subprocess.run([str(exe), str(mode)], capture_output=True, text=True,
+                                          check=True).stdout.split()[0])
+                best[name, mode] = min(best.get((name, mode), float("inf")), us)
+    return best
+
+
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--reference", help="git revision whose pneumatics library to time in the same run, e.g. main")
+    ap.add_argument("--repeat", type=int, default=5, help="runs of each timing loop (the best counts)")
+    a = ap.parse_args()
     t0 = time.perf_counter()
     model, t_front = make_model()
     with tempfile.TemporaryDirectory() as tmp:
@@ -71,7 +117,10 @@ def main() -> None:
           f"compilation {t3 - t2:.2f} s, total {t3 - t0:.2f} s")
     st = stiffness_report(model)
     print(f"stiffness: |lambda|max {st['lambda_max']:.0f} 1/s (tau {st['tau_fast'] * 1e3:.3f} ms), "
-          f"RK4 stable sub-step < {st['rk4_h_limit'] * 1e3:.3f} ms; default sub-step 0.100 ms")
+          f"RK4 stable sub-step < {st['rk4_h_limit'] * 1e3:.3f} ms; default sub-steps "
+          f"{DEFAULT_SUBSTEP * 1e3:.3f} ms switching (|lambda h| {st['lambda_max'] * DEFAULT_SUBSTEP:.2f}), "
+          f"{DEFAULT_SUBSTEP_AVERAGED * 1e3:.3f} ms averaged (|lambda h| "
+          f"{st['lambda_max'] * DEFAULT_SUBSTEP_AVERAGED:.2f})")
 
     res = export()
     lib = clib.load(res.shared_lib)
@@ -90,14 +139,18 @@ def main() -> None:
                 break
 
     with tempfile.TemporaryDirectory() as tmp:
-        src, exe = Path(tmp) / "bench.c", Path(tmp) / "bench"
-        src.write_text(BENCH_C)
-        subprocess.run([CC, *STRICT, "-I", str(C_DIR), "-I", str(res.gen_dir), str(src), str(res.static_lib), *LIBM,
-                        "-o", str(exe)], check=True)
-        for mode, name in ((0, "averaged"), (1, "switching")):
-            us = min(float(subprocess.run([str(exe), str(mode)], capture_output=True, text=True,
-                                          check=True).stdout.split()[0]) for _ in range(3))
-            print(f"C step, 24 joints, 1 ms macro step, {name}: {us:.1f} us/step, real-time ratio {1000.0 / us:.1f}x")
+        tmp = Path(tmp)
+        programs = {"this tree": bench_program(res.static_lib, res.gen_dir, tmp / "bench")}
+        if a.reference:
+            programs[a.reference] = bench_program(*reference_library(a.reference, tmp), tmp / "bench_ref")
+        best = step_costs(programs, a.repeat)
+    for mode, mode_name in ((0, "averaged"), (1, "switching")):
+        for name in programs:
+            us = best[name, mode]
+            print(f"C step, 24 joints, 1 ms macro step, {mode_name}, {name}: {us:.1f} us/step, "
+                  f"real-time ratio {1000.0 / us:.1f}x")
+        if a.reference:
+            print(f"  {mode_name}: this tree / {a.reference} = {best['this tree', mode] / best[a.reference, mode]:.2f}")
 
     from _pneumatics_support import Q_MID, c_run, reference_run
 
