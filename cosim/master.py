@@ -77,7 +77,8 @@ class RunOutcome:
 class CoSimulation:
     """One configured co-simulation: two FMU instances, the plant, a schedule and a run log."""
 
-    def __init__(self, robot: RobotDescription, plant: Any, controller_fmu: str | Path | Fmu, actuators_fmu: str | Path,
+    def __init__(self, robot: RobotDescription, plant: Any, controller_fmu: str | Path | Fmu,
+                 actuators_fmu: str | Path | Fmu,
                  schedule: Schedule, *, parameters: Mapping[str, Mapping[str, Any]] | None = None,
                  logger: RunLogger | None = None, tf_rate: float = MASTER_DEFAULTS["tf_rate"],
                  scene_rate: float = MASTER_DEFAULTS["scene_rate"],
@@ -88,9 +89,10 @@ class CoSimulation:
         self.pace, self.log_batch = pace, log_batch
         self.h = schedule.h
         self.fault = dict(fault or {})
-        # an Fmu instance (e.g. cosim.target.pil.TargetController, the controller as its target program) is used as is
-        ctrl = controller_fmu if isinstance(controller_fmu, Fmu) else Fmu("controller", controller_fmu)
-        self.fmus = {"controller": ctrl, "actuators": Fmu("actuators", actuators_fmu)}
+        # an Fmu instance (e.g. cosim.target.pil.TargetController, the controller as its target program, or a
+        # sweep worker's kept instance, cosim.sweep.reuse.ReusedFmu) is used as is; a path is loaded here
+        self.fmus = {role: f if isinstance(f, Fmu) else Fmu(role, f)
+                     for role, f in (("controller", controller_fmu), ("actuators", actuators_fmu))}
         self.parameters = {k: dict(v) for k, v in (parameters or {}).items()}
         self.connections = tuple(connections)
         self.plan: ExchangePlan = compile_plan(connections, self.fmus, schedule, PLANT_INPUTS)

@@ -204,12 +204,13 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
                 plant = InterfaceDampedPlant(plant, master["interface_damping"] * torque_velocity_slope(robot=robot))
             if plant_wrapper is not None:
                 plant = plant_wrapper(plant)
-            ctrl = paths["controller"] if reuse is None else reuse.fmu("controller", paths["controller"])
+            ctrl, act = ((paths[role] if reuse is None else reuse.fmu(role, paths[role]))
+                         for role in ("controller", "actuators"))
             if controller == "target":
                 from cosim.target.pil import TargetController
 
                 ctrl = TargetController("controller", paths["controller"])
-            sim = CoSimulation(robot, plant, ctrl, paths["actuators"], schedule,
+            sim = CoSimulation(robot, plant, ctrl, act, schedule,
                                parameters=params, logger=log, tf_rate=master["tf_rate"],
                                scene_rate=master["scene_rate"], connections=connections, fault=fault,
                                log_batch=_log_batch(live is not None, master["flush_period"], h))

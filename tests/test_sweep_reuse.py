@@ -1,4 +1,5 @@
-"""A sweep worker's kept plant and FMU instances (cosim.sweep.reuse) give the results of fresh ones, bit for bit.
+"""A sweep worker's kept plant and FMU instances (cosim.sweep.reuse) give the results of fresh ones, bit for bit
+(every logged group: plant, controller and actuators).
 
 Each run is the ``shove`` scenario shortened to 30 ms (one 10 ms shove after 10 ms), FMI 2 and 3.  The
 reference runs on fresh instances (``RunContext.reuse=False``); the reused runs come after a run with
@@ -19,7 +20,7 @@ from cosim.sweep.adapter import run_cosim
 from cosim.sweep.reuse import WorkerReuse, process_reuse
 from cosim.sweep.runner import RunContext
 from cosim.sweep.spec import Case
-from cosim.topics import TOPIC_CONTROLLER, TOPIC_PLANT
+from cosim.topics import TOPIC_ACTUATORS, TOPIC_CONTROLLER, TOPIC_PLANT
 from fmus.build import build_fmu
 
 SHORT = {"scenario.settle": 0.01, "scenario.duration": 0.03, "scenario.shove.count": 1,
@@ -36,7 +37,7 @@ def _run(case: Case, fmus: dict, tmp: Path, reuse: bool) -> tuple[dict, dict]:
     work.mkdir()
     out = run_cosim(case, RunContext(fmus=fmus, tmpdir=work, mcap_path=mcap, worker="test", reuse=reuse))
     run = read_run(mcap)
-    return out, {topic: run.signal(topic) for topic in (TOPIC_PLANT, TOPIC_CONTROLLER)}
+    return out, {topic: run.signal(topic) for topic in (TOPIC_PLANT, TOPIC_CONTROLLER, TOPIC_ACTUATORS)}
 
 
 @pytest.mark.parametrize("version", [2, 3])
@@ -52,7 +53,7 @@ def test_reused_instances_equal_fresh(version, tmp_path):
                   _case(2, **{"scenario.shove.force": 40.0, "controller.Kp[1]": 2500.0, "plant.mu": 0.6})]
         for c in others:
             _run(c, fmus, tmp_path, reuse=True)
-        assert len(keep._plants) == 2 and len(keep._fmus) == 1  # two plant configurations, one controller
+        assert len(keep._plants) == 2 and sorted(r for r, _ in keep._fmus) == sorted(FMU_ROLES)  # two plant configurations, one instance per FMU
         reused, reused_log = _run(target, fmus, tmp_path, reuse=True)
     finally:
         keep.release()
@@ -73,7 +74,7 @@ def test_restored_state_is_keyed_by_parameters(tmp_path):
     try:
         a, _ = _run(_case(0), fmus, tmp_path, reuse=True)
         b, _ = _run(_case(1, **{"controller.Kp[1]": 1500.0}), fmus, tmp_path, reuse=True)
-        ctrl = next(iter(keep._fmus.values()))
+        ctrl = next(f for (role, _), f in keep._fmus.items() if role == "controller")
         assert len(ctrl._states) == 2
         a2, _ = _run(_case(2), fmus, tmp_path, reuse=True)
     finally:

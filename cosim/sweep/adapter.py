@@ -8,8 +8,9 @@ run), writes its MCAP into the run's scratch folder in the worker's local direct
 returns is small: the verdict, ``{metric name: value}``, the run error if the run did not complete, and
 the names of the criteria that failed. ``fault.controller=T`` (or ``fault.actuators=T``) injects a real
 FMU error from simulated time T on through the master's fault hook. Unless the context says otherwise
-(``RunContext.reuse``, or the environment variable ``ROBOT3_SWEEP_REUSE=0``), the run uses the plant, the controller FMU instance and the robot description the
-worker process keeps between runs (:mod:`cosim.sweep.reuse`), with the results of fresh ones.
+(``RunContext.reuse``, or the environment variable ``ROBOT3_SWEEP_REUSE=0``), the run uses the plant, both
+FMU instances and the robot description the worker process keeps between runs (:mod:`cosim.sweep.reuse`),
+with the results of fresh ones.
 """
 from __future__ import annotations
 

@@ -12,8 +12,7 @@ none of it depends on the case unless its settings differ. :class:`WorkerReuse` 
   initializing again; other values reset the instance (``fmi2Reset``/``fmi3Reset``) and initialize it.
 
 A run with reused instances gives the same results as one on fresh instances, bit for bit
-(tests/test_sweep_reuse.py). The co-simulation master takes an instance for the controller only (it builds
-the actuators' FMU from its path), so the actuators' FMU is still loaded and initialized per run.
+(tests/test_sweep_reuse.py). Both FMUs of a run (the controller and the actuators) are kept this way.
 """
 from __future__ import annotations
 
