@@ -5,14 +5,17 @@
 is a :class:`ConnectionTableError` before any step) and turns it into one copy between preallocated
 buffers: a view of the target FMU's input buffer (one raw ``Set`` per FMU and step) filled from
 
-* a plant sensor field (``Sensors.<output>``, read each step),
+* a plant sensor field: a view of the plant's preallocated sample (``plant_exudyn.sensor_buffer``, rewritten
+  in place every step) when the plant has one, else the attribute ``Sensors.<output>`` read each step,
 * a scenario command (row k of the schedule's array; the scenario's commands that feed one FMU in a
   contiguous block are merged into one (n_steps, width) array, one copy per step) or the disturbance's
   wrench (row k of :meth:`cosim.scenario.Schedule.disturbance`), or
 * an earlier FMU's output buffer (a view of its ``Get`` buffer).
 
+Copies from views into adjacent slices of one input buffer whose sources lie side by side in one array
+(``q`` then ``qd`` of the sensor sample, ``imu_rpy`` then ``imu_omega``) are merged into one copy as well.
 Connections into the plant become the plant inputs, handed over after the last FMU has stepped (an FMU
-output as its Get buffer, without a copy). The master's
+output as its Get buffer, without a copy; the others share one array). The master's
 exchange (:class:`cosim.master.CoSimulation`) then only loops over the stages in Gauss-Seidel order:
 copy, check the input buffer is finite, Set, DoStep, Get; then the plant inputs.
 """
@@ -26,8 +29,8 @@ import numpy as np
 from cosim.connections import WRENCH, Connection, check_table
 from cosim.fmu import ConnectionTableError, Fmu, Port, element_names
 
-#: source kinds of a copy
-PLANT, SCENARIO, FMU = "plant", "scenario", "fmu"
+#: source kinds of a copy (VIEW: a plant sensor field as a view of the plant's preallocated sample)
+PLANT, SCENARIO, FMU, VIEW = "plant", "scenario", "fmu", "view"
 
 
 @dataclass
@@ -36,8 +39,8 @@ class Copy:
 
     connections: tuple[Connection, ...]
     dst: np.ndarray | None  # view of the target's input buffer (or of the plant's input array)
-    kind: str  # PLANT, SCENARIO or FMU
-    src: object  # PLANT: Sensors attribute name; SCENARIO: (n_steps, width) rows; FMU: output buffer view
+    kind: str  # PLANT, SCENARIO, FMU or VIEW
+    src: object  # PLANT: Sensors attribute name; SCENARIO: (n_steps, width) rows; FMU, VIEW: a buffer view
 
     def describe(self) -> str:
         return ", ".join(str(c) for c in self.connections)
@@ -109,25 +112,51 @@ def _check_fmu_source(c: Connection, fmus: Mapping[str, Fmu]) -> None:
             f"{', '.join(element_names(c.output, c.size)[:2])}...); outputs are {sorted(outs)}", c.source, "resolve")
 
 
-def _merge_scenario(copies: list[tuple[slice, Copy]]) -> list[tuple[slice, Copy]]:
-    """Scenario copies into adjacent slices of one buffer become one copy of a combined row array."""
+def _span(a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """One 1-D view covering ``a`` then ``b`` if ``b`` starts where ``a`` ends in the same array, else None."""
+    root = a
+    while isinstance(root.base, np.ndarray):
+        root = root.base
+    r = b
+    while isinstance(r.base, np.ndarray):
+        r = r.base
+    if (r is not root or root.ndim != 1 or not root.flags.c_contiguous or a.dtype != root.dtype
+            or b.dtype != root.dtype or a.ndim != 1 or b.ndim != 1 or a.strides != (a.itemsize,)
+            or b.strides != (b.itemsize,)):
+        return None
+    base = root.__array_interface__["data"][0]
+    sa = (a.__array_interface__["data"][0] - base) // a.itemsize
+    sb = (b.__array_interface__["data"][0] - base) // b.itemsize
+    return root[sa:sb + b.size] if sb == sa + a.size else None
+
+
+def _merge(copies: list[tuple[slice, Copy]]) -> list[tuple[slice, Copy]]:
+    """Copies into adjacent slices of one buffer become one copy: scenario copies of a combined row array,
+    view copies whose sources are adjacent in one array of one view spanning both."""
     merged: list[tuple[slice, Copy]] = []
     for sl, cp in copies:
-        if merged and cp.kind == SCENARIO and merged[-1][1].kind == SCENARIO and merged[-1][0].stop == sl.start:
+        if merged and merged[-1][0].stop == sl.start and merged[-1][1].kind == cp.kind:
             psl, prev = merged[-1]
-            merged[-1] = (slice(psl.start, sl.stop),
-                          Copy(prev.connections + cp.connections, None, SCENARIO, np.hstack([prev.src, cp.src])))
-        else:
-            merged.append((sl, cp))
+            src = None
+            if cp.kind == SCENARIO:
+                src = np.hstack([prev.src, cp.src])
+            elif cp.kind == VIEW:
+                src = _span(prev.src, cp.src)
+            if src is not None:
+                merged[-1] = (slice(psl.start, sl.stop), Copy(prev.connections + cp.connections, None, cp.kind, src))
+                continue
+        merged.append((sl, cp))
     return merged
 
 
 def compile_plan(connections: Sequence[Connection], fmus: Mapping[str, Fmu], schedule: object,
-                 plant_sizes: Mapping[str, int]) -> ExchangePlan:
+                 plant_sizes: Mapping[str, int], sensors: object | None = None) -> ExchangePlan:
     """Resolve and compile ``connections`` (see the module docstring).
 
     ``schedule`` provides the scenario commands as (n_steps, size) arrays named like the connections'
-    outputs; ``plant_sizes`` the size of each plant input (e.g. ``{"tau": 24}``)."""
+    outputs; ``plant_sizes`` the size of each plant input (e.g. ``{"tau": 24}``); ``sensors`` the plant's
+    preallocated sample (its fields' arrays are rewritten in place every step), or None: the fields are
+    read from each step's sample."""
     check_table(tuple(connections))
     outputs = _output_ports(fmus)
     for c in connections:
@@ -149,7 +178,7 @@ def compile_plan(connections: Sequence[Connection], fmus: Mapping[str, Fmu], sch
             names += element_names(c.input, c.size)
         port = fmu.port(names, "input", f"inputs of {role}")
         copies = []
-        for sl, cp in _merge_scenario([(slices[c.input], _copy(c, fmus, outputs, schedule)) for c in feeds]):
+        for sl, cp in _merge([(slices[c.input], _copy(c, fmus, outputs, schedule, sensors)) for c in feeds]):
             cp.dst = port.view[sl]
             copies.append(cp)
         stages.append(Stage(role, fmu, copies, port, outputs.ports[role], slices))
@@ -160,16 +189,29 @@ def compile_plan(connections: Sequence[Connection], fmus: Mapping[str, Fmu], sch
         if c.input not in plant_sizes or plant_sizes[c.input] != c.size:
             raise ConnectionTableError(f"connection {c}: the plant has no input {c.input!r} of size {c.size}; its "
                                        f"inputs are {dict(plant_sizes)}", "plant", "resolve")
-        cp = _copy(c, fmus, outputs, schedule)
-        # an FMU output is handed to the plant as its Get buffer itself; other sources through an array
-        cp.dst = cp.src if cp.kind == FMU else np.zeros(c.size)
-        plant_inputs.append((c.input, cp))
+        plant_inputs.append((c.input, _copy(c, fmus, outputs, schedule, sensors)))
+    # an FMU output is handed to the plant as its Get buffer itself; other sources through one shared array
+    shared = np.zeros(sum(cp.connections[0].size for _, cp in plant_inputs if cp.kind != FMU))
+    pos = 0
+    for _, cp in plant_inputs:
+        if cp.kind == FMU:
+            cp.dst = cp.src
+        else:
+            cp.dst = shared[pos:pos + cp.connections[0].size]
+            pos += cp.connections[0].size
     return ExchangePlan(stages, plant_inputs, outputs)
 
 
-def _copy(c: Connection, fmus: Mapping[str, Fmu], outputs: Outputs, schedule: object) -> Copy:
+def _copy(c: Connection, fmus: Mapping[str, Fmu], outputs: Outputs, schedule: object,
+          sensors: object | None = None) -> Copy:
     """The copy of one connection (its destination view is set by the caller)."""
     dst = None
+    if c.source == "plant" and sensors is not None:
+        view = getattr(sensors, c.output).reshape(-1)
+        if not np.shares_memory(view, getattr(sensors, c.output)):
+            raise ConnectionTableError(f"connection {c}: the plant's sensor {c.output!r} is not a contiguous array "
+                                       "of its preallocated sample", "plant", "resolve")
+        return Copy((c,), dst, VIEW, view)
     if c.source == "plant":
         return Copy((c,), dst, PLANT, c.output)
     if c.source in ("scenario", "disturbance"):
@@ -185,7 +227,7 @@ def _copy(c: Connection, fmus: Mapping[str, Fmu], outputs: Outputs, schedule: ob
 
 
 #: the call a non-finite value is attributed to, by the kind of its source
-SOURCE_CALL = {PLANT: "sensors", SCENARIO: "schedule", FMU: "get outputs"}
+SOURCE_CALL = {PLANT: "sensors", VIEW: "sensors", SCENARIO: "schedule", FMU: "get outputs"}
 
 
 def non_finite(copies: Sequence[Copy]) -> tuple[str, str, str]:

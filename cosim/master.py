@@ -28,7 +28,7 @@ import numpy as np
 
 from controller.description import RobotDescription
 from cosim.connections import CONNECTIONS, PLANT_INPUTS, TOPIC_OF, WRENCH, Connection, Logged, logged_signals
-from cosim.exchange import FMU, PLANT, SCENARIO, ExchangePlan, compile_plan, non_finite
+from cosim.exchange import PLANT, SCENARIO, ExchangePlan, compile_plan, non_finite
 from cosim.fmu import ConnectionTableError, CosimError, Fmu, Port
 from cosim.master_defaults import MASTER_DEFAULTS
 from cosim.mcap_log import RunLogger
@@ -95,7 +95,12 @@ class CoSimulation:
                      for role, f in (("controller", controller_fmu), ("actuators", actuators_fmu))}
         self.parameters = {k: dict(v) for k, v in (parameters or {}).items()}
         self.connections = tuple(connections)
-        self.plan: ExchangePlan = compile_plan(connections, self.fmus, schedule, PLANT_INPUTS)
+        # the plant's preallocated sensor sample, rewritten in place every step (a plant without one hands
+        # over a fresh sample per step): the exchange and the run log copy from fixed views of it
+        make_buffer = getattr(plant, "sensor_buffer", None)
+        self.sensor_buffer = make_buffer() if make_buffer is not None else None
+        self.sensors = None if self.sensor_buffer is None else self.sensor_buffer.sensors
+        self.plan: ExchangePlan = compile_plan(connections, self.fmus, schedule, PLANT_INPUTS, self.sensors)
         self.param_ports = {role: self._parameter_ports(role, fmu) for role, fmu in self.fmus.items()}
         self._rates = (tf_rate, scene_rate)
         self.timing = Timing()
@@ -128,10 +133,11 @@ class CoSimulation:
                 for r, f in self.fmus.items()}
 
     def _received(self, r: Logged) -> np.ndarray | str:
-        """The buffer a logged signal is read from: the plant's Sensors attribute, or the view of what the
-        connection's target received (its input port, or the plant's input array)."""
+        """The buffer a logged signal is read from: the plant's sensor (a view of its preallocated sample, or
+        the Sensors attribute's name), or the view of what the connection's target received (its input port,
+        or the plant's input array)."""
         if r.source == "plant" and r.topic == TOPIC_OF["plant"]:
-            return r.signal
+            return r.signal if self.sensors is None else getattr(self.sensors, r.signal).reshape(-1)
         c = next(c for c in self.connections if (c.source, c.output) == (r.source, r.signal)
                  and TOPIC_OF[c.target] == r.topic)
         if c.target == "plant":
@@ -158,8 +164,12 @@ class CoSimulation:
         h, plan, tm = self.h, self.plan, self.timing
         pc = time.perf_counter
         # everything the step needs is resolved here, once: buffer views, bound calls, copy lists
-        stages = [(st.role, st.copies, st.in_port, st.out_ports, st.fmu.set, st.fmu.do_step, st.fmu.get,
-                   self.fault.get(st.role, np.inf), [0.0]) for st in plan.stages]
+        # per stage its copies as (dst, src, how): 0 a fixed view (an FMU's output, the plant's sample), 1 row k
+        # of the scenario's array, 2 a field of the step's fresh sensor sample
+        how = {SCENARIO: 1, PLANT: 2}
+        stages = [(st.role, [(cp.dst, cp.src, how.get(cp.kind, 0)) for cp in st.copies], st.copies, st.in_port,
+                   st.out_ports, st.fmu.set, st.fmu.do_step, st.fmu.get, self.fault.get(st.role, np.inf), [0.0])
+                  for st in plan.stages]
         plant_copies = [cp for _, cp in plan.plant_inputs]
         plant_in = dict(plan.plant_inputs)
         set_torques, tau = self.plant.set_torques, plant_in["tau"].dst
@@ -185,15 +195,14 @@ class CoSimulation:
             t = k * h  # the master's clock: FMUs see exact communication points k h (the plant's
             # exchange time may lie a cut sub-step later when its adaptive fallback halved a step)
             fmu_wall = 0.0
-            for role, copies, port, outs, fmu_set, fmu_step, fmu_get, fault_t, acc in stages:
-                for cp in copies:
-                    kind = cp.kind
-                    if kind is FMU:
-                        cp.dst[:] = cp.src
-                    elif kind is PLANT:
-                        cp.dst[:] = getattr(s, cp.src)
+            for role, ops, copies, port, outs, fmu_set, fmu_step, fmu_get, fault_t, acc in stages:
+                for dst, src, mode in ops:
+                    if mode == 0:
+                        dst[:] = src
+                    elif mode == 1:
+                        dst[:] = src[k]
                     else:
-                        cp.dst[:] = cp.src[k]
+                        dst[:] = getattr(s, src)
                 buf = port.view
                 if not isfinite(buf.sum()):  # a NaN/inf makes the sum non-finite
                     src, call, what = non_finite(copies)
@@ -207,8 +216,9 @@ class CoSimulation:
                 acc[0] += dt
                 fmu_wall += dt
             for cp in plant_copies:
-                if cp.kind is not FMU:
-                    cp.dst[:] = getattr(s, cp.src) if cp.kind is PLANT else cp.src[k]
+                if cp.dst is not cp.src:
+                    cp.dst[:] = (cp.src[k] if cp.kind is SCENARIO else getattr(s, cp.src) if cp.kind is PLANT
+                                 else cp.src)
                 if not isfinite(cp.dst.sum()):
                     src, call, what = non_finite((cp,))
                     raise SignalError(f"signal into the plant not finite at t = {t:.6f} s: {what}", src, call, t)
@@ -267,7 +277,10 @@ class CoSimulation:
         pc = time.perf_counter
         t0 = pc()
         try:
-            self.plant.run(t_end, exchange)
+            if self.sensor_buffer is None:
+                self.plant.run(t_end, exchange)
+            else:
+                self.plant.run(t_end, exchange, sensors=self.sensor_buffer)
             return None
         except CosimError as exc:
             return exc

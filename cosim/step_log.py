@@ -114,7 +114,10 @@ class StepLogger:
             width += size
         self._owners, self._col = tuple(owners), col
         attrs = [src for fields in topics.values() for _, _, src in fields if isinstance(src, str)]
-        self._sensors = operator.attrgetter(*attrs) if len(attrs) > 1 else (lambda s: (getattr(s, attrs[0]),))
+        if len(attrs) > 1:
+            self._sensors = operator.attrgetter(*attrs)
+        else:  # one field, or none (the plant's sample is a preallocated buffer: its views are owners above)
+            self._sensors = (lambda s: (getattr(s, attrs[0]),)) if attrs else (lambda s: ())
         self._rows = np.empty((batch, width))
         self._ks: list[int] = []
         self._n_legs = len(robot.legs)

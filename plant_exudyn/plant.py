@@ -33,6 +33,7 @@ from .imu import Imu
 from .kinematics import TreeKinematics
 from .payload import Payload
 from .reset import initial_state
+from .sensor_buffer import SensorBuffer
 from .solver import simulation_settings
 from .terrain import make_terrain
 from .tree import BODY_LINK, N_BASE, body_omega, build_layout, rates_from_omega
@@ -315,7 +316,9 @@ class Robot3Plant:
         """Sensors at the current time (see ``Sensors``)."""
         return self._sensors(self._t, self._x0, self._v0)
 
-    def _sensors(self, t: float, x: np.ndarray, v: np.ndarray) -> Sensors:
+    def _sensors(self, t: float, x: np.ndarray, v: np.ndarray, out: Optional[SensorBuffer] = None) -> Sensors:
+        """The sample at state (x, v): a fresh ``Sensors``, or ``out``'s sample rewritten in place (the same
+        values)."""
         lay, nf = self.layout, self.kin.n_legs
         n0 = N_BASE
         rpy = x[5:2:-1].copy()
@@ -326,6 +329,16 @@ class Robot3Plant:
         o = self.contact.outputs(x[:lay.n], v[:lay.n])
         omega = body_omega(rpy, v[5:2:-1])
         imu_rpy, imu_omega = self.imu.read(rpy, omega)
+        if out is not None:
+            s = out.sensors
+            s.t = float(t)
+            s.q[:], s.qd[:], s.body_pos[:], s.body_rpy[:] = x[n0:lay.n], v[n0:lay.n], x[:3], rpy
+            s.body_vel[:], s.body_omega[:], s.imu_rpy[:], s.imu_omega[:] = v[:3], omega, imu_rpy, imu_omega
+            s.foot_pos[:], s.foot_vel[:], s.contact_point[:] = o["foot_pos"], o["foot_vel"], o["contact_point"]
+            s.contact_force[:], s.payload_pos[:], s.payload_vel[:] = o["forces"][:nf], pay, pay_v
+            s.body_contact_force[:] = o["forces"][nf:].sum(axis=0)
+            s.in_contact[:], s.foot_slip[:] = o["in_contact"], o["slip"]
+            return s
         return Sensors(
             t=float(t), q=x[n0:lay.n].copy(), qd=v[n0:lay.n].copy(), body_pos=x[:3].copy(), body_rpy=rpy,
             body_vel=v[:3].copy(), body_omega=omega, foot_pos=o["foot_pos"],
@@ -333,6 +346,10 @@ class Robot3Plant:
             in_contact=o["in_contact"], payload_pos=pay, payload_vel=pay_v,
             body_contact_force=o["forces"][nf:].sum(axis=0), foot_slip=o["slip"], imu_rpy=imu_rpy,
             imu_omega=imu_omega)
+
+    def sensor_buffer(self) -> SensorBuffer:
+        """A preallocated sample for ``run(..., sensors=...)`` (``plant_exudyn.sensor_buffer``)."""
+        return SensorBuffer(self.n_joints, self.kin.n_legs)
 
     # ------------------------------------------------------------------ stepping
     def _pre_step_function(self, mbs, t_next: float) -> bool:
@@ -362,7 +379,7 @@ class Robot3Plant:
                 ps["next"] = ps["t0"] + (n + 1) * ps["macro"]
                 t_macro = ps["t0"] + n * ps["macro"]  # nominal macro time (== t unless the step was cut)
                 t0 = time.perf_counter()
-                s = self._sensors(t if abs(t - t_macro) > 1e-9 else t_macro, x, v)
+                s = self._sensors(t if abs(t - t_macro) > 1e-9 else t_macro, x, v, ps["sensors"])
                 t1 = time.perf_counter()
                 ps["exchange"](s.t, s)
                 t2 = time.perf_counter()
@@ -397,12 +414,14 @@ class Robot3Plant:
             self._pre_step["error"] = (float(t), exc, "contact check")
             return [0.0, -1.0]
 
-    def run(self, t_end: float, exchange: Optional[Exchange] = None, macro_step: Optional[float] = None) -> None:
+    def run(self, t_end: float, exchange: Optional[Exchange] = None, macro_step: Optional[float] = None,
+            sensors: Optional[SensorBuffer] = None) -> None:
         """Advance to ``t_end`` (s) in ONE Exudyn solver run.
 
         ``exchange(t, sensors)`` is called inside the pre-step user function at the start of every macro step
         (default: every solver step; else ``macro_step`` s, a multiple of ``step_size``), before the step, and
-        may call ``set_torques``/``set_shove`` for that step.  Raises ``PlantSolverError`` (with time and
+        may call ``set_torques``/``set_shove`` for that step.  With ``sensors`` (:meth:`sensor_buffer`) the
+        exchange gets that buffer's sample every time, rewritten in place; without it a fresh sample.  Raises ``PlantSolverError`` (with time and
         reason) if the state becomes non-finite, the solver gives up, or the exchange raises (the exchange's
         exception is its ``__cause__``).
         """
@@ -425,8 +444,12 @@ class Robot3Plant:
         s.timeIntegration.startTime = self._t
         s.timeIntegration.endTime = (self._k + n_steps) * h
         s.timeIntegration.numberOfSteps = n_steps
+        if sensors is not None and (sensors.n_joints, sensors.n_legs) != (self.n_joints, self.kin.n_legs):
+            raise PlantConfigError(f"run: the sensor buffer is for {sensors.n_joints} joints and {sensors.n_legs} "
+                                   f"legs, this plant has {self.n_joints} and {self.kin.n_legs}; use "
+                                   "plant.sensor_buffer()")
         self._pre_step = {"exchange": exchange, "macro": macro, "t0": self._t, "next": self._t, "n": 0, "k": 0,
-                          "error": None}
+                          "error": None, "sensors": sensors}
         t0 = time.perf_counter()
         ok, err_text = True, ""
         try:

@@ -172,13 +172,13 @@ class _NaNPlant:
     def __getattr__(self, name):
         return getattr(self._p, name)
 
-    def run(self, t_end, exchange):
+    def run(self, t_end, exchange, **kw):
         def ex(t, s):
             if t >= self._t - 1e-12:
                 s.q[5] = np.nan
             exchange(t, s)
 
-        self._p.run(t_end, ex)
+        self._p.run(t_end, ex, **kw)
 
 
 def test_nan_from_the_plant_stops_cleanly(fmus3, tmp_path):
