@@ -89,7 +89,7 @@ LEG_INPUTS = (("state", 1), ("td_done", 1), ("avail", 1), ("w_prev", 1), ("foot"
 #: the shared inputs of :func:`leg_kernel`, in order, with their sizes
 SHARED_INPUTS = (("vel", 3), ("beta", 1), ("half_stance", 1), ("t_sw", 1), ("inv_t_sw", 1), ("plane", 3), ("sec", 1), ("swing_height", 1),
                  ("swing_press_depth", 1), ("touchdown_sense_height", 1), ("touchdown_descent_rate", 1),
-                 ("touchdown_depth_max", 1), ("restart", 1), ("stopping", 1), ("v_zero", 1), ("active", 1),
+                 ("touchdown_depth_max", 1), ("press_depth", 1), ("press_time", 1), ("restart", 1), ("stopping", 1), ("v_zero", 1), ("active", 1),
                  ("ts", 1), ("rate", 1), ("phi0", 1), ("phi1", 1), ("start", 1), ("go", 1))
 #: the outputs of :func:`leg_kernel`, in order
 LEG_OUTPUTS = ("state", "clock", "mem", "count", "pending", "stop_step", "stop_done", "missed", "target", "sw",
@@ -156,10 +156,17 @@ def leg_kernel(call: bool = False) -> ca.Function:
     late = s > 1
     nominal = swing_point(p0, p1, z_apex, z_end, ca.fmin(s, 1))
     late_z = ca.fmax(z_end - G["touchdown_descent_rate"] * (t - t_sw), z_deep)
-    traj = ca.vertcat(nominal[:2], _sel(late, late_z, nominal[2]))
-    # contact: in the descent, the foot held above its target and no longer descending, TD_CONFIRM samples
+    traj_z = _sel(late, late_z, nominal[2])
+    # guarded descent: once the descending target has come down past the foot (the foot lags), the target
+    # stays at least press_depth (touchdown_press_force over the swing spring) below the foot, never below the
+    # deepest target: the foot is pressed down by more than the pistons' friction holds, so a foot that stops
+    # is held by the ground, not by friction
+    z_guard = ca.fmax(foot[2] - G["press_depth"], z_deep)
+    traj = ca.vertcat(nominal[:2], _sel((s >= 0.5) * (traj_z < foot[2]), ca.fmin(traj_z, z_guard), traj_z))
+    # contact: in the descent, once the press had press_time to build and turn the foot down (the actuators'
+    # lag), the foot held above its target and no longer descending, TD_CONFIRM samples
     swinging = is_sw + to_swing  # exclusive
-    evidence = swinging * (s >= 0.5) * (foot[2] - traj[2] > G["touchdown_sense_height"]) * (L["foot_vz"] > -TD_VZ)
+    evidence = swinging * (t >= 0.5 * t_sw + G["press_time"]) * (foot[2] - traj[2] > G["touchdown_sense_height"]) * (L["foot_vz"] > -TD_VZ)
     count = (L["td_count"] + 1) * evidence
     contact = count >= TD_CONFIRM
     missed = late * (traj[2] <= z_deep + 1e-12) * (1 - contact)
@@ -253,6 +260,7 @@ def gait_stage(robot: RobotDescription, U: dict, P: dict, M: dict, feet_b, foot_
     kern = leg_kernel(calls)
     shared = ca.vertcat(vel, beta, beta / (2 * freq), t_sw, 1 / t_sw, pl, sec, U["swing_height"], P["swing_press_depth"],
                         P["touchdown_sense_height"], P["touchdown_descent_rate"], P["touchdown_depth_max"],
+                        P["touchdown_press_force"] / ca.fmax(P["swing_Kp"], 1e-9), P["touchdown_press_time"],
                         restart, ws_next > 1.5, v_zero, active, ts, rate, phi0, phi1, start, go)
     out = {k: [] for k in LEG_OUTPUTS}
     lifted = 0

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from controller import interface as itf
-from controller.gait import (LEG_INPUTS, LEG_OUTPUTS, SHARED_INPUTS, SWING_MARGIN_SAMPLES, leg_kernel, min_jerk,
+from controller.gait import (LEG_INPUTS, LEG_OUTPUTS, SHARED_INPUTS, SWING_MARGIN_SAMPLES, TD_CONFIRM, leg_kernel, min_jerk,
                              neutral_points)
 from controller.gait_table import GAITS, LEG_ORDER, RIPPLE, TRIPOD, WAVE
 
@@ -155,6 +155,54 @@ def test_late_target_descends_to_the_deepest_depth_then_misses():
     out = _kernel_eval({**legv, "swing_clock": t_sw + depth / rate + 0.05}, shared)
     assert out["state"][0] == 3 and out["missed"][0] == 1 and out["sw"][0] == 1
     assert out["target"][2] == pytest.approx(z_ground - depth, abs=1e-12)
+
+
+PRESS_FORCE, PRESS_TIME = 25.0, 0.06  # N, s: the guarded descent switched on (its defaults switch it off)
+
+
+def test_guarded_descent_presses_a_lagging_foot_with_the_least_press_force():
+    """Once the descending target has come down past the foot, the target is min(trajectory, max(foot - F/Kp,
+    deepest target)): the swing spring Kp (target - foot) presses the foot down with at least
+    touchdown_press_force; before the apex, or while the target is still above the foot, the trajectory."""
+    shared, legv, t_sw, nt = _swing_case()
+    kp, force = P0["swing_Kp"][0], PRESS_FORCE
+    d = force / kp
+    shared = {**shared, "press_depth": d, "press_time": PRESS_TIME}
+    low = np.asarray(legv["foot"]) - np.r_[0.0, 0.0, 1.0]  # a foot far below the target: no guard
+    end = _kernel_eval({**legv, "foot": low, "swing_clock": t_sw - TS}, shared)["target"]
+    z_deep = end[2] + P0["swing_press_depth"][0] - P0["touchdown_depth_max"][0]
+    for frac in (0.25, 0.6, 0.9):
+        clock = frac * t_sw - TS
+        free = _kernel_eval({**legv, "foot": low, "swing_clock": clock}, shared)["target"]
+        for above in (0.002, 0.01, 0.05):  # the foot this far above the trajectory's point
+            foot = np.r_[free[:2], free[2] + above]
+            out = _kernel_eval({**legv, "foot": foot, "swing_clock": clock}, shared)["target"]
+            want = min(free[2], max(foot[2] - d, z_deep)) if frac >= 0.5 else free[2]
+            assert out[2] == pytest.approx(want, abs=1e-12)
+            np.testing.assert_allclose(out[:2], free[:2], atol=1e-12)
+            if frac >= 0.5:  # the spring force on the foot is at least the press force (or the target is deepest)
+                assert kp * (foot[2] - out[2]) >= force - 1e-9 or out[2] == pytest.approx(z_deep, abs=1e-12)
+        below = np.r_[free[:2], free[2] - 0.01]  # a foot below the descending target: the trajectory
+        assert _kernel_eval({**legv, "foot": below, "swing_clock": clock}, shared)["target"][2] == pytest.approx(free[2])
+
+
+def test_touchdown_evidence_waits_for_the_press_time_after_the_apex():
+    """A foot held still above its target right after the apex (it lags, the press is not built yet) is not a
+    contact; the same foot once touchdown_press_time has passed is, after TD_CONFIRM samples."""
+    shared, legv, t_sw, nt = _swing_case()
+    press_time = PRESS_TIME
+    shared = {**shared, "press_depth": PRESS_FORCE / P0["swing_Kp"][0], "press_time": press_time,
+              "touchdown_sense_height": P0["touchdown_sense_height"][0]}
+    for start, expect in ((0.5 * t_sw, False), (0.5 * t_sw + press_time, True)):
+        clock, count, state = start - TS, 0.0, 2.0
+        low = np.asarray(legv["foot"]) - np.r_[0.0, 0.0, 1.0]
+        free = _kernel_eval({**legv, "foot": low, "swing_clock": clock}, shared)["target"]
+        foot = np.r_[free[:2], free[2] + 0.02]
+        for _ in range(TD_CONFIRM):
+            out = _kernel_eval({**legv, "state": state, "foot": foot, "foot_vz": 0.0, "swing_clock": clock,
+                                "td_count": count, "foot_mem": legv["foot"]}, shared)
+            clock, count, state = clock + TS, out["count"][0], out["state"][0]
+        assert (state == 3) == expect
 
 
 # --- the state machine on the step in a kinematic world ---------------------------------------------------
