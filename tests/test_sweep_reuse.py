@@ -16,9 +16,9 @@ import pytest
 from cosim.connections import COMPONENT_FMUS, FMU_ROLES
 from cosim.fmu_cache import ExtractedFmus
 from cosim.mcap_read import read_run
-from cosim.sweep.adapter import run_cosim
+from cosim.sweep.adapter import WARM_UP_STEPS, run_cosim
 from cosim.sweep.reuse import WorkerReuse, process_reuse
-from cosim.sweep.runner import RunContext
+from cosim.sweep.runner import FMUCache, RunContext, warm_up
 from cosim.sweep.spec import Case
 from cosim.topics import TOPIC_ACTUATORS, TOPIC_CONTROLLER, TOPIC_PLANT
 from fmus.build import build_fmu
@@ -80,6 +80,53 @@ def test_restored_state_is_keyed_by_parameters(tmp_path):
     finally:
         keep.release()
     assert a2 == a and b != a
+
+
+def test_warmed_up_process_gives_the_fresh_results(tmp_path):
+    """A worker's warm-up (the run function's ``warm_up``: the case run for a few macro steps) leaves a kept
+    plant and both FMU instances, initialized for the short run; the full run afterwards equals a fresh one."""
+    files = {role: build_fmu(COMPONENT_FMUS[role], 2) for role in FMU_ROLES}
+    target = _case(0, **{"scenario.shove.force": 45.0, "plant.mu": 0.7})
+    cache = FMUCache.from_files(files)
+    keep = process_reuse()
+    try:
+        warm = warm_up(cache, "cosim.sweep.adapter:run_cosim", target, "test")
+        assert warm.error == "" and warm.steps == ["import", "fmus", "run function"], warm
+        assert len(keep._plants) == 1 and sorted(r for r, _ in keep._fmus) == sorted(FMU_ROLES)
+        ctrl = next(f for (role, _), f in keep._fmus.items() if role == "controller")
+        (key,) = ctrl._states  # one initialized state, saved for the warm-up's short run
+        assert key[1] == pytest.approx(WARM_UP_STEPS * 1e-3)  # its stop time (h = 1 ms)
+        fmus = cache.get()
+        reused, reused_log = _run(target, fmus, tmp_path, reuse=True)
+    finally:
+        keep.release()
+        cache.cleanup()
+    fresh_dir = tmp_path / "fresh"
+    fresh_dir.mkdir()
+    cache2 = FMUCache.from_files(files)
+    try:
+        fresh, fresh_log = _run(target, cache2.get(), fresh_dir, reuse=False)
+    finally:
+        cache2.cleanup()
+    assert reused == fresh
+    for topic, sig in fresh_log.items():
+        for name, arr in sig.items():
+            np.testing.assert_array_equal(reused_log[topic][name], arr, err_msg=f"{topic}.{name}")
+
+
+def test_failed_warm_up_is_recorded_not_raised():
+    """A case the run rejects (a negative friction coefficient) ends the warm-up with its reason."""
+    files = {role: build_fmu(COMPONENT_FMUS[role], 2) for role in FMU_ROLES}
+    cache = FMUCache.from_files(files)
+    try:
+        warm = warm_up(cache, "cosim.sweep.adapter:run_cosim", _case(0, **{"plant.mu": -0.5}), "test")
+    finally:
+        process_reuse().release()
+        cache.cleanup()
+    assert warm.steps == ["import", "fmus"]
+    assert "PlantConfig.mu" in warm.error
+    bad = warm_up(FMUCache(), "cosim.sweep.adapter:no_such_function", None, "test")
+    assert bad.steps == [] and "no_such_function" in bad.error
 
 
 def test_release_frees_everything():

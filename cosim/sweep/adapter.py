@@ -10,7 +10,9 @@ the names of the criteria that failed. ``fault.controller=T`` (or ``fault.actuat
 FMU error from simulated time T on through the master's fault hook. Unless the context says otherwise
 (``RunContext.reuse``, or the environment variable ``ROBOT3_SWEEP_REUSE=0``), the run uses the plant, both
 FMU instances and the robot description the worker process keeps between runs (:mod:`cosim.sweep.reuse`),
-with the results of fresh ones.
+with the results of fresh ones. Its warm-up (:func:`warm_up_cosim`, ``run_cosim.warm_up``) runs a case for
+a few macro steps when a worker process starts, so the first real run on a worker costs what the later ones
+cost.
 """
 from __future__ import annotations
 
@@ -27,6 +29,8 @@ from cosim.sweep.spec import Case
 _FMI_VERSION = re.compile(rb'fmiVersion\s*=\s*"(\d)')
 #: environment variable: "0" makes every run build fresh plant and FMU instances (benchmarks, comparisons)
 REUSE_ENV = "ROBOT3_SWEEP_REUSE"
+#: macro steps of the warm-up run (:func:`warm_up_cosim`): enough to step every component and log a batch
+WARM_UP_STEPS = 3
 #: ``fault.controller=T`` / ``fault.actuators=T``: the master's fault hook (that FMU's DoStep gets a negative
 #: step size from simulated time T on, a real FMI error) to check what a sweep does with failing runs
 FAULT_PREFIX = "fault."
@@ -123,3 +127,26 @@ def run_cosim(case: Case, ctx: RunContext) -> dict[str, Any]:
     failing = [m["name"] + (f" ({m['error']})" if m.get("error") else "") for m in s["metrics"] if not m["passed"]]
     reason = "criteria not met: " + ", ".join(failing) if failing else ""
     return {"passed": bool(s["passed"]), "metrics": metrics, "error": s["error"], "reason": reason}
+
+
+def warm_up_cosim(case: Case, ctx: RunContext) -> None:
+    """Prepare this worker process for runs like ``case``: run it for :data:`WARM_UP_STEPS` macro steps
+    (without its injected faults, without plots), which imports every module a run imports, loads the
+    robot description and, with reuse on, leaves the plant of the case's configuration and both FMU
+    instances kept (:mod:`cosim.sweep.reuse`). The real runs reset those; their results are unchanged (a
+    kept FMU initialized for another stop time is reset and initialized again). Raises what the run raises
+    (the caller, :func:`cosim.sweep.runner.warm_up`, records it)."""
+    from controller.description import load_robot
+    from cosim.run import run_scenario
+    from cosim.run_setup import prepare_run
+
+    sets, _ = split_case(case)
+    reuse = process_reuse() if ctx.reuse and os.environ.get(REUSE_ENV, "1") != "0" else None
+    robot = load_robot() if reuse is None else reuse.robot()
+    setup = prepare_run(case.scenario, sets, None, None, robot)
+    steps = min(WARM_UP_STEPS, setup.schedule.n_steps)
+    run_scenario(case.scenario, fmi=fmi_version(ctx.fmus["controller"]), out_dir=ctx.tmpdir, sets=sets,
+                 duration=steps * setup.h, fmus=dict(ctx.fmus), build=False, plots=False, reuse=reuse, robot=robot)
+
+
+run_cosim.warm_up = warm_up_cosim  # type: ignore[attr-defined]

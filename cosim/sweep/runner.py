@@ -10,6 +10,14 @@ worker's local directory, and hands the extracted folders to every run on that w
 re-instantiates from them).
 It is installed on Dask workers as a :class:`distributed.WorkerPlugin` that carries the FMU files' bytes,
 so workers of a remote cluster need the Python packages but not this machine's build folder.
+
+Warm-up: the same plugin prepares each worker process when it starts (and again when the nanny restarts
+it), before the worker takes its first case: it imports the run function's module, extracts the FMUs and,
+if the run function carries a ``warm_up(case, ctx)`` attribute, calls it with one of the sweep's cases
+(:func:`cosim.sweep.adapter.warm_up_cosim` runs that case for a few macro steps, which imports everything a
+run imports and leaves the plant and FMU instances the worker keeps, :mod:`cosim.sweep.reuse`). Whatever
+the warm-up does, a run's results are those of a fresh process; a failed warm-up is logged and kept in
+:attr:`FMUCachePlugin.warm`, and the runs then pay the set-up themselves.
 """
 from __future__ import annotations
 
@@ -48,8 +56,22 @@ class RunContext:
     reuse: bool = True  # the run may use the instances the worker keeps between runs (cosim.sweep.reuse)
 
 
-#: a run function: (case, context) -> summary mapping with at least "passed" (bool) and "metrics" (mapping)
+#: a run function: (case, context) -> summary mapping with at least "passed" (bool) and "metrics" (mapping);
+#: it may carry a ``warm_up`` attribute, a :data:`WarmUpFunction` (see :func:`warm_up`)
 RunFunction = Callable[[Case, RunContext], Mapping[str, Any]]
+#: a run function's warm-up: (a case of the sweep, context) -> None; prepares what the runs of this process
+#: need (imports, kept instances) and must leave every later run's results unchanged
+WarmUpFunction = Callable[[Case, RunContext], None]
+
+
+@dataclass
+class WarmUp:
+    """What :func:`warm_up` did in one process: its steps in order, their wall time, the error if one failed."""
+
+    worker: str
+    steps: list[str]
+    seconds: float
+    error: str = ""
 
 
 class FMUCache:
@@ -116,15 +138,37 @@ except ImportError:  # pragma: no cover - dask[distributed] is a dependency
 
 
 class FMUCachePlugin(WorkerPlugin):  # type: ignore[misc]
-    """Dask worker plugin: one :class:`FMUCache` per worker process, rooted in the worker's local directory."""
+    """Dask worker plugin: one :class:`FMUCache` per worker process, rooted in the worker's local directory,
+    and the warm-up of that process (module docstring) when ``run_fn`` is given.
+
+    ``warm_case``: the case the run function's own warm-up prepares for (one of the sweep's cases, usually
+    its first). The warm-up runs in the worker's task thread, the thread its runs use; ``warm`` holds its
+    :class:`WarmUp` once it is done (None without ``run_fn``).
+    """
 
     name = PLUGIN_NAME
 
-    def __init__(self, fmu_bytes: Mapping[str, bytes]) -> None:
+    def __init__(self, fmu_bytes: Mapping[str, bytes], run_fn: str | None = None,
+                 warm_case: Case | None = None) -> None:
         self.cache = FMUCache(fmu_bytes)
+        self.run_fn = run_fn
+        self.warm_case = warm_case
+        self.warm: WarmUp | None = None
 
-    def setup(self, worker: Any) -> None:
+    async def setup(self, worker: Any) -> None:
         self.cache.setup_root(worker.local_directory)
+        if self.run_fn is None:
+            return
+        import asyncio
+
+        executor = worker.executors["default"]
+        self.warm = await asyncio.get_running_loop().run_in_executor(
+            executor, warm_up, self.cache, self.run_fn, self.warm_case, str(worker.name))
+        if self.warm.error:
+            import logging
+
+            logging.getLogger(__name__).warning("warm-up of worker %s failed after %s: %s", worker.name,
+                                                self.warm.steps, self.warm.error)
 
 
 def _current_cache(local: FMUCache | None) -> tuple[FMUCache, str]:
@@ -154,6 +198,34 @@ def resolve(path: str) -> RunFunction:
     if not callable(fn):
         raise ValueError(f"run function {path!r}: {attr!r} is not a callable of {mod!r}")
     return fn  # type: ignore[no-any-return]
+
+
+def warm_up(cache: FMUCache, run_fn: str, case: Case | None, worker: str) -> WarmUp:
+    """Prepare this process for the runs of ``run_fn``: import it, extract the FMUs of ``cache`` and, with a
+    ``case``, call the run function's ``warm_up`` attribute if it has one. Never raises: a failure ends the
+    warm-up and is returned in :attr:`WarmUp.error` (the runs then report their own errors)."""
+    t0 = time.perf_counter()
+    steps: list[str] = []
+    error = ""
+    try:
+        fn = resolve(run_fn)
+        steps.append("import")
+        fmus = cache.get()
+        steps.append("fmus")
+        hook = getattr(fn, "warm_up", None)
+        if case is not None and callable(hook):
+            assert cache.root is not None
+            tmp = Path(tempfile.mkdtemp(dir=cache.root / "tmp", prefix="warm-up-"))
+            try:
+                hook(case, RunContext(fmus=fmus, tmpdir=tmp, mcap_path=None, worker=worker))
+            finally:
+                import shutil
+
+                shutil.rmtree(tmp, ignore_errors=True)
+            steps.append("run function")
+    except Exception as exc:  # noqa: BLE001 - a failed warm-up only leaves the set-up to the first run
+        error = _reason(exc)
+    return WarmUp(worker=worker, steps=steps, seconds=time.perf_counter() - t0, error=error)
 
 
 def _reason(exc: BaseException) -> str:
