@@ -92,6 +92,23 @@ def test_parallel_sweep_gives_the_serial_metrics(serial_reference, fmus, client,
     for extractions, root, local in info.values():
         assert extractions == 2
         assert root.startswith(local)
+    # each worker was warmed up for the sweep's first case before its first run: imports, FMUs and a short run
+    # of that case, which left the worker its plant and both FMU instances
+    assert rep_p.warm_up_s > 0 and rep_p.cluster_start_s == 0  # the cluster was given, not started
+    warm = client.run(_warm_state)
+    assert len(warm) == 2
+    for name, (steps, error, plants, roles) in warm.items():
+        assert error == "" and steps == ["import", "fmus", "run function"], (name, error)
+        assert plants == 1 and roles == sorted(FMU_ROLES), name
+
+
+def _warm_state(dask_worker) -> tuple:
+    """On a worker: its warm-up's steps and error, its kept plants and FMU roles (cosim.sweep.reuse)."""
+    from cosim.sweep.reuse import process_reuse
+
+    w = dask_worker.plugins[PLUGIN_NAME].warm
+    keep = process_reuse()
+    return w.steps, w.error, len(keep._plants), sorted(role for role, _ in keep._fmus)
 
 
 def test_invalid_case_and_killed_worker_are_recorded_and_the_rest_kept(fmus, client, tmp_path):
@@ -101,8 +118,11 @@ def test_invalid_case_and_killed_worker_are_recorded_and_the_rest_kept(fmus, cli
     bad_id = next(c.case_id for c in spec.expand() if c.params["plant.mu"] == -0.5)
     pids = client.run(os.getpid)
     killed: dict = {}
+    most_on_a_worker = []
 
     def kill_one_running_worker(_rec) -> None:
+        # the cluster holds no case besides the running ones: at most one per worker thread
+        most_on_a_worker.append(max(map(len, client.processing().values()), default=0))
         if killed:
             return
         for addr, keys in client.processing().items():
@@ -125,8 +145,12 @@ def test_invalid_case_and_killed_worker_are_recorded_and_the_rest_kept(fmus, cli
     assert len(rest) == 4
     assert set(rest["status"]) <= {"passed", "failed"}
     assert rest["metric.sim_time"].between(0.299, 0.301).all()
-    # the sweep goes on after the kill: the cluster has 2 workers again (the nanny restarted the dead one)
+    assert max(most_on_a_worker) == 1
+    # the sweep goes on after the kill: the cluster has 2 workers again (the nanny restarted the dead one),
+    # and the new worker process was warmed up when it joined
     client.wait_for_workers(2, timeout=60)
+    warm = client.run(_warm_state)
+    assert len(warm) == 2 and all(steps and not error for steps, error, _, _ in warm.values()), warm
 
 
 def test_restart_after_interruption_skips_completed_runs(fmus, client, tmp_path):

@@ -5,12 +5,23 @@ this process may use (the co-simulation is single-threaded and fmpy's library lo
 so one thread per process). ``scheduler="tcp://HOST:PORT"`` (or the Dask config key
 ``scheduler-address``) sends the very same tasks to an existing cluster instead; only the client changes.
 
+Start-up: the FMU cache plugin (:class:`cosim.sweep.runner.FMUCachePlugin`) warms every worker process up
+before it takes a case (imports, FMU extraction and the run function's own warm-up for the sweep's first
+case, :func:`cosim.sweep.runner.warm_up`); :class:`SweepReport` holds the cluster's start time and the
+warm-up's time apart from the runs'. Scheduling: the next case is submitted as soon as a run's end is seen,
+before its result is fetched and journaled, so a worker waits for one worker-scheduler-client round trip
+between two runs and not for the journal's writes.
+
 Robustness: every case ends as one journal record. Failures inside a run come back as ``error`` records
 (see :mod:`cosim.sweep.runner`). A worker process that dies mid-run makes Dask raise ``KilledWorker`` for
 the task it was running: the client keeps at most one task per worker thread on the cluster (a client-side
 queue), and the local cluster is configured with ``allowed-failures = 0``, so exactly the run in flight on
 the dead worker is recorded (with that reason) and no other; the nanny restarts the worker and the sweep
-continues. Restarting a sweep with the same output folder skips every case already in the journal
+continues. The queue stays on the client because the scheduler's own queuing does not keep that promise:
+with ``worker-saturation`` 1.0 it holds back only "root-ish" tasks, those of a task group larger than twice
+the cluster's threads, so the first tasks of a sweep (and of a group emptied between two runs) would be
+sent to a busy worker, where a second task waits in the worker's queue, is listed by
+``Client.processing()`` as if running, and fails with the running one when that worker dies. Restarting a sweep with the same output folder skips every case already in the journal
 (``retry_errors=True`` re-runs the ``error`` ones).
 
 :func:`run_sweep` runs a sweep's fixed set of cases; :func:`run_cases`, which it calls, also runs adaptive
@@ -93,6 +104,10 @@ class SweepReport:
     failed: int = 0
     errors: int = 0
     wall_s: float = 0.0
+    #: start-up inside ``wall_s`` on Dask: starting the sweep's own cluster (0 with a given client or
+    #: scheduler) and the workers' FMU shipping and warm-up (:func:`cosim.sweep.runner.warm_up`)
+    cluster_start_s: float = 0.0
+    warm_up_s: float = 0.0
     records: list[RunRecord] = field(default_factory=list)
 
     def add(self, rec: RunRecord) -> None:
@@ -286,7 +301,7 @@ def run_cases(
                     record(execute_case(case, run_fn, mcap_dir, cache), bar)
             elif first is not None:
                 _run_dask(take, run_fn, mcap_dir, cache, client, scheduler, n_workers, lambda r: record(r, bar),
-                          timeout_s)
+                          timeout_s, report)
     finally:  # also on Ctrl-C: the table then holds every journaled run
         report.wall_s = time.perf_counter() - t0
         table.flush()
@@ -334,12 +349,15 @@ def _run_dask(
     n_workers: int | None,
     record: Callable[[RunRecord], None],
     timeout_s: float | None = None,
+    report: SweepReport | None = None,
 ) -> None:
+    """Run every case ``take`` hands out on Dask (module docstring), calling ``record`` with each outcome."""
     import dask
     from distributed import Client, wait
 
     own_cluster = None
     own_client = None
+    t0 = time.perf_counter()
     if client is None:
         address = scheduler or dask.config.get("scheduler-address", None)
         if address:
@@ -348,18 +366,30 @@ def _run_dask(
             own_cluster = local_cluster(n_workers)
             own_client = client = Client(own_cluster)
     try:
-        client.register_plugin(FMUCachePlugin(cache.fmu_bytes), name=FMUCachePlugin.name)
+        t1 = time.perf_counter()
+        first = take()
+        if first is None:
+            return
+        # every worker (also one the nanny restarts later) is warmed up for the first case before it runs one
+        client.register_plugin(FMUCachePlugin(cache.fmu_bytes, run_fn, first), name=FMUCachePlugin.name)
+        if report is not None:
+            report.cluster_start_s = t1 - t0 if own_client is not None else 0.0
+            report.warm_up_s = time.perf_counter() - t1
+        held = [first]
         futures: dict[str, tuple[Any, Case]] = {}
         pending: set = set()
         first_seen: dict[str, float] = {}
         timed_out: dict[str, float] = {}
+
+        def next_case() -> Case | None:
+            return held.pop() if held else take()
 
         def top_up() -> None:
             # client-side queue: at most one task per worker thread is on the cluster, so a worker that dies
             # takes exactly its running case with it, and a timeout measures the run, not time in a queue
             slots = max(1, sum(client.nthreads().values())) - len(pending)
             while slots > 0:
-                case = take()
+                case = next_case()
                 if case is None:
                     break
                 fut = client.submit(execute_case, case, run_fn, mcap_dir, key=f"robot3-run-{case.case_id}",
@@ -374,12 +404,18 @@ def _run_dask(
                 wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
             except TimeoutError:  # nothing finished within the poll period
                 pass
-            done = {f for f in pending if f.done()}
+            done = sorted((f for f in pending if f.done()), key=lambda f: futures[f.key][1].index)
             pending.difference_update(done)
-            for fut in sorted(done, key=lambda f: futures[f.key][1].index):
-                case = futures[fut.key][1]
-                if fut.status == "finished":
-                    record(fut.result())
+            # the freed workers get their next cases first; fetching, journaling (fsync) and the follow-ups of
+            # these results come after. An adaptive study's follow-ups join the end of the feed, so taking the
+            # next cases before recording these ones hands out the same cases in the same order
+            top_up()
+            finished = [f for f in done if f.status == "finished"]
+            results = dict(zip((f.key for f in finished), client.gather(finished, errors="skip"))) if finished else {}
+            for fut in done:
+                case = futures.pop(fut.key)[1]
+                if fut.status == "finished":  # (fetched again only if its data was lost since)
+                    record(results[fut.key] if fut.key in results else fut.result())
                 else:
                     exc = fut.exception()
                     last = getattr(exc, "last_worker", None)
@@ -389,7 +425,7 @@ def _run_dask(
                         rec.reason = f"timed out after {timed_out[fut.key]:.0f} s (worker restarted); " + rec.reason
                     record(rec)
                 fut.release()
-            top_up()
+            top_up()  # follow-up cases of an adaptive study, queued by record()
             if timeout_s is not None and pending:
                 _enforce_timeout(client, {f.key for f in pending}, first_seen, timed_out, timeout_s)
     finally:
