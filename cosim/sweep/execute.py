@@ -365,6 +365,7 @@ def _run_dask(
         else:
             own_cluster = local_cluster(n_workers)
             own_client = client = Client(own_cluster)
+            client.wait_for_workers(len(own_cluster.workers))  # the warm-up below then covers all of them
     try:
         t1 = time.perf_counter()
         first = take()
