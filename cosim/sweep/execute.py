@@ -314,8 +314,10 @@ def run_cases(
 def _enforce_timeout(client: Any, keys: set, first_seen: dict, timed_out: dict, timeout_s: float) -> None:
     """Restart the worker of any task that has been on a worker longer than ``timeout_s`` (wall clock).
 
-    The time counts from when the task is first seen assigned to a worker (with ``worker-saturation`` 1.0
-    and one thread, that is when it starts). The restart makes the scheduler raise ``KilledWorker``.
+    The time counts from when the task is first seen assigned to a worker (with the client-side queue of
+    one task per thread, that is when it starts; on a worker the nanny has just restarted, the task may
+    first wait for that worker's warm-up, about a second). The restart makes the scheduler raise
+    ``KilledWorker``.
     """
     now = time.monotonic()
     running = {}
