@@ -162,16 +162,17 @@ def leg_kernel(call: bool = False) -> ca.Function:
     # deepest target: the foot is pressed down by more than the pistons' friction holds, so a foot that stops
     # is held by the ground, not by friction
     z_guard = ca.fmax(foot[2] - G["press_depth"], z_deep)
-    traj = ca.vertcat(nominal[:2], _sel((s >= 0.5) * (traj_z < foot[2]), ca.fmin(traj_z, z_guard), traj_z))
+    guard = (s >= 0.5) * (traj_z < foot[2])
+    traj = ca.vertcat(nominal[:2], _sel(guard, ca.fmin(traj_z, z_guard), traj_z))
     # contact: in the descent, once the press had press_time to build and turn the foot down (the actuators'
     # lag), the foot held above its target and no longer descending, TD_CONFIRM samples
     swinging = is_sw + to_swing  # exclusive
     evidence = swinging * (t >= 0.5 * t_sw + G["press_time"]) * (foot[2] - traj[2] > G["touchdown_sense_height"]) * (L["foot_vz"] > -TD_VZ)
     count = (L["td_count"] + 1) * evidence
     contact = count >= TD_CONFIRM
-    missed = late * (traj[2] <= z_deep + 1e-12) * (1 - contact)
+    missed = late * (late_z <= z_deep + 1e-12) * (1 - contact)  # the search's own depth, not the guard's
     touch = swinging * _or(contact, missed)
-    frozen = _sel(contact, foot - ca.vertcat(0, 0, G["swing_press_depth"]), traj)
+    frozen = _sel(contact, foot - ca.vertcat(0, 0, G["swing_press_depth"]), ca.vertcat(traj[:2], traj_z))
     nxt = _sel(lift, LIFTOFF, _sel(td_done, STANCE, _sel(touch, TOUCHDOWN, _sel(to_swing, SWING, st))))
     nxt = active * nxt  # STANCE (0) when the gait does not own the legs
     in_sw = swinging * (1 - touch)
