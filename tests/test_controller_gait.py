@@ -186,6 +186,21 @@ def test_guarded_descent_presses_a_lagging_foot_with_the_least_press_force():
         assert _kernel_eval({**legv, "foot": below, "swing_clock": clock}, shared)["target"][2] == pytest.approx(free[2])
 
 
+def test_guarded_descent_does_not_count_as_a_missed_contact():
+    """A late foot at the ground under the guard: its target is the deepest one (the press), but the late search
+    has not reached that depth, so the leg is not loaded as TOUCHDOWN_MISSED; it keeps swinging until the
+    evidence confirms the contact."""
+    shared, legv, t_sw, nt = _swing_case()
+    shared = {**shared, "press_depth": PRESS_FORCE / P0["swing_Kp"][0], "press_time": PRESS_TIME}
+    low = np.asarray(legv["foot"]) - np.r_[0.0, 0.0, 1.0]
+    end = _kernel_eval({**legv, "foot": low, "swing_clock": t_sw - TS}, shared)["target"]
+    z_deep = end[2] + P0["swing_press_depth"][0] - P0["touchdown_depth_max"][0]
+    foot = np.r_[end[:2], end[2] + P0["swing_press_depth"][0]]  # at the expected ground
+    out = _kernel_eval({**legv, "foot": foot, "swing_clock": t_sw + 0.1}, shared)
+    assert out["target"][2] == pytest.approx(z_deep, abs=1e-12)  # the guard presses down to the deepest target
+    assert out["missed"][0] == 0 and out["state"][0] == 2
+
+
 def test_touchdown_evidence_waits_for_the_press_time_after_the_apex():
     """A foot held still above its target right after the apex (it lags, the press is not built yet) is not a
     contact; the same foot once touchdown_press_time has passed is, after TD_CONFIRM samples."""
