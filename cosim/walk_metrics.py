@@ -234,6 +234,26 @@ def stance_force_min(fn: np.ndarray, leg_state: np.ndarray, window: np.ndarray) 
     return float(np.min(fn[m])) if m.any() else float("nan")
 
 
+def stance_load_delays(t: np.ndarray, fn: np.ndarray, leg_state: np.ndarray, window: np.ndarray, force: float
+                       ) -> list[list[float]]:
+    """Per leg, for each stance phase that begins inside ``window``: the time (s) from the phase's first sample
+    until the foot's normal force ``fn`` (N, legs) first reaches ``force`` (0 for a foot loaded from the start;
+    the phase's length if it never does). A stance phase begun unloaded is the walk's main failure (the
+    touch-down was declared with the foot in the air); these delays measure it."""
+    out = []
+    n = len(t)
+    for k, runs in enumerate(phases(leg_state, STANCE, np.ones(n, dtype=bool))):
+        vals = []
+        for i0, i1 in runs:
+            if i0 == 0 or not window[i0]:
+                continue
+            hit = np.flatnonzero(fn[i0:i1, k] >= force)
+            end = float(t[i1]) if i1 < n else float(t[-1])
+            vals.append((float(t[i0 + hit[0]]) if hit.size else end) - float(t[i0]))
+        out.append(vals)
+    return out
+
+
 def swing_clearances(clearance: np.ndarray, leg_state: np.ndarray, window: np.ndarray
                      ) -> list[list[tuple[float, float]]]:
     """Per leg, for each complete swing phase in ``window``: (the highest clearance of the swing, the least
@@ -407,6 +427,12 @@ def eval_walk(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, pa
     all_slips = [s for leg in slips for s in leg]
     out.append(Metric("stance_slip_max", max(all_slips) if all_slips else float("nan"), *crit("slip_max", "<="), "m"))
     out.append(Metric("stance_force_min", stance_force_min(fn, leg_state, win), *crit("stance_force_min", ">="), "N"))
+    # how the stance load fails (informational): stance phases begun below the criterion's force, and the
+    # longest wait for that force after a stance phase began
+    delays = [d for leg in stance_load_delays(t, fn, leg_state, win, float(c.get("stance_force_min", 5.0)))
+              for d in leg]
+    out.append(Metric("unloaded_stance_starts", float(sum(d > 0 for d in delays)), *INFO, "1"))
+    out.append(Metric("stance_load_delay_max", max(delays) if delays else float("nan"), *INFO, "s"))
     terrain = terrain if terrain is not None else _terrain_of(run)
     radius = np.array([leg.foot_radius for leg in robot.legs])
     feet = p["foot_pos"].reshape(-1, n_legs, 3)

@@ -13,7 +13,8 @@ from cosim.metrics import rpy_matrices
 from cosim.scenario import Scenario, Schedule
 from cosim.walk_metrics import (LIFTOFF, STANCE, SWING, TOUCHDOWN, air_metrics, commanded_path, distance_to_polyline,
                                 eval_walk, intervals, joint_limit_margin, polygon_margin, posture_errors, rms,
-                                settle_after, stability_margin, stance_force_min, stance_slips, swing_clearances,
+                                settle_after, stability_margin, stance_force_min, stance_load_delays, stance_slips,
+                                swing_clearances,
                                 travel_metrics, walk_window)
 
 H = 1e-3
@@ -202,6 +203,28 @@ def test_stance_slip_per_phase(robot):
     assert stance_force_min(fn, state, np.arange(n) < 400) == 20.0
 
 
+def test_stance_load_delays():
+    """Two legs, 1 ms samples: leg 0's stance phases begin at 0.1 s loaded and at 0.5 s unloaded, reaching the
+    force 30 ms later; leg 1's begins at 0.3 s and never reaches it (its phase lasts to 0.45 s); a phase begun
+    before the window is left out."""
+    t = np.arange(1000) * H
+    ls = np.full((1000, 2), SWING)
+    fn = np.zeros((1000, 2))
+    ls[100:400, 0] = STANCE
+    fn[100:400, 0] = 20.0
+    ls[500:800, 0] = STANCE
+    fn[530:800, 0] = 6.0
+    ls[300:450, 1] = STANCE
+    fn[300:450, 1] = 4.0
+    ls[:50, 1] = STANCE  # from the run's start: no beginning seen
+    win = t >= 0.05
+    d = stance_load_delays(t, fn, ls, win, 5.0)
+    assert d[0] == pytest.approx([0.0, 0.030], abs=1e-12)
+    assert d[1] == pytest.approx([0.150], abs=1e-12)
+    late = stance_load_delays(t, fn, ls, t >= 0.2, 5.0)  # the window starts inside leg 0's first phase
+    assert late[0] == pytest.approx([0.030], abs=1e-12)
+
+
 def test_swing_clearance_peaks_and_mid_swing():
     """Half-sine swings of peak A_k: the peak is A_k, the least clearance over the middle half A_k sin(pi / 4)
     (the quarter points); a swing cut by the window is left out."""
@@ -366,6 +389,8 @@ def test_eval_walk_on_a_synthetic_tripod_walk(robot):
     assert m["attitude_rms_error"].value == pytest.approx(0.0, abs=1e-9)
     assert m["stance_slip_max"].value == pytest.approx(SLIP, rel=1e-9) and not m["stance_slip_max"].passed
     assert m["stance_force_min"].value == DIP and m["stance_force_min"].passed
+    # every stance phase carries 40 N from its first sample
+    assert m["unloaded_stance_starts"].value == 0 and m["stance_load_delay_max"].value == 0.0
     # swing clearance above flat ground: the least of the per-leg peaks sin(pi (ph - 0.5) / 0.45) sampled
     assert m["swing_clearance_min"].value == pytest.approx(min(SWING_PEAK), rel=1e-4)
     assert m["steps_min"].value == 4  # 4 whole swings of every leg in the 4 cycles
