@@ -100,6 +100,24 @@ def _field_head(number: int, length: int) -> bytes:
     return varint(number << 3 | _WIRE_LEN) + varint(length)
 
 
+def encode_fixed_rows(size: int, header_pos: np.ndarray, header_bytes: np.ndarray,
+                      fields: Sequence[tuple[str, int, int, object]], stamps: Sequence[bytes]) -> list[bytes]:
+    """len(stamps) messages of one fixed layout at once: ``size`` bytes of fixed part per message, its header
+    bytes ``header_bytes`` at ``header_pos``, and per field (label, values per message, byte offset, column of
+    shape (N, values)) the raw little-endian doubles. The fixed parts are one (N, size) byte array (headers
+    broadcast, each field one slice assignment), cut apart, each followed by its message's time stamp."""
+    n = len(stamps)
+    buf = np.empty((n, size), dtype=np.uint8)
+    buf[:, header_pos] = header_bytes
+    for label, k, off, col in fields:
+        c = col if type(col) is np.ndarray and col.dtype == _F8 else np.asarray(col, dtype=_F8)
+        if c.size != n * k:
+            raise SchemaError(f"{label}: {c.size} values for {n} messages, declared {k} each")
+        buf[:, off:off + 8 * k] = c.reshape(n, k).view(np.uint8)
+    blob = buf.tobytes()
+    return [blob[i * size:(i + 1) * size] + stamps[i] for i in range(n)]
+
+
 def message_name(topic: str) -> str:
     """``/plant`` -> ``robot3.Plant``, ``/a/b_c`` -> ``robot3.ABC``."""
     parts = [p for p in re.split(r"[/_.\-]", topic) if p]
@@ -199,16 +217,9 @@ class SignalLayout:
 
         The fixed part of all N messages is filled as one (N, fixed_size) byte array (headers broadcast,
         each field one slice assignment), then cut apart, each part followed by its message's time stamp."""
-        n, L = len(stamps), self.fixed_size
-        buf = np.empty((n, L), dtype=np.uint8)
-        buf[:, self._header_pos] = self._header_bytes
-        for f, size, off, col in zip(self.fields, self.sizes, self.offsets, columns):
-            c = col if type(col) is np.ndarray and col.dtype == _F8 else np.asarray(col, dtype=_F8)
-            if c.size != n * size:
-                raise SchemaError(f"{self.topic}.{f}: {c.size} values for {n} messages, declared {size} each")
-            buf[:, off:off + 8 * size] = c.reshape(n, size).view(np.uint8)
-        blob = buf.tobytes()
-        return [blob[i * L:(i + 1) * L] + stamps[i] for i in range(n)]
+        fields = [(f"{self.topic}.{f}", size, off, col)
+                  for f, size, off, col in zip(self.fields, self.sizes, self.offsets, columns)]
+        return encode_fixed_rows(self.fixed_size, self._header_pos, self._header_bytes, fields, stamps)
 
     # -------------------------------------------------------------------------------------------- decode
     def decode(self, payloads: Sequence[bytes]) -> dict[str, np.ndarray] | None:

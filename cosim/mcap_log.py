@@ -81,23 +81,19 @@ class RunLogger:
     # -- declarations ---------------------------------------------------------------------------------
     def add_signal_topic(self, topic: str, fields: Mapping[str, int]) -> None:
         """Declare a batched signal topic with its fields and their sizes (one message per macro step)."""
-        if topic in self._channels:
-            raise LogError(f"topic {topic!r} is already declared")
-        try:
-            lay = SignalLayout(topic, fields)
-        except SchemaError as exc:
-            raise LogError(str(exc)) from None
-        self._layouts[topic] = lay
-        self._add_channel(topic, foxglove.Schema(name=lay.name, encoding="protobuf", data=lay.schema_data()),
-                          lay.metadata)
+        self._layouts[topic] = self._add_layout(topic, SignalLayout, fields)
 
     def add_signal_groups(self, topic: str, groups: Mapping[str, Mapping[str, int]]) -> CombinedLayout:
         """Declare the combined signal topic (:mod:`cosim.signal_groups`): one message per macro step with
         every group's fields; returns its layout (its messages go through :meth:`encoded_batch`)."""
+        return self._add_layout(topic, CombinedLayout, groups)
+
+    def _add_layout(self, topic: str, kind: type, spec: Mapping) -> "SignalLayout | CombinedLayout":
+        """The channel of a signal layout ``kind(topic, spec)``, its schema and metadata from the layout."""
         if topic in self._channels:
             raise LogError(f"topic {topic!r} is already declared")
         try:
-            lay = CombinedLayout(topic, groups)
+            lay = kind(topic, spec)
         except SchemaError as exc:
             raise LogError(str(exc)) from None
         self._add_channel(topic, foxglove.Schema(name=lay.name, encoding="protobuf", data=lay.schema_data()),

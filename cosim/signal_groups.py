@@ -23,7 +23,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from cosim.log_schemas import FIELDS_KEY, SchemaError, SignalLayout, _field_head, message_name
+from cosim.log_schemas import FIELDS_KEY, SchemaError, SignalLayout, _field_head, encode_fixed_rows, message_name
 
 _F8 = np.dtype("<f8")
 
@@ -122,21 +122,13 @@ class CombinedLayout:
 
         The fixed part of all N messages is one (N, fixed_size) byte array (headers broadcast, each field one
         slice assignment), cut apart, each part followed by its message's time stamp."""
-        n, L = len(stamps), self.fixed_size
         leaves = self.leaves
         if len(columns) != len(leaves):
             raise SchemaError(f"{self.topic}: {len(columns)} columns, declared fields are "
                               f"{[f'{g}.{f}' for g, f, _ in leaves]}")
-        buf = np.empty((n, L), dtype=np.uint8)
-        buf[:, self._header_pos] = self._header_bytes
         offs = [o for group in self.offsets for o in group]
-        for (g, f, size), off, col in zip(leaves, offs, columns):
-            c = col if type(col) is np.ndarray and col.dtype == _F8 else np.asarray(col, dtype=_F8)
-            if c.size != n * size:
-                raise SchemaError(f"{self.topic}: {g}.{f}: {c.size} values for {n} messages, declared {size} each")
-            buf[:, off:off + 8 * size] = c.reshape(n, size).view(np.uint8)
-        blob = buf.tobytes()
-        return [blob[i * L:(i + 1) * L] + stamps[i] for i in range(n)]
+        fields = [(f"{self.topic}: {g}.{f}", size, off, col) for (g, f, size), off, col in zip(leaves, offs, columns)]
+        return encode_fixed_rows(self.fixed_size, self._header_pos, self._header_bytes, fields, stamps)
 
     def decode(self, payloads: Sequence[bytes]) -> dict[str, dict[str, np.ndarray]] | None:
         """Every group's fields of ``payloads`` as (N, size) arrays, or None if a payload is not in this layout."""
