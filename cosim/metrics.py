@@ -102,24 +102,33 @@ def slip_history(robot: RobotDescription, plant: Mapping[str, np.ndarray], t0: f
     centre = plant["foot_pos"][idx].reshape(len(idx), n_legs, 3)
     contact = plant["contact_point"][idx].reshape(len(idx), n_legs, 3)
     loaded = plant["in_contact"][idx] > 0.5
-    acc = np.zeros((n_legs, 2))
-    out = np.zeros((len(idx) - 1, n_legs))
-    for k in range(len(idx) - 1):
-        for leg in range(n_legs):
-            if not (loaded[k, leg] and loaded[k + 1, leg]):
-                continue
-            dr = rots[k + 1, leg] @ rots[k, leg].T
-            phi = 0.5 * np.array([dr[2, 1] - dr[1, 2], dr[0, 2] - dr[2, 0], dr[1, 0] - dr[0, 1]])
-            arm = 0.5 * ((contact[k, leg] - centre[k, leg]) + (contact[k + 1, leg] - centre[k + 1, leg]))
-            d = centre[k + 1, leg] - centre[k, leg] + np.cross(phi, arm)
-            acc[leg] += d[:2]
-        out[k] = np.hypot(acc[:, 0], acc[:, 1])
-    return t[idx[1:]], out
+    # per interval k -> k+1 and leg, all at once: the small rotation phi of dR = R_{k+1} R_k^T (its
+    # skew-symmetric part), the mean lever from the foot centre to the contact point, and the contact point's
+    # motion d = dc + phi x arm; intervals not loaded at both ends add nothing
+    dr = np.einsum("klij,klmj->klim", rots[1:], rots[:-1])
+    phi = 0.5 * np.stack([dr[..., 2, 1] - dr[..., 1, 2], dr[..., 0, 2] - dr[..., 2, 0],
+                          dr[..., 1, 0] - dr[..., 0, 1]], axis=-1)
+    lever = contact - centre
+    arm = 0.5 * (lever[:-1] + lever[1:])
+    dxy = (centre[1:, :, :2] - centre[:-1, :, :2]
+           + np.stack([phi[..., 1] * arm[..., 2] - phi[..., 2] * arm[..., 1],
+                       phi[..., 2] * arm[..., 0] - phi[..., 0] * arm[..., 2]], axis=-1))
+    both = loaded[:-1] & loaded[1:]
+    acc = np.cumsum(np.where(both[:, :, None], dxy, 0.0), axis=0)  # (K-1, legs, 2), summed in time order
+    return t[idx[1:]], np.hypot(acc[..., 0], acc[..., 1])
 
 
 def rpy_matrices(rpy: np.ndarray) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll) for an (N, 3) array of ZYX angles, (N, 3, 3)."""
-    return np.array([rpy_matrix(a) for a in rpy])
+    a = np.asarray(rpy, dtype=float).reshape(-1, 3)
+    cr, sr = np.cos(a[:, 0]), np.sin(a[:, 0])
+    cp, sp = np.cos(a[:, 1]), np.sin(a[:, 1])
+    cy, sy = np.cos(a[:, 2]), np.sin(a[:, 2])
+    out = np.empty((len(a), 3, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
+    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
+    out[:, 2, 0], out[:, 2, 1], out[:, 2, 2] = -sp, cp * sr, cp * cr
+    return out
 
 
 def _axis_angle_batch(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:

@@ -7,7 +7,7 @@ from scipy import signal
 
 from controller.description import LEG_NAMES, load_robot
 from cosim.connections import CONNECTIONS, Connection, check_table
-from cosim.metrics import Metric, _prefilter, contact_slip, torque_ranges
+from cosim.metrics import Metric, _prefilter, contact_slip, rpy_matrices, slip_history, torque_ranges
 from cosim.run import parse_sets
 from cosim.scenario import ScenarioError, list_scenarios, load_scenario
 
@@ -216,6 +216,55 @@ def test_rolling_is_not_slip(robot):
     s = contact_slip(robot, p, 0.0, 0.2, every=1)
     assert np.max(s) < 2e-6  # second order in the step; the contact point itself moved r theta = 2 mm
     assert r * 0.1 == pytest.approx(0.002)
+
+
+def _slip_history_loop(robot, plant, t0, t1, every):
+    """A second implementation of slip_history: one interval and one leg at a time (the definition)."""
+    from controller.description.model import rpy_matrix
+    from cosim.metrics import foot_rotations
+
+    t = plant["t"]
+    idx = np.flatnonzero((t >= t0 - 1e-9) & (t < t1 - 1e-9))[::every]
+    rb = [rpy_matrix(a) for a in plant["body_rpy"][idx]]
+    rf = foot_rotations(robot, plant["q"][idx])
+    c = plant["foot_pos"][idx].reshape(len(idx), 6, 3)
+    p = plant["contact_point"][idx].reshape(len(idx), 6, 3)
+    on = plant["in_contact"][idx] > 0.5
+    acc, out = np.zeros((6, 2)), []
+    for k in range(len(idx) - 1):
+        for leg in range(6):
+            if on[k, leg] and on[k + 1, leg]:
+                dr = (rb[k + 1] @ rf[k + 1, leg]) @ (rb[k] @ rf[k, leg]).T
+                phi = 0.5 * np.array([dr[2, 1] - dr[1, 2], dr[0, 2] - dr[2, 0], dr[1, 0] - dr[0, 1]])
+                arm = 0.5 * ((p[k, leg] - c[k, leg]) + (p[k + 1, leg] - c[k + 1, leg]))
+                acc[leg] += (c[k + 1, leg] - c[k, leg] + np.cross(phi, arm))[:2]
+        out.append(np.hypot(acc[:, 0], acc[:, 1]))
+    return t[idx[1:]], np.array(out)
+
+
+@pytest.mark.parametrize("every", [1, 7])
+def test_slip_history_matches_the_loop_definition(robot, every):
+    """The vectorised slip history against the interval-by-interval definition on a random walk of the body,
+    the joints and the feet, with feet loading and unloading."""
+    rng = np.random.default_rng(5)
+    n = 300
+    p = _standing_plant(robot, n)
+    p["body_rpy"] = np.cumsum(rng.normal(0.0, 2e-3, (n, 3)), axis=0)
+    p["q"] = p["q"] + np.cumsum(rng.normal(0.0, 2e-3, (n, 24)), axis=0)
+    p["foot_pos"] = p["foot_pos"] + np.cumsum(rng.normal(0.0, 1e-4, (n, 18)), axis=0)
+    p["contact_point"] = p["contact_point"] + np.cumsum(rng.normal(0.0, 1e-4, (n, 18)), axis=0)
+    p["in_contact"] = (rng.random((n, 6)) > 0.2).astype(float)
+    t_ref, ref = _slip_history_loop(robot, p, 0.01, 0.29, every)
+    t, got = slip_history(robot, p, 0.01, 0.29, every)
+    assert np.array_equal(t, t_ref) and got.shape == ref.shape and ref.max() > 1e-4
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15)
+
+
+def test_rpy_matrices_match_rpy_matrix():
+    from controller.description.model import rpy_matrix
+
+    a = np.random.default_rng(2).uniform(-3.0, 3.0, (40, 3))
+    np.testing.assert_allclose(rpy_matrices(a), [rpy_matrix(x) for x in a], rtol=0, atol=1e-15)
 
 
 def test_metric_comparisons():
