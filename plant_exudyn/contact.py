@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from .kinematics import TreeKinematics, skew
 from .terrain import Terrain
 
@@ -69,6 +70,7 @@ class Linearisation:
     # jac and foot_jv stacked (k + L, 3, n): one batched product per state gives the sites' and the foot
     # centres' motion (each block is the same product as on its own)
     stacked: np.ndarray | None = None
+    kernel: "kernels.BoundLinearisation | None" = None  # this linearisation bound to the compiled kernels
 
     def __post_init__(self) -> None:
         if self.stacked is None:
@@ -79,6 +81,9 @@ class ContactModel:
     """The contact of all sites of a robot with one terrain (module docstring).
 
     Sites 0..L-1 are the feet (on the last link of each leg), L.. the body points (fixed in the body frame).
+    The per-step work runs in the compiled kernels of :mod:`plant_exudyn.kernels` when they load, else in the
+    numpy reference below (``backend``: "c" or "numpy"; the same law, to round-off). The contact state
+    (``active``, ``slip``, ``slip_dir``, ``delta``) lives in arrays allocated once, changed in place.
     """
 
     relinearise_dx = 2e-3  # m or rad: largest change of any tree coordinate before re-linearising
@@ -89,7 +94,8 @@ class ContactModel:
     touch_tolerance = 1e-9  # m: a free site touches down once its gap is below -1 nm (round-off of the reset's IK)
 
     def __init__(self, kin: TreeKinematics, terrain: Terrain, law: ContactLaw, foot_radius: np.ndarray,
-                 body_points: np.ndarray, body_radii: np.ndarray, step_size: float, enabled: bool = True):
+                 body_points: np.ndarray, body_radii: np.ndarray, step_size: float, enabled: bool = True,
+                 backend: str | None = None):
         self.kin, self.terrain, self.law, self.h = kin, terrain, law, float(step_size)
         self.enabled = bool(enabled)  # False: geometry and sensors only, no site ever touches
         self.n_feet = kin.n_legs
@@ -102,29 +108,45 @@ class ContactModel:
         self.margin = 5e-3 + 2.0 * self.h
         self._legs = np.arange(self.n_feet)
         self._xv = np.empty((kin.n, 2))  # (x - x_L, v) of the state being evaluated (C order, as column_stack)
-        self.reset()
-
-    def reset(self) -> None:
-        """No site in contact, no deflection, no linearisation."""
         ns = self.n_sites
         self.active = np.zeros(ns, dtype=bool)
         self.slip = np.zeros(ns, dtype=bool)
         self.slip_dir = np.zeros((ns, 3))
         self.delta = np.zeros((ns, 3))  # deflections to use at the next linearisation
         self.switched = np.zeros(ns, dtype=np.int8)  # switches of each site within the current step
+        # the step's start state, restored when the solver repeats a step
+        self._saved = (np.zeros(ns, dtype=bool), np.zeros(ns, dtype=bool), np.zeros((ns, 3)), np.zeros((ns, 3)))
+        # backend None: the compiled kernels when they load; "numpy": the reference; "c": the kernels or an error
+        if backend not in (None, "c", "numpy"):
+            raise ValueError(f"ContactModel: backend = {backend!r} must be None, 'c' or 'numpy'")
+        if backend == "numpy":
+            self._lib, why = None, "backend='numpy'"
+        elif backend == "c":
+            self._lib, why = kernels.library(), "c"
+        else:
+            self._lib, why = kernels.available()
+        self.backend = "c" if self._lib is not None else "numpy"
+        self.backend_reason = why
+        self._xin, self._vin = np.zeros(kin.n), np.zeros(kin.n)  # the kernels' state inputs
+        # the kernels' outputs: foot_pos, foot_vel, contact_point (feet, 3 each), forces (every site, 3)
+        self._out = np.zeros(9 * self.n_feet + 3 * ns)
+        self.reset()
+
+    def reset(self) -> None:
+        """No site in contact, no deflection, no linearisation."""
+        for a in (self.active, self.slip, self.slip_dir, self.delta, self.switched):
+            a[...] = 0
         self.lin: Linearisation | None = None
         self.changed = True  # the law (set or linearisation) changed since it was last written to the solver
         self.pending = False  # the last check wanted a change the solver did not solve for (see begin_step)
         self._cache = None  # (linearisation, state bytes, end_values, foot motion) of the last evaluation
         self._since = 0
-        self._snapshot = None
-        self._shared = False  # active, slip, slip_dir, delta are the snapshot's arrays (copy before writing)
+        self._snapshot = None  # (linearisation, steps since, changed) of the step start; the arrays in _saved
         self._t0 = None
 
     def set_state(self, active: np.ndarray, delta: np.ndarray) -> None:
         """Preset the contact set and deflections (reset with preload): ``active`` sites stick with
         deflections ``delta`` (S, 3)."""
-        self._own()
         self.active[:] = active
         self.slip[:] = False
         self.delta[:] = delta
@@ -142,6 +164,12 @@ class ContactModel:
         """(end_values, foot-centre motion (L, 3, 2)) at state (x, v), cached for the last state (a state is
         the same if its bytes are)."""
         lin, law = self.lin, self.law
+        kern = lin.kernel
+        if kern is not None:  # compiled: cheaper than the cache's key
+            self._xin[:] = x
+            self._vin[:] = v
+            kern.evaluate(kern.addr)
+            return (kern.gap, kern.fn, kern.ft, kern.vt, kern.delta), kern.feet
         c = self._cache
         key = x.tobytes() + v.tobytes()
         if c is not None and c[0] is lin and c[1] == key:
@@ -190,21 +218,28 @@ class ContactModel:
         """Start of a step at time ``t0``: re-linearise at x0 if needed (module docstring).  A repeated step
         (the solver reduced it) restores the state its first attempt started from.  Returns True if the law
         changed and must be written to the solver."""
+        state = (self.active, self.slip, self.slip_dir, self.delta)
         if self._t0 is not None and abs(t0 - self._t0) < 1e-12 and self._snapshot is not None:
-            (self.active, self.slip, self.slip_dir, self.delta, self.lin, self._since,
-             self.changed) = self._snapshot
-            self._shared = True
+            for a, saved in zip(state, self._saved):
+                a[...] = saved
+            self.lin, self._since, _ = self._snapshot
             self.changed = True
         else:
             self._since += 1
-            # the snapshot shares the arrays; whatever writes them first copies them (_own)
-            self._snapshot = (self.active, self.slip, self.slip_dir, self.delta, self.lin, self._since, self.changed)
-            self._shared = True
+            for a, saved in zip(state, self._saved):
+                saved[...] = a
+            self._snapshot = (self.lin, self._since, self.changed)
         self._t0 = t0
         self.switched[:] = 0
         lin = self.lin
-        relin = (lin is None or self.changed or self._since >= self.relinearise_steps
-                 or np.abs(x0 - lin.x).max() > self.relinearise_dx or (self.slip & self.active).any())
+        relin = lin is None or self.changed or self._since >= self.relinearise_steps
+        if not relin:
+            kern = lin.kernel
+            if kern is not None:
+                self._xin[:] = x0
+                relin = bool(kern.moved(kern.addr))
+            else:
+                relin = np.abs(x0 - lin.x).max() > self.relinearise_dx or (self.slip & self.active).any()
         if relin:
             self._linearise(x0)
         # after an unsolved change, or a new linearisation (whose exact geometry may differ from the old
@@ -212,13 +247,6 @@ class ContactModel:
         if (self.pending or relin) and self.lin is not None and self.enabled:
             self._consistent(x0, v0)
         return relin or self.changed
-
-    def _own(self) -> None:
-        """Copy the set and deflection arrays before writing them if the step's snapshot shares them."""
-        if self._shared:
-            self.active, self.slip = self.active.copy(), self.slip.copy()
-            self.slip_dir, self.delta = self.slip_dir.copy(), self.delta.copy()
-            self._shared = False
 
     def _consistent(self, x0: np.ndarray, v0: np.ndarray) -> None:
         """Make the set consistent with the law at the step start: no pulling normal force, no free site
@@ -232,7 +260,6 @@ class ContactModel:
         mag = np.sqrt((ft * ft).sum(axis=1))
         slide = act & ~off & ~self.slip[i] & (mag > law.mu * fn)
         if off.any() or on.any() or slide.any():
-            self._own()
             self.active[i[off]] = False
             self.active[i[on]] = True
             self.slip[i[off | on]] = False
@@ -243,7 +270,6 @@ class ContactModel:
 
     def _linearise(self, x0: np.ndarray) -> None:
         law, kin, nf = self.law, self.kin, self.n_feet
-        self._own()
         old = self.lin
         if old is not None:  # carry the deflections to x0 (return mapping for slipping sites)
             _, fn, _, vt, delta = self.end_values(x0, np.zeros_like(x0))
@@ -289,8 +315,14 @@ class ContactModel:
             s = s - (s * n[sl]).sum(axis=1)[:, None] * n[sl]
             self.slip_dir[sites[sl]] = s / np.maximum(np.sqrt((s * s).sum(axis=1)), 1e-300)[:, None]
         self.delta[sites] = dl
-        self.lin = Linearisation(x=np.array(x0, dtype=float), sites=sites, jac=jac, normal=n, gap=gap, delta=dl,
-                                 centres=centres, foot_jv=foot_jv)
+        self.lin = lin = Linearisation(x=np.array(x0, dtype=float), sites=sites, jac=jac, normal=n, gap=gap,
+                                       delta=dl, centres=centres, foot_jv=foot_jv)
+        if self._lib is not None:
+            lin.kernel = kernels.BoundLinearisation(
+                self._lib, n=kin.n, nf=nf, n_sites=self.n_sites, max_switches=self.max_switches, law=law,
+                touch_tol=self.touch_tolerance, relin_dx=self.relinearise_dx, stacked=lin.stacked, xl=lin.x,
+                normal=n, gap0=gap, delta0=dl, centres=centres, radius=self.radius, sites=sites,
+                state=(self.active, self.slip, self.slip_dir, self.switched), x=self._xin, v=self._vin, out=self._out)
         self.changed = True
         self._since = 0
 
@@ -304,6 +336,14 @@ class ContactModel:
         lin, law = self.lin, self.law
         if lin is None:
             return 0
+        kern = lin.kernel
+        if kern is not None:
+            self._evaluate(x1, v1)
+            changes = int(kern.check(kern.addr))
+            self.pending = bool(kern.record.pending)
+            if changes:
+                self.changed = True
+            return changes
         gap, fn, ft, vt, _ = self.end_values(x1, v1)
         i = lin.sites
         act = self.active[i]
@@ -323,7 +363,6 @@ class ContactModel:
         if not change.any():
             return 0
         idx = i[change]
-        self._own()
         self.active[i[separate]] = False
         self.active[i[touch]] = True
         self.slip[i[separate | touch | to_stick]] = False
@@ -340,6 +379,12 @@ class ContactModel:
         terrain points below the feet (c - (g + r) n), forces on every site (zero for sites not in contact),
         in-contact and slip flags."""
         lin, law, nf = self.lin, self.law, self.n_feet
+        if lin.kernel is not None:
+            o = self.outputs_block(x, v)
+            return {"foot_pos": o[:3 * nf].reshape(nf, 3).copy(), "foot_vel": o[3 * nf:6 * nf].reshape(nf, 3).copy(),
+                    "contact_point": o[6 * nf:9 * nf].reshape(nf, 3).copy(),
+                    "forces": o[9 * nf:].reshape(self.n_sites, 3).copy(), "in_contact": self.active[:nf].copy(),
+                    "slip": (self.active & self.slip)[:nf]}
         (gap, fn, ft, _, _), fv = self._evaluate(x, v)  # fv: (L, 3, 2) foot-centre displacement and velocity
         feet = lin.centres[:nf] + fv[:, :, 0]
         i = lin.sites
@@ -354,3 +399,12 @@ class ContactModel:
         point = feet - (gap[:nf] + self.radius[:nf])[:, None] * lin.normal[:nf]
         return {"foot_pos": feet, "foot_vel": fv[:, :, 1], "contact_point": point, "forces": forces,
                 "in_contact": self.active[:nf].copy(), "slip": (self.active & self.slip)[:nf]}
+
+    def outputs_block(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The compiled kernels' :meth:`outputs` at state (x, v) as one array, rewritten by the next call:
+        foot_pos, foot_vel, contact_point (L x 3 each), then the forces on every site (S x 3), in the order of
+        the sensor sample (``plant_exudyn.sensor_buffer``). Only with ``backend == "c"``."""
+        kern = self.lin.kernel
+        self._evaluate(x, v)
+        kern.outputs(kern.addr)
+        return self._out

@@ -43,3 +43,11 @@ class Imu:
         if self.noise_omega > 0.0:
             w = w + self.noise_omega * self._rng.standard_normal(3)
         return a, w
+
+    def add_noise(self, imu_rpy: np.ndarray, imu_omega: np.ndarray) -> None:
+        """Add this sample's noise in place to readings that already hold the true values plus bias (the
+        compiled sensor kernel's output): the same draws, in the same order, as :meth:`read`."""
+        if self.noise_rpy > 0.0:
+            imu_rpy += self.noise_rpy * self._rng.standard_normal(3)
+        if self.noise_omega > 0.0:
+            imu_omega += self.noise_omega * self._rng.standard_normal(3)

@@ -29,6 +29,7 @@ from exudyn import itemInterface as ei
 from .body import body_contact_points
 from .config import PlantConfig, PlantConfigError, PlantSolverError, Sensors
 from .contact import ContactLaw, ContactModel
+from . import kernels
 from .imu import Imu
 from .kinematics import TreeKinematics
 from .payload import Payload
@@ -86,6 +87,8 @@ class Robot3Plant:
         self.timing = {"exchange": 0.0, "sensors": 0.0, "contact": 0.0, "apply": 0.0, "run": 0.0, "solver": 0.0,
                        "steps": 0, "contact_iterations": 0}
         self._initial_states: dict = {}  # reset's initial states by arguments (_initial_state)
+        self._bound_sensors = None  # (sensor buffer, its kernels.BoundSensors) of the compiled sensor path
+        self._own_buffer: Optional[SensorBuffer] = None  # the compiled path's buffer for fresh samples
         self._build()
         self.reset()
 
@@ -319,6 +322,16 @@ class Robot3Plant:
     def _sensors(self, t: float, x: np.ndarray, v: np.ndarray, out: Optional[SensorBuffer] = None) -> Sensors:
         """The sample at state (x, v): a fresh ``Sensors``, or ``out``'s sample rewritten in place (the same
         values)."""
+        c = self.contact
+        if c.backend == "c" and c.lin is not None:
+            if out is not None:
+                return self._sensors_compiled(t, x, v, out)
+            # a fresh sample: the same values through the plant's own buffer, copied out
+            if self._own_buffer is None:
+                self._own_buffer = self.sensor_buffer()
+            s = self._sensors_compiled(t, x, v, self._own_buffer)
+            return dataclasses.replace(s, **{f.name: getattr(s, f.name).copy() for f in dataclasses.fields(s)
+                                             if f.name != "t"})
         lay, nf = self.layout, self.kin.n_legs
         n0 = N_BASE
         rpy = x[5:2:-1].copy()
@@ -346,6 +359,31 @@ class Robot3Plant:
             in_contact=o["in_contact"], payload_pos=pay, payload_vel=pay_v,
             body_contact_force=o["forces"][nf:].sum(axis=0), foot_slip=o["slip"], imu_rpy=imu_rpy,
             imu_omega=imu_omega)
+
+    def _sensors_compiled(self, t: float, x: np.ndarray, v: np.ndarray, out: SensorBuffer) -> Sensors:
+        """``_sensors`` into ``out`` with the compiled kernels (``plant_exudyn.kernels``): the contact outputs
+        (laid out as the sample's foot_pos .. contact_force, one copy) and the state part, then the IMU noise."""
+        c, nf, n = self.contact, self.kin.n_legs, self.layout.n
+        bound = self._bound_sensors
+        if bound is None or bound[0] is not out:
+            kb = kernels.BoundSensors(c._lib, n_tree=n, n_joints=self.n_joints, n_system=len(x),
+                                      has_payload=self.payload is not None, values=out.values, offsets=out.offsets,
+                                      bias_rpy=self.imu.bias_rpy, bias_omega=self.imu.bias_omega)
+            self._bound_sensors = bound = (out, kb)
+        kb = bound[1]
+        blk = c.outputs_block(x[:n], v[:n])
+        a = out.offsets["foot_pos"]
+        out.values[a:a + 12 * nf] = blk[:12 * nf]
+        kb.x[:] = x
+        kb.v[:] = v
+        kb.fill(kb.addr)
+        s = out.sensors
+        s.t = float(t)
+        s.body_contact_force[:] = blk[12 * nf:].reshape(-1, 3).sum(axis=0)
+        s.in_contact[:] = c.active[:nf]
+        np.logical_and(c.active[:nf], c.slip[:nf], out=s.foot_slip)
+        self.imu.add_noise(s.imu_rpy, s.imu_omega)
+        return s
 
     def sensor_buffer(self) -> SensorBuffer:
         """A preallocated sample for ``run(..., sensors=...)`` (``plant_exudyn.sensor_buffer``)."""

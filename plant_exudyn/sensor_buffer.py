@@ -37,9 +37,12 @@ class SensorBuffer:
         shapes = {name: tuple(dims.get(d, d) for d in shape) for name, shape in FLOAT_FIELDS}
         self.values = np.zeros(sum(math.prod(s) for s in shapes.values()))
         views, pos = {}, 0
+        #: where each float field starts in :attr:`values`
+        self.offsets: dict[str, int] = {}
         for name, shape in shapes.items():
             n = math.prod(shape)
             views[name] = self.values[pos:pos + n].reshape(shape)
+            self.offsets[name] = pos
             pos += n
         flags = {name: np.zeros(dims["l"], dtype=bool) for name in FLAG_FIELDS}
         #: the sample the plant rewrites: every float field a view of :attr:`values`

@@ -1,0 +1,163 @@
+"""The plant's compiled per-step kernels (plant_exudyn/kernels.py, plant_exudyn/c/contact_kernels.c) against
+the numpy reference of the contact model and the sensors: the same law and sample to round-off, state by
+state and along whole runs."""
+import os
+
+import numpy as np
+import pytest
+
+from plant_exudyn import PlantConfig, Robot3Plant, kernels
+from plant_exudyn.contact import ContactLaw, ContactModel
+from plant_exudyn.kinematics import TreeKinematics
+from plant_exudyn.terrain import Plane
+from plant_exudyn.tree import build_layout
+
+from _plant_support import robot
+
+
+@pytest.fixture(scope="module")
+def rb():
+    return robot()
+
+
+def _numpy_plant(monkeypatch, rb, cfg):
+    """A plant whose contact model runs the numpy reference (the selection is read when a plant is built)."""
+    monkeypatch.setenv(kernels.ENV_SELECT, "numpy")
+    kernels.available.cache_clear()
+    try:
+        return Robot3Plant(rb, cfg)
+    finally:
+        monkeypatch.delenv(kernels.ENV_SELECT)
+        kernels.available.cache_clear()
+
+
+def test_kernels_build_here():
+    """The README's machine has a C compiler: the kernels must build and load (a failed build would only
+    warn at run time and fall back to the slower reference)."""
+    if os.environ.get(kernels.ENV_SELECT, "c") == "numpy":
+        pytest.skip(f"{kernels.ENV_SELECT}=numpy selects the reference")
+    lib, why = kernels.available()
+    assert lib is not None, why
+    plant = Robot3Plant(robot(), PlantConfig())
+    assert plant.contact.backend == "c"
+
+
+def _models(rb, pts, angle=0.15):
+    lay = build_layout(rb)
+    kin = TreeKinematics(lay, rb.rotation)
+    law = ContactLaw(k=1e5, d=400.0, k_t=5e4, d_t=100.0, mu=0.6)
+    plane = Plane(normal=np.array([-np.sin(angle), 0.0, np.cos(angle)]), point=np.zeros(3))
+    return [ContactModel(kin, plane, law, lay.foot_radius, pts, np.full(len(pts), 0.01), 1e-3, backend=b)
+            for b in ("numpy", "c")]
+
+
+def test_law_check_and_outputs_match_the_reference(rb):
+    """Random states about a linearisation with feet in contact (some deflected, one slipping) and a body
+    point near the ground: the linear law's values, the sensor outputs and the active-set check (its changes,
+    the new set, slip directions, switch counts, the pending flag) agree with the numpy reference, including
+    states that separate, touch down, slip and stick."""
+    lay = build_layout(rb)
+    kin = TreeKinematics(lay, rb.rotation)
+    rng = np.random.default_rng(11)
+    x = np.zeros(lay.n)
+    x[6:] = rb.nominal_q
+    feet, _ = kin.feet(kin.frames(x))
+    nrm = np.array([-np.sin(0.15), 0.0, np.cos(0.15)])
+    x[:3] -= (np.min(feet @ nrm - lay.foot_radius) + 4e-4) * nrm  # the lowest foot 0.4 mm into the plane
+    # body points: one 3 mm above the plane (a candidate site), one far from it
+    near = np.array([0.1, 0.0, 0.0])
+    near = near - ((x[:3] + near) @ nrm - 0.01 - 3e-3) * nrm
+    ref, comp = _models(rb, np.array([near, [-0.1, 0.05, 0.0]]))
+    active = np.zeros(ref.n_sites, dtype=bool)
+    active[[0, 1, 3, 4]] = True
+    delta = np.zeros((ref.n_sites, 3))
+    delta[:6] = rng.normal(0.0, 2e-5, (6, 3))
+    n_changes = 0
+    for trial in range(40):
+        for m in (ref, comp):
+            m.reset()
+            m.set_state(active, delta)
+            m.begin_step(0.0, x, np.zeros(lay.n))
+            m.slip[4], m.slip_dir[4] = True, np.array([np.cos(0.15), 0.0, np.sin(0.15)])
+        assert np.array_equal(ref.lin.sites, comp.lin.sites) and list(ref.lin.sites) == [0, 1, 2, 3, 4, 5, 6]
+        xs = x + rng.normal(0.0, 3e-4, lay.n)
+        vs = rng.normal(0.0, 0.02, lay.n)
+        for a, b in zip(ref.end_values(xs, vs), comp.end_values(xs, vs)):
+            np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-15)
+        oa, ob = ref.outputs(xs, vs), comp.outputs(xs, vs)
+        for key in oa:
+            np.testing.assert_allclose(ob[key], oa[key], rtol=1e-11, atol=1e-12, err_msg=key)
+        ca, cb = ref.check(xs, vs), comp.check(xs, vs)
+        assert ca == cb and ref.pending == comp.pending
+        for name in ("active", "slip", "switched"):
+            assert np.array_equal(getattr(ref, name), getattr(comp, name)), name
+        np.testing.assert_allclose(comp.slip_dir, ref.slip_dir, rtol=0, atol=1e-12)
+        n_changes += ca
+    assert n_changes > 20  # the random states did exercise the switching
+
+
+def test_runs_match_the_reference(monkeypatch, rb):
+    """The same 0.3 s run (standing, a shove, a joint servo pulling one leg up so its foot lifts off and
+    lands again, a payload and a biased, noisy IMU) on both backends: every sensor agrees to round-off
+    growth (1e-7 of each signal's range), the contact flags exactly."""
+    cfg = PlantConfig(payload_mass=2.0, imu_bias_rpy=(0.01, -0.02, 0.0), imu_noise_omega=1e-3)
+    plants = [_numpy_plant(monkeypatch, rb, cfg), Robot3Plant(rb, cfg)]
+    assert [p.contact.backend for p in plants] == ["numpy", "c"]
+    lift = np.array(rb.nominal_q, dtype=float)
+    lift[rb.legs[0].q_slice.start + 1] += 0.25
+    logs = []
+    for plant in plants:
+        plant.reset(preload=True)
+        buf = plant.sensor_buffer()
+        rows = []
+
+        def exchange(t, s, plant=plant, rows=rows):
+            plant.set_shove([25.0 if 0.05 <= t < 0.15 else 0.0, 8.0, 0.0])
+            if t >= 0.1:
+                plant.set_joint_servo(np.where(np.arange(24) < 5, 40.0, 0.0), 0.5,
+                                      lift if t < 0.2 else rb.nominal_q)
+            rows.append(np.concatenate([buf.values,
+                                        s.in_contact, s.foot_slip]))
+
+        plant.run(0.3, exchange, sensors=buf)
+        logs.append(np.array(rows))
+    a, b = logs
+    n_float = len(plants[0].sensor_buffer().values)
+    span = np.ptp(a[:, :n_float], axis=0) + 1e-3
+    err = np.nanmax(np.abs(b[:, :n_float] - a[:, :n_float]) / span)
+    assert err < 1e-7, err
+    assert np.array_equal(a[:, n_float:], b[:, n_float:])
+    assert not a[:, n_float].all() and a[:, n_float].any()  # the first foot did lift off and land
+
+
+def test_compiled_sample_matches_the_reference(monkeypatch, rb):
+    """The compiled sensor sample (into a preallocated buffer, and as a fresh sample) against the numpy
+    reference's fresh sample at the same states: every field, with a payload, IMU bias and noise (the same
+    draws), at the reset state and at states moved from it (within the linearisation)."""
+    cfg = PlantConfig(payload_mass=1.5, imu_bias_rpy=(0.02, 0.0, -0.01), imu_bias_omega=(0.0, 0.01, 0.0),
+                      imu_noise_rpy=1e-3, imu_noise_omega=1e-3)
+    ref, comp = _numpy_plant(monkeypatch, rb, cfg), Robot3Plant(rb, cfg)
+    assert (ref.contact.backend, comp.contact.backend) == ("numpy", "c")
+    rng = np.random.default_rng(3)
+    buf = comp.sensor_buffer()
+    for plant in (ref, comp):
+        plant.reset(preload=True)
+    x0, v0 = ref._x0.copy(), ref._v0.copy()
+    assert np.array_equal(x0, comp._x0)
+    for trial in range(5):
+        x = x0 + (trial > 0) * rng.normal(0.0, 2e-4, len(x0))
+        v = v0 + (trial > 0) * rng.normal(0.0, 0.05, len(v0))
+        samples = []
+        for plant, out in ((ref, None), (comp, buf), (comp, None)):
+            plant.imu.reset()
+            samples.append(plant._sensors(0.02, x, v, out))
+        want = samples[0]
+        for got in samples[1:]:
+            for name in ("q", "qd", "body_pos", "body_rpy", "body_vel", "body_omega", "imu_rpy", "imu_omega",
+                         "foot_pos", "foot_vel", "contact_point", "contact_force", "payload_pos", "payload_vel",
+                         "body_contact_force"):
+                np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=1e-12, atol=1e-13,
+                                           err_msg=name)
+            assert np.array_equal(got.in_contact, want.in_contact) and np.array_equal(got.foot_slip, want.foot_slip)
+        assert want.in_contact.all() and np.all(np.isfinite(want.payload_pos))
+    assert samples[2].q is not buf.sensors.q  # a fresh sample owns its arrays
