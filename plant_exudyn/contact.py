@@ -70,7 +70,6 @@ class Linearisation:
     # jac and foot_jv stacked (k + L, 3, n): one batched product per state gives the sites' and the foot
     # centres' motion (each block is the same product as on its own)
     stacked: np.ndarray | None = None
-    kernel: "kernels.BoundLinearisation | None" = None  # this linearisation bound to the compiled kernels
 
     def __post_init__(self) -> None:
         if self.stacked is None:
@@ -130,6 +129,11 @@ class ContactModel:
         self._xin, self._vin = np.zeros(kin.n), np.zeros(kin.n)  # the kernels' state inputs
         # the kernels' outputs: foot_pos, foot_vel, contact_point (feet, 3 each), forces (every site, 3)
         self._out = np.zeros(9 * self.n_feet + 3 * ns)
+        kin.use_kernels(self._lib)  # the frames and Jacobians of every re-linearisation
+        self._kern = None if self._lib is None else kernels.ContactKernels(
+            self._lib, n=kin.n, nf=self.n_feet, n_sites=ns, max_switches=self.max_switches, law=law,
+            touch_tol=self.touch_tolerance, relin_dx=self.relinearise_dx, radius=self.radius,
+            state=(self.active, self.slip, self.slip_dir, self.switched), x=self._xin, v=self._vin, out=self._out)
         self.reset()
 
     def reset(self) -> None:
@@ -164,12 +168,14 @@ class ContactModel:
         """(end_values, foot-centre motion (L, 3, 2)) at state (x, v), cached for the last state (a state is
         the same if its bytes are)."""
         lin, law = self.lin, self.law
-        kern = lin.kernel
+        kern = self._kern
         if kern is not None:  # compiled: cheaper than the cache's key
+            if kern.bound is not lin:
+                kern.bind(lin)
             self._xin[:] = x
             self._vin[:] = v
             kern.evaluate(kern.addr)
-            return (kern.gap, kern.fn, kern.ft, kern.vt, kern.delta), kern.feet
+            return kern.results, kern.feet
         c = self._cache
         key = x.tobytes() + v.tobytes()
         if c is not None and c[0] is lin and c[1] == key:
@@ -193,13 +199,20 @@ class ContactModel:
         self._cache = (lin, key, out, feet)
         return out, feet
 
-    def linearisation(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """K, D (n x n) and F (n) of the contact law for the current set (zeros if no site is in contact)."""
+    def linearisation(self, copy: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """K, D (n x n) and F (n) of the contact law for the current set (zeros if no site is in contact).
+        ``copy=False``: with the compiled kernels, their buffers (valid until the next call)."""
         lin, law = self.lin, self.law
         nq = self.kin.n
         on = self.active[lin.sites] if lin is not None else np.zeros(0, dtype=bool)
         if not on.any():
             return np.zeros((nq, nq)), np.zeros((nq, nq)), np.zeros(nq)
+        kern = self._kern
+        if kern is not None:
+            if kern.bound is not lin:
+                kern.bind(lin)
+            out = kern.linear()
+            return tuple(a.copy() for a in out) if copy else out
         j = lin.jac[on]
         n = lin.normal[on]
         sl = self.slip[lin.sites[on]]
@@ -234,8 +247,10 @@ class ContactModel:
         lin = self.lin
         relin = lin is None or self.changed or self._since >= self.relinearise_steps
         if not relin:
-            kern = lin.kernel
+            kern = self._kern
             if kern is not None:
+                if kern.bound is not lin:
+                    kern.bind(lin)
                 self._xin[:] = x0
                 relin = bool(kern.moved(kern.addr))
             else:
@@ -253,6 +268,12 @@ class ContactModel:
         inside the terrain (and pressing), no sticking force outside the cone."""
         law = self.law
         gap, fn, ft, _, _ = self.end_values(x0, v0)
+        kern = self._kern
+        if kern is not None:  # end_values bound the linearisation
+            if kern.consistent(kern.addr):
+                self.changed = True
+            self.pending = False
+            return
         i = self.lin.sites
         act = self.active[i]
         off = act & (fn < 0.0)
@@ -317,12 +338,8 @@ class ContactModel:
         self.delta[sites] = dl
         self.lin = lin = Linearisation(x=np.array(x0, dtype=float), sites=sites, jac=jac, normal=n, gap=gap,
                                        delta=dl, centres=centres, foot_jv=foot_jv)
-        if self._lib is not None:
-            lin.kernel = kernels.BoundLinearisation(
-                self._lib, n=kin.n, nf=nf, n_sites=self.n_sites, max_switches=self.max_switches, law=law,
-                touch_tol=self.touch_tolerance, relin_dx=self.relinearise_dx, stacked=lin.stacked, xl=lin.x,
-                normal=n, gap0=gap, delta0=dl, centres=centres, radius=self.radius, sites=sites,
-                state=(self.active, self.slip, self.slip_dir, self.switched), x=self._xin, v=self._vin, out=self._out)
+        if self._kern is not None:
+            self._kern.bind(lin)
         self.changed = True
         self._since = 0
 
@@ -336,9 +353,9 @@ class ContactModel:
         lin, law = self.lin, self.law
         if lin is None:
             return 0
-        kern = lin.kernel
+        kern = self._kern
         if kern is not None:
-            self._evaluate(x1, v1)
+            self._evaluate(x1, v1)  # binds lin
             changes = int(kern.check(kern.addr))
             self.pending = bool(kern.record.pending)
             if changes:
@@ -379,7 +396,7 @@ class ContactModel:
         terrain points below the feet (c - (g + r) n), forces on every site (zero for sites not in contact),
         in-contact and slip flags."""
         lin, law, nf = self.lin, self.law, self.n_feet
-        if lin.kernel is not None:
+        if self._kern is not None:
             o = self.outputs_block(x, v)
             return {"foot_pos": o[:3 * nf].reshape(nf, 3).copy(), "foot_vel": o[3 * nf:6 * nf].reshape(nf, 3).copy(),
                     "contact_point": o[6 * nf:9 * nf].reshape(nf, 3).copy(),
@@ -404,7 +421,7 @@ class ContactModel:
         """The compiled kernels' :meth:`outputs` at state (x, v) as one array, rewritten by the next call:
         foot_pos, foot_vel, contact_point (L x 3 each), then the forces on every site (S x 3), in the order of
         the sensor sample (``plant_exudyn.sensor_buffer``). Only with ``backend == "c"``."""
-        kern = self.lin.kernel
-        self._evaluate(x, v)
+        kern = self._kern
+        self._evaluate(x, v)  # binds the linearisation
         kern.outputs(kern.addr)
         return self._out

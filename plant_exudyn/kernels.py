@@ -1,13 +1,14 @@
 """The contact model's compiled per-step kernels (``plant_exudyn/c/contact_kernels.c``): build, load, bind.
 
 The kernels do the contact model's work of every step (the linear law at a state, the active-set check, the
-sensor outputs, the re-linearisation test) in C with the same arithmetic as the numpy reference in
-:mod:`plant_exudyn.contact`; the model calls them when they load and uses the numpy reference otherwise
-(``ContactModel.backend`` says which). Their results agree with the reference to round-off (the sums of the
+sensor outputs, the re-linearisation test, the linear element's matrices) and the tree's kinematics of a
+re-linearisation (``plant_exudyn/c/tree_kernels.c``: frames and point Jacobians) in C with the same arithmetic
+as the numpy references in :mod:`plant_exudyn.contact` and :mod:`plant_exudyn.kinematics`; the model calls
+them when they load and uses the numpy reference otherwise (``ContactModel.backend`` says which). Their results agree with the reference to round-off (the sums of the
 Jacobian products run in another order than numpy's BLAS): tests/test_plant_kernels.py compares them.
 
 The shared library is compiled on first use with the system C compiler (``$CC``, else ``cc``; C99, the
-project's warning flags) into ``plant_exudyn/build/kernels-<hash of the source>/`` (or, where the package is
+project's warning flags) into ``plant_exudyn/build/kernels-<hash of the sources>/`` (or, where the package is
 not writable, the temporary directory), written under a temporary name and renamed, so parallel processes
 never load a half-written file. ``R3_PLANT_KERNELS=numpy`` selects the reference without trying the build.
 """
@@ -26,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-SOURCE = Path(__file__).resolve().parent / "c" / "contact_kernels.c"
+SOURCES = tuple(Path(__file__).resolve().parent / "c" / name for name in ("contact_kernels.c", "tree_kernels.c"))
 FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-fvisibility=hidden")
 ENV_SELECT = "R3_PLANT_KERNELS"
 
@@ -37,7 +38,7 @@ _D = ctypes.c_double
 
 class ContactRecord(ctypes.Structure):
     """``r3pk_contact`` of the C source, field by field (every pointer a numpy buffer kept alive by
-    :class:`BoundLinearisation`)."""
+    :class:`ContactKernels`)."""
 
     _fields_ = [("k", _I), ("nf", _I), ("n", _I), ("n_sites", _I), ("max_switches", _I),
                 ("kn", _D), ("dn", _D), ("kt", _D), ("dt", _D), ("mu", _D), ("touch_tol", _D), ("relin_dx", _D),
@@ -56,6 +57,12 @@ class SensorRecord(ctypes.Structure):
                 ("bias_rpy", _P), ("bias_omega", _P)]
 
 
+class TreeRecord(ctypes.Structure):
+    """``r3pk_tree`` of the C source."""
+
+    _fields_ = [("n", _I), ("legs", _I), ("depth", _I), ("index", _P), ("t", _P), ("off", _P)]
+
+
 class KernelBuildError(RuntimeError):
     """The kernels could not be compiled or loaded (the message says why and how to select the reference)."""
 
@@ -63,7 +70,7 @@ class KernelBuildError(RuntimeError):
 def _build_dirs(digest: str) -> list[Path]:
     name = f"kernels-{digest}"
     uid = os.getuid() if hasattr(os, "getuid") else 0
-    return [SOURCE.parent.parent / "build" / name, Path(tempfile.gettempdir()) / f"robot3-plant-{uid}" / name]
+    return [SOURCES[0].parent.parent / "build" / name, Path(tempfile.gettempdir()) / f"robot3-plant-{uid}" / name]
 
 
 def _compile(target: Path) -> None:
@@ -72,7 +79,7 @@ def _compile(target: Path) -> None:
         raise KernelBuildError("no C compiler (set CC or install gcc)")
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-    cmd = [cc, *FLAGS, "-o", str(tmp), str(SOURCE), "-lm"]
+    cmd = [cc, *FLAGS, "-o", str(tmp), *map(str, SOURCES), "-lm"]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         tmp.unlink(missing_ok=True)
@@ -83,9 +90,10 @@ def _compile(target: Path) -> None:
 @functools.lru_cache(maxsize=1)
 def library() -> ctypes.CDLL:
     """The loaded kernels, compiled first if needed. Raises :class:`KernelBuildError`."""
-    if not SOURCE.is_file():
-        raise KernelBuildError(f"the kernel source {SOURCE} is missing")
-    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(FLAGS).encode()).hexdigest()[:12]
+    missing = [str(f) for f in SOURCES if not f.is_file()]
+    if missing:
+        raise KernelBuildError(f"the kernel sources {missing} are missing")
+    digest = hashlib.sha256(b"".join(f.read_bytes() for f in SOURCES) + " ".join(FLAGS).encode()).hexdigest()[:12]
     ext = ".dll" if sys.platform == "win32" else ".so"
     errors = []
     for d in _build_dirs(digest):
@@ -99,10 +107,16 @@ def library() -> ctypes.CDLL:
             errors.append(f"{d}: {exc}")
     else:
         raise KernelBuildError("; ".join(errors))
-    for name in ("r3pk_evaluate", "r3pk_outputs", "r3pk_moved", "r3pk_check", "r3pk_sensors_fill"):
+    for name in ("r3pk_evaluate", "r3pk_outputs", "r3pk_moved", "r3pk_check", "r3pk_consistent", "r3pk_sensors_fill"):
         fn = getattr(cdll, name)
         fn.argtypes = [ctypes.c_void_p]
-        fn.restype = ctypes.c_int64 if name in ("r3pk_moved", "r3pk_check") else None
+        fn.restype = ctypes.c_int64 if name in ("r3pk_moved", "r3pk_check", "r3pk_consistent") else None
+    cdll.r3pk_linear.argtypes = [ctypes.c_void_p] * 5
+    cdll.r3pk_linear.restype = None
+    cdll.r3pk_frames.argtypes = [ctypes.c_void_p] * 7
+    cdll.r3pk_frames.restype = None
+    cdll.r3pk_jacobians.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_int64] + [ctypes.c_void_p] * 4
+    cdll.r3pk_jacobians.restype = None
     return cdll
 
 
@@ -128,37 +142,68 @@ def _ptr(a: np.ndarray) -> int:
     return a.ctypes.data
 
 
-class BoundLinearisation:
-    """One linearisation bound to the kernels: the record and the buffers it points at."""
+class ContactKernels:
+    """The kernels of one contact model: the record, the buffers it points at, and the linearisation it is
+    bound to (:meth:`bind`, at every new or restored linearisation). The state arrays (``active``, ``slip``,
+    ``slip_dir``, ``switched``), the state inputs ``x``, ``v`` and the outputs ``out`` are the model's, fixed
+    for its life; the per-site results are sized for every site at once."""
 
     def __init__(self, lib: ctypes.CDLL, *, n: int, nf: int, n_sites: int, max_switches: int, law, touch_tol: float,
-                 relin_dx: float, stacked: np.ndarray, xl: np.ndarray, normal: np.ndarray, gap0: np.ndarray,
-                 delta0: np.ndarray, centres: np.ndarray, radius: np.ndarray, sites: np.ndarray, state: tuple,
-                 x: np.ndarray, v: np.ndarray, out: np.ndarray):
-        k = len(sites)
-        f8 = np.float64
-        self.arrays = [np.ascontiguousarray(a, dtype=f8) for a in (stacked, xl, normal, gap0, delta0, centres, radius)]
-        self.sites = np.ascontiguousarray(sites, dtype=np.int64)
+                 relin_dx: float, radius: np.ndarray, state: tuple, x: np.ndarray, v: np.ndarray, out: np.ndarray):
         active, slip, slip_dir, switched = state
-        if active.dtype != np.bool_ or slip.dtype != np.bool_ or switched.dtype != np.int8 or slip_dir.dtype != f8:
+        if active.dtype != np.bool_ or slip.dtype != np.bool_ or switched.dtype != np.int8 or slip_dir.dtype != np.float64:
             raise TypeError("contact state arrays must be bool, bool, float64, int8")
-        self.dx, self.motion = np.empty(n), np.empty(((k + nf) * 3, 2))
-        self.gap, self.fn = np.empty(k), np.empty(k)
-        self.ft, self.vt, self.delta = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 3))
+        self.n, self._nf = n, nf
+        self.radius = np.ascontiguousarray(radius, dtype=np.float64)
+        self.dx, self.motion = np.empty(n), np.empty(((n_sites + nf) * 3, 2))
+        self._gap, self._fn = np.empty(n_sites), np.empty(n_sites)
+        self._ft, self._vt, self._delta = np.empty((n_sites, 3)), np.empty((n_sites, 3)), np.empty((n_sites, 3))
         self.feet = np.empty((nf, 3, 2))
+        self.K, self.D, self.F = np.zeros((n, n)), np.zeros((n, n)), np.zeros(n)
+        self._scratch = np.empty(6 * n)
         self._keep = (state, x, v, out)
-        st, xl_, nrm, g0, d0, cen, rad = self.arrays
-        self.record = rec = ContactRecord(
-            k=k, nf=nf, n=n, n_sites=n_sites, max_switches=max_switches, kn=law.k, dn=law.d, kt=law.k_t, dt=law.d_t,
-            mu=law.mu, touch_tol=touch_tol, relin_dx=relin_dx, stacked=_ptr(st), xl=_ptr(xl_), normal=_ptr(nrm),
-            gap0=_ptr(g0), delta0=_ptr(d0), centres=_ptr(cen), radius=_ptr(rad), sites=_ptr(self.sites),
-            active=_ptr(active), slip=_ptr(slip), slip_dir=_ptr(slip_dir), switched=_ptr(switched), x=_ptr(x),
-            v=_ptr(v), dx=_ptr(self.dx), motion=_ptr(self.motion), gap=_ptr(self.gap), fn=_ptr(self.fn),
-            ft=_ptr(self.ft), vt=_ptr(self.vt), delta=_ptr(self.delta), feet=_ptr(self.feet), out=_ptr(out), pending=0)
+        # the bound linearisation's arrays, sized for every site: bind copies a linearisation into them, so
+        # the record's pointers are set once
+        self._stacked = np.empty(((n_sites + nf) * 3, n))
+        self._xl, self._normal, self._gap0 = np.empty(n), np.empty((n_sites, 3)), np.empty(n_sites)
+        self._delta0, self._centres = np.empty((n_sites, 3)), np.empty((n_sites, 3))
+        self._sites = np.empty(n_sites, dtype=np.int64)
+        self.record = ContactRecord(
+            k=0, nf=nf, n=n, n_sites=n_sites, max_switches=max_switches, kn=law.k, dn=law.d, kt=law.k_t, dt=law.d_t,
+            mu=law.mu, touch_tol=touch_tol, relin_dx=relin_dx, stacked=_ptr(self._stacked), xl=_ptr(self._xl),
+            normal=_ptr(self._normal), gap0=_ptr(self._gap0), delta0=_ptr(self._delta0), centres=_ptr(self._centres),
+            radius=_ptr(self.radius), sites=_ptr(self._sites), active=_ptr(active), slip=_ptr(slip),
+            slip_dir=_ptr(slip_dir), switched=_ptr(switched), x=_ptr(x), v=_ptr(v), dx=_ptr(self.dx),
+            motion=_ptr(self.motion), gap=_ptr(self._gap), fn=_ptr(self._fn), ft=_ptr(self._ft), vt=_ptr(self._vt),
+            delta=_ptr(self._delta), feet=_ptr(self.feet), out=_ptr(out), pending=0)
         #: the record's address: each kernel is called as ``kernel(addr)``
-        self.addr = ctypes.addressof(rec)
-        self.evaluate, self.outputs, self.moved, self.check = (lib.r3pk_evaluate, lib.r3pk_outputs, lib.r3pk_moved,
-                                                               lib.r3pk_check)
+        self.addr = ctypes.addressof(self.record)
+        self.evaluate, self.outputs, self.moved, self.check, self.consistent = (
+            lib.r3pk_evaluate, lib.r3pk_outputs, lib.r3pk_moved, lib.r3pk_check, lib.r3pk_consistent)
+        self._linear = lib.r3pk_linear
+        self._linear_args = (self.addr, _ptr(self.K), _ptr(self.D), _ptr(self.F), _ptr(self._scratch))
+        self.bound = None
+        self.results = ()
+
+    def bind(self, lin) -> None:
+        """Copy linearisation ``lin`` (a ``plant_exudyn.contact.Linearisation``) into the record's arrays:
+        at every new linearisation, and when a repeated step restores an earlier one."""
+        k = len(lin.sites)
+        self._stacked[:(k + self._nf) * 3] = lin.stacked.reshape(-1, self.n)
+        self._xl[:] = lin.x
+        self._normal[:k], self._gap0[:k], self._delta0[:k] = lin.normal, lin.gap, lin.delta
+        self._centres[:len(lin.centres)] = lin.centres
+        self._sites[:k] = lin.sites
+        self.record.k = k
+        #: views of the per-site results of this linearisation's candidates
+        self.results = (self._gap[:k], self._fn[:k], self._ft[:k], self._vt[:k], self._delta[:k])
+        self.bound = lin
+
+    def linear(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """K, D, F of the bound linearisation for the current set (the kernels' buffers, rewritten by the next
+        call)."""
+        self._linear(*self._linear_args)
+        return self.K, self.D, self.F
 
 
 class BoundSensors:
@@ -182,3 +227,40 @@ class BoundSensors:
             bias_omega=_ptr(self._bias[1]))
         self.addr = ctypes.addressof(rec)
         self.fill = lib.r3pk_sensors_fill
+
+
+class TreeKernels:
+    """The kinematics kernels of one tree (``plant_exudyn.kinematics.TreeKinematics``): ``frames`` into
+    buffers of its own (copied out by the caller), ``jacobians`` of points on its links."""
+
+    def __init__(self, lib: ctypes.CDLL, *, n: int, index: np.ndarray, t: np.ndarray, offsets: np.ndarray):
+        legs, depth = index.shape
+        self._index = np.ascontiguousarray(index, dtype=np.int64)
+        self._t = np.ascontiguousarray(t, dtype=np.float64).reshape(legs, depth, 3, 3)
+        self._off = np.ascontiguousarray(offsets, dtype=np.float64).reshape(legs, depth, 3)
+        self.record = TreeRecord(n=n, legs=legs, depth=depth, index=_ptr(self._index), t=_ptr(self._t),
+                                 off=_ptr(self._off))
+        self.addr = ctypes.addressof(self.record)
+        self.x = np.zeros(n)
+        self.rot, self.org = np.zeros((legs, depth, 3, 3)), np.zeros((legs, depth, 3))
+        self.w, self.wxo, self.body_rot = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((3, 3))
+        self._frames_args = (self.addr, _ptr(self.x), _ptr(self.rot), _ptr(self.org), _ptr(self.w), _ptr(self.wxo),
+                             _ptr(self.body_rot))
+        self._frames, self._jac = lib.r3pk_frames, lib.r3pk_jacobians
+        self._n = n
+
+    def frames(self, x: np.ndarray) -> None:
+        """Evaluate the frames at ``x`` into this object's buffers."""
+        self.x[:] = x
+        self._frames(*self._frames_args)
+
+    def jacobians(self, w: np.ndarray, wxo: np.ndarray, pos: np.ndarray, support: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """J_v, J_w (k, 3, n) of points ``pos`` (k, 3) on links moved by ``support`` (k, n)."""
+        f8 = np.float64
+        w, wxo = np.ascontiguousarray(w, dtype=f8), np.ascontiguousarray(wxo, dtype=f8)
+        pos, support = np.ascontiguousarray(pos, dtype=f8), np.ascontiguousarray(support, dtype=f8)
+        k = len(pos)
+        jv, jw = np.empty((k, 3, self._n)), np.empty((k, 3, self._n))
+        self._jac(self.addr, _ptr(w), _ptr(wxo), k, _ptr(pos), _ptr(support), _ptr(jv), _ptr(jw))
+        return jv, jw

@@ -105,10 +105,24 @@ class TreeKinematics:
         self.support = support
         self.foot_support = support[list(layout.foot_links)].astype(float)  # (L, n)
         self.body_support = support[N_BASE - 1].astype(float)  # (n,)
+        self._kern = None  # the compiled kinematics (use_kernels), else the numpy below
+
+    def use_kernels(self, lib) -> None:
+        """Evaluate :meth:`frames` and :meth:`jacobians` with the compiled kernels of ``lib``
+        (``plant_exudyn.kernels.library()``; ``None``: the numpy reference)."""
+        from .kernels import TreeKernels
+
+        self._kern = None if lib is None else TreeKernels(lib, n=self.n, index=self.index, t=self._t,
+                                                          offsets=self._h[..., :3, 3])
 
     def frames(self, x: np.ndarray) -> Frames:
         """All frames at tree coordinates ``x`` (n)."""
         n = self.n
+        kern = self._kern
+        if kern is not None:
+            kern.frames(x)
+            return Frames(body_rot=kern.body_rot.copy(), body_pos=np.array(x[:3], dtype=float), rot=kern.rot.copy(),
+                          org=kern.org.copy(), w=kern.w.copy(), wxo=kern.wxo.copy())
         rpy = np.array([x[5], x[4], x[3]])
         rb = self.rotation(rpy)
         q = np.append(x, 0.0)[self.index]  # (L, D), padding 0
@@ -147,6 +161,8 @@ class TreeKinematics:
         """J_v and J_w (k, 3, n) of points at world positions ``pos`` (k, 3) fixed on links whose supporting
         joints are ``support`` (k, n, 1 where joint i moves the link): J_v = w x (s - O) = -[s]x W - w x O
         for the revolute joints, e_i for the prismatic ones."""
+        if self._kern is not None:
+            return self._kern.jacobians(fr.w, fr.wxo, pos, support)
         wt = fr.w.T  # (3, n)
         m = support[:, None, :]
         jv = (-(skew(pos) @ wt) - fr.wxo.T) * m

@@ -267,7 +267,7 @@ class Robot3Plant:
         """The contact law (if it changed) and the shove's generalized force into the linear element."""
         c, mbs = self.contact, self.mbs
         if c.changed:
-            kk, dd, self._f_contact = c.linearisation()
+            kk, dd, self._f_contact = c.linearisation(copy=False)  # F is kept until the next linearisation
             mbs.SetObjectParameter(self._linear, "stiffnessMatrix", kk)
             mbs.SetObjectParameter(self._linear, "dampingMatrix", dd)
             c.written()

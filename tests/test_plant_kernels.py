@@ -43,12 +43,38 @@ def test_kernels_build_here():
 
 
 def _models(rb, pts, angle=0.15):
+    """The numpy and the compiled contact model of one robot (each with its own kinematics: the model sets
+    its kinematics' backend too)."""
     lay = build_layout(rb)
-    kin = TreeKinematics(lay, rb.rotation)
     law = ContactLaw(k=1e5, d=400.0, k_t=5e4, d_t=100.0, mu=0.6)
     plane = Plane(normal=np.array([-np.sin(angle), 0.0, np.cos(angle)]), point=np.zeros(3))
-    return [ContactModel(kin, plane, law, lay.foot_radius, pts, np.full(len(pts), 0.01), 1e-3, backend=b)
-            for b in ("numpy", "c")]
+    return [ContactModel(TreeKinematics(lay, rb.rotation), plane, law, lay.foot_radius, pts, np.full(len(pts), 0.01),
+                         1e-3, backend=b) for b in ("numpy", "c")]
+
+
+def test_kinematics_match_the_reference(rb):
+    """The compiled frames and point Jacobians against the numpy reference at random states: every link
+    frame, joint axis, w x O, and the Jacobians of the feet and of body points."""
+    lay = build_layout(rb)
+    ref, comp = TreeKinematics(lay, rb.rotation), TreeKinematics(lay, rb.rotation)
+    comp.use_kernels(kernels.library())
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        x = np.zeros(lay.n)
+        x[:3], x[3:6] = rng.normal(0.0, 0.2, 3), rng.uniform(-1.0, 1.0, 3)
+        x[6:] = rb.nominal_q + rng.uniform(-0.5, 0.5, 24)
+        fa, fb = ref.frames(x), comp.frames(x)
+        for name in ("body_rot", "body_pos", "rot", "org", "w", "wxo"):
+            np.testing.assert_allclose(getattr(fb, name), getattr(fa, name), rtol=0, atol=1e-14, err_msg=name)
+        feet_a, _ = ref.feet(fa)
+        legs = np.arange(6)
+        for a, b in zip(ref.foot_jacobians(fa, legs, feet_a), comp.foot_jacobians(fb, legs, feet_a)):
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-14)
+        pts = rng.normal(0.0, 0.1, (4, 3))
+        bp = ref.body_points(fa, pts)
+        np.testing.assert_allclose(comp.body_points(fb, pts), bp, rtol=0, atol=1e-14)
+        for a, b in zip(ref.body_jacobians(fa, bp), comp.body_jacobians(fb, bp)):
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-14)
 
 
 def test_law_check_and_outputs_match_the_reference(rb):
@@ -57,7 +83,7 @@ def test_law_check_and_outputs_match_the_reference(rb):
     the new set, slip directions, switch counts, the pending flag) agree with the numpy reference, including
     states that separate, touch down, slip and stick."""
     lay = build_layout(rb)
-    kin = TreeKinematics(lay, rb.rotation)
+    kin = TreeKinematics(lay, rb.rotation)  # the numpy reference
     rng = np.random.default_rng(11)
     x = np.zeros(lay.n)
     x[6:] = rb.nominal_q
@@ -84,6 +110,8 @@ def test_law_check_and_outputs_match_the_reference(rb):
         vs = rng.normal(0.0, 0.02, lay.n)
         for a, b in zip(ref.end_values(xs, vs), comp.end_values(xs, vs)):
             np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-15)
+        for a, b in zip(ref.linearisation(), comp.linearisation()):  # K, D, F of the linear element
+            np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-9 * np.abs(a).max())
         oa, ob = ref.outputs(xs, vs), comp.outputs(xs, vs)
         for key in oa:
             np.testing.assert_allclose(ob[key], oa[key], rtol=1e-11, atol=1e-12, err_msg=key)
@@ -93,13 +121,23 @@ def test_law_check_and_outputs_match_the_reference(rb):
             assert np.array_equal(getattr(ref, name), getattr(comp, name)), name
         np.testing.assert_allclose(comp.slip_dir, ref.slip_dir, rtol=0, atol=1e-12)
         n_changes += ca
+        # the step start made consistent with the law at a moved state
+        for m in (ref, comp):
+            m._consistent(xs, vs)
+            assert m.pending is False
+        for name in ("active", "slip"):
+            assert np.array_equal(getattr(ref, name), getattr(comp, name)), name
+        np.testing.assert_allclose(comp.slip_dir, ref.slip_dir, rtol=0, atol=1e-12)
+        assert ref.changed == comp.changed
     assert n_changes > 20  # the random states did exercise the switching
 
 
 def test_runs_match_the_reference(monkeypatch, rb):
     """The same 0.3 s run (standing, a shove, a joint servo pulling one leg up so its foot lifts off and
     lands again, a payload and a biased, noisy IMU) on both backends: every sensor agrees to round-off
-    growth (1e-7 of each signal's range), the contact flags exactly."""
+    growth, the contact flags exactly. The difference starts at 1e-13 of a signal's range and grows as
+    round-off does through the stiff contacts (1.5e-6 at 0.3 s, measured); 1e-5 bounds it, while a wrong
+    term of the law or of the kinematics shows at 1e-3 or more."""
     cfg = PlantConfig(payload_mass=2.0, imu_bias_rpy=(0.01, -0.02, 0.0), imu_noise_omega=1e-3)
     plants = [_numpy_plant(monkeypatch, rb, cfg), Robot3Plant(rb, cfg)]
     assert [p.contact.backend for p in plants] == ["numpy", "c"]
@@ -125,7 +163,9 @@ def test_runs_match_the_reference(monkeypatch, rb):
     n_float = len(plants[0].sensor_buffer().values)
     span = np.ptp(a[:, :n_float], axis=0) + 1e-3
     err = np.nanmax(np.abs(b[:, :n_float] - a[:, :n_float]) / span)
-    assert err < 1e-7, err
+    assert err < 1e-5, err
+    first = np.nanmax(np.abs(b[0, :n_float] - a[0, :n_float]) / span)
+    assert first < 1e-12, first  # the reset state: the same state, the same sample
     assert np.array_equal(a[:, n_float:], b[:, n_float:])
     assert not a[:, n_float].all() and a[:, n_float].any()  # the first foot did lift off and land
 
@@ -143,7 +183,8 @@ def test_compiled_sample_matches_the_reference(monkeypatch, rb):
     for plant in (ref, comp):
         plant.reset(preload=True)
     x0, v0 = ref._x0.copy(), ref._v0.copy()
-    assert np.array_equal(x0, comp._x0)
+    # the reset's leg angles come from the kinematics too: the same to round-off
+    np.testing.assert_allclose(comp._x0, x0, rtol=0, atol=1e-13)
     for trial in range(5):
         x = x0 + (trial > 0) * rng.normal(0.0, 2e-4, len(x0))
         v = v0 + (trial > 0) * rng.normal(0.0, 0.05, len(v0))
@@ -156,7 +197,9 @@ def test_compiled_sample_matches_the_reference(monkeypatch, rb):
             for name in ("q", "qd", "body_pos", "body_rpy", "body_vel", "body_omega", "imu_rpy", "imu_omega",
                          "foot_pos", "foot_vel", "contact_point", "contact_force", "payload_pos", "payload_vel",
                          "body_contact_force"):
-                np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=1e-12, atol=1e-13,
+                # forces: the reset states differ by round-off (1e-16 m) times the contact stiffness (1e5 N/m)
+                atol = 1e-9 if "force" in name else 1e-13
+                np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=1e-12, atol=atol,
                                            err_msg=name)
             assert np.array_equal(got.in_contact, want.in_contact) and np.array_equal(got.foot_slip, want.foot_slip)
         assert want.in_contact.all() and np.all(np.isfinite(want.payload_pos))

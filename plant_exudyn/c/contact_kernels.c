@@ -8,8 +8,10 @@
  *   r3pk_check     the active-set check after a converged step (separate, touch down, slip, stick);
  *   r3pk_outputs   foot centres and velocities, contact points and site forces for the sensors;
  *   r3pk_moved     the re-linearisation test of a step start;
+ *   r3pk_consistent  the set made consistent with the law at a step start;
+ *   r3pk_linear    K, D and F of the linear element for the current set (a linearisation's matrices);
  *   r3pk_sensors_fill  the state part of the sensor sample (joints, body, IMU without noise, payload).
- * C99, no allocation, no global state; only these five symbols are exported.
+ * C99, no allocation, no global state; only these seven symbols are exported.
  */
 #include <math.h>
 #include <stdint.h>
@@ -156,6 +158,78 @@ R3PK_API int64_t r3pk_moved(const r3pk_contact *m)
     for (int64_t s = 0; s < m->n_sites; ++s)
         if (m->slip[s] && m->active[s]) return 1;
     return 0;
+}
+
+/* After r3pk_evaluate at the step start: no pulling normal force, no free site inside the terrain (and
+ * pressing), no sticking force outside the cone. Returns 1 if the set changed. */
+R3PK_API int64_t r3pk_consistent(r3pk_contact *m)
+{
+    int64_t changed = 0;
+    for (int64_t i = 0; i < m->k; ++i) {
+        const int64_t s = m->sites[i];
+        const int act = m->active[s];
+        const double fn = m->fn[i], *ft = m->ft + 3 * i, mag = norm3(ft);
+        const int off = act && fn < 0.0;
+        const int on = !act && m->gap[i] < -m->touch_tol && fn > 0.0;
+        const int slide = act && !off && !m->slip[s] && mag > m->mu * fn;
+        if (off) m->active[s] = 0;
+        if (on) m->active[s] = 1;
+        if (off || on) m->slip[s] = 0;
+        if (slide) {
+            m->slip[s] = 1;
+            for (int a = 0; a < 3; ++a) m->slip_dir[3 * s + a] = -ft[a] / mag;
+        }
+        if (off || on || slide) changed = 1;
+    }
+    m->pending = 0;
+    return changed;
+}
+
+/* K, D (n x n, row-major) and F (n) of the linear element M xdd + D xd + K x = F for the sites in contact:
+ * per site with force direction e = n (sticking) or n - mu s (slipping) per unit normal force,
+ * kc = k e n^T + k_t P (P = I - n n^T, sticking only), dc likewise with d, d_t,
+ * f0 = -k g_L e - k_t delta_L (sticking), K += J^T kc J, D += J^T dc J, F += J^T (f0 + kc J x_L). */
+R3PK_API void r3pk_linear(const r3pk_contact *m, double *K, double *D, double *F, double *scratch)
+{
+    const int64_t n = m->n;
+    double *kj = scratch, *dj = scratch + 3 * n; /* (3, n) each */
+    for (int64_t r = 0; r < n * n; ++r) K[r] = D[r] = 0.0;
+    for (int64_t r = 0; r < n; ++r) F[r] = 0.0;
+    for (int64_t i = 0; i < m->k; ++i) {
+        const int64_t s = m->sites[i];
+        if (!m->active[s]) continue;
+        const double *J = m->stacked + 3 * n * i, *nn = m->normal + 3 * i;
+        const int sl = m->slip[s];
+        double e[3], kc[3][3], dc[3][3], g[3];
+        for (int a = 0; a < 3; ++a) e[a] = sl ? nn[a] - m->mu * m->slip_dir[3 * s + a] : nn[a];
+        for (int a = 0; a < 3; ++a) {
+            for (int b = 0; b < 3; ++b) {
+                const double en = e[a] * nn[b], p = sl ? 0.0 : (a == b ? 1.0 : 0.0) - nn[a] * nn[b];
+                kc[a][b] = m->kn * en + m->kt * p;
+                dc[a][b] = m->dn * en + m->dt * p;
+            }
+            g[a] = -m->kn * m->gap0[i] * e[a] - (sl ? 0.0 : m->kt * m->delta0[3 * i + a]);
+        }
+        for (int a = 0; a < 3; ++a) {
+            for (int64_t c = 0; c < n; ++c) {
+                kj[a * n + c] = kc[a][0] * J[c] + kc[a][1] * J[n + c] + kc[a][2] * J[2 * n + c];
+                dj[a * n + c] = dc[a][0] * J[c] + dc[a][1] * J[n + c] + dc[a][2] * J[2 * n + c];
+            }
+            double acc = 0.0;
+            for (int64_t c = 0; c < n; ++c) acc += kj[a * n + c] * m->xl[c];
+            g[a] += acc;
+        }
+        for (int64_t r = 0; r < n; ++r) {
+            const double j0 = J[r], j1 = J[n + r], j2 = J[2 * n + r];
+            if (j0 == 0.0 && j1 == 0.0 && j2 == 0.0) continue; /* a coordinate this site does not depend on */
+            double *kr = K + r * n, *dr = D + r * n;
+            for (int64_t c = 0; c < n; ++c) {
+                kr[c] += j0 * kj[c] + j1 * kj[n + c] + j2 * kj[2 * n + c];
+                dr[c] += j0 * dj[c] + j1 * dj[n + c] + j2 * dj[2 * n + c];
+            }
+            F[r] += j0 * g[0] + j1 * g[1] + j2 * g[2];
+        }
+    }
 }
 
 /* ------------------------------------------------------------------ the sensor sample's state part */
