@@ -27,6 +27,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from controller.description import RobotDescription
+from cosim.cexchange import compiled_exchange
 from cosim.connections import CONNECTIONS, PLANT_INPUTS, TOPIC_OF, WRENCH, Connection, Logged, logged_signals
 from cosim.exchange import PLANT, SCENARIO, ExchangePlan, compile_plan, non_finite
 from cosim.fmu import ConnectionTableError, CosimError, Fmu, Port
@@ -72,6 +73,7 @@ class RunOutcome:
     error: CosimError | None
     timing: Timing
     fmu_info: dict[str, dict[str, str]] = field(default_factory=dict)
+    exchange: str = ""  # which exchange ran the FMUs: "c" (cosim.cexchange) or why the Python one did
 
 
 class CoSimulation:
@@ -84,9 +86,12 @@ class CoSimulation:
                  scene_rate: float = MASTER_DEFAULTS["scene_rate"],
                  connections: tuple[Connection, ...] = CONNECTIONS,
                  fault: Mapping[str, float] | None = None, pace: Callable[[float], None] | None = None,
-                 log_batch: int = BATCH_STEPS):
+                 log_batch: int = BATCH_STEPS, compiled: bool = True):
         self.robot, self.plant, self.schedule, self.log = robot, plant, schedule, logger
         self.pace, self.log_batch = pace, log_batch
+        # compiled: the FMU part of each step in C (cosim.cexchange) where the plan allows; False: the Python loop
+        self.compiled = bool(compiled)
+        self.exchange_backend = "python"
         self.h = schedule.h
         self.fault = dict(fault or {})
         # an Fmu instance (e.g. cosim.target.pil.TargetController, the controller as its target program, or a
@@ -188,6 +193,42 @@ class CoSimulation:
         pace = self.pace
         self._stage_time = {role: acc for role, *_, acc in stages}
         state = self._state = {"k": 0}
+        # the FMU part of the step in C when the plan allows it (cosim.cexchange), else the Python loop below
+        cx, self.exchange_backend = compiled_exchange(plan, h, self.fault) if self.compiled else (None, "off")
+        self._compiled = cx
+        if cx is not None:
+            cx_step, cx_addr = cx.step, cx.addr
+            # the run log's row copied in C too when every logged field is a buffer (then commit keeps it)
+            gather = step_log is not None and cx.gather_log(step_log.gather_sources())
+            next_row = step_log.next_row if gather else (lambda: None)
+            commit = step_log.commit if gather else None
+
+            def compiled(t_plant: float, s: Any) -> None:
+                t0 = pc()
+                k = state["k"]
+                t = k * h
+                rc = cx_step(cx_addr, k, t, next_row())
+                if rc:
+                    cx.raise_error(rc, t)
+                set_torques(tau)
+                if wrench_changes[k]:
+                    set_shove(f_dst, None, m_dst if m_dst.any() else None)
+                t5 = pc()
+                if commit is not None:
+                    commit(k)
+                elif write_log is not None:
+                    write_log(k, s)
+                t6 = pc()
+                state["k"] = k + 1
+                tm.logging += t6 - t5
+                tm.master += t5 - t0  # the FMUs' share is taken out in _finish_timing
+                if pace is not None:
+                    pace(t + h)
+                    tm.paced += pc() - t6
+                if progress is not None and (k + 1) % 100 == 0:
+                    progress(k + 1, pc() - wall0)
+
+            return compiled
 
         def exchange(t_plant: float, s: Any) -> None:
             t0 = pc()
@@ -270,7 +311,7 @@ class CoSimulation:
         if progress is not None:
             progress(steps, time.perf_counter() - wall0)
         return RunOutcome(steps=steps, sim_time=steps * h, error=error, timing=self.timing,
-                          fmu_info=self.fmu_info())
+                          fmu_info=self.fmu_info(), exchange=self.exchange_backend)
 
     def _run_plant(self, t_end: float, exchange: Callable[[float, Any], None]) -> CosimError | None:
         """One plant solver run with ``exchange`` inside; a failure becomes the returned error."""
@@ -298,6 +339,12 @@ class CoSimulation:
     def _finish_timing(self, steps: int) -> None:
         tm = self.timing
         tm.steps = steps
+        cx = getattr(self, "_compiled", None)
+        if cx is not None:  # the C exchange timed its FMU calls; the master's share is the rest of its call
+            for i, st in enumerate(cx.plan.stages):
+                self._stage_time[st.role][0] = cx.wall(i)
+            tm.master -= sum(cx.wall(i) for i in range(len(cx.plan.stages)))
+            self._compiled = None
         for role, acc in getattr(self, "_stage_time", {}).items():
             setattr(tm, role, acc[0])
         tm.plant = max(0.0, tm.total - tm.controller - tm.actuators - tm.master - tm.logging - tm.paced)

@@ -265,7 +265,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
         "fmi": str(fmi), "controller": controller, "h": h, "steps": outcome.steps, "steps_planned": schedule.n_steps,
         "sim_time": outcome.sim_time, "wall_time": wall,
         "real_time_factor": outcome.sim_time / tm.total if tm.total > 0 else 0.0,
-        "timing": tm.as_dict(), "plant_timing": plant_timing, "message_counts": counts, "metrics": metrics,
+        "timing": tm.as_dict(), "exchange": outcome.exchange, "plant_timing": plant_timing, "message_counts": counts, "metrics": metrics,
         "not_evaluated": [m["name"] for m in unevaluated],
         "duration_needed": max((m["needs"] for m in unevaluated), default=None),
         "outcome": physical, "torque_error": tracking,

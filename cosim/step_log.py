@@ -119,6 +119,8 @@ class StepLogger:
         else:  # one field, or none (the plant's sample is a preallocated buffer: its views are owners above)
             self._sensors = (lambda s: (getattr(s, attrs[0]),)) if attrs else (lambda s: ())
         self._rows = np.empty((batch, width))
+        self._row0, self._row_bytes = self._rows.ctypes.data, self._rows.strides[0]
+        self._no_attrs = not attrs  # every field is a buffer (gather_sources)
         self._ks: list[int] = []
         self._n_legs = len(robot.legs)
         self._state = {"status": 0, "shove_on": False, "status_next": 0}
@@ -127,6 +129,27 @@ class StepLogger:
         self._layout = log.add_signal_groups(TOPIC_SIGNALS, {topic: {name: size for name, size, _ in fields}
                                                              for topic, fields in topics.items()})
         self._leaf_cols = [col[(g, f)] for g, f, _ in self._layout.leaves]
+
+    def gather_sources(self) -> list[tuple[np.ndarray, int]] | None:
+        """The row's sources as (buffer, offset in the row) when every field is a buffer (no sensor read by
+        name): a compiled exchange then copies them into :meth:`next_row` itself and calls :meth:`commit`."""
+        if not self._no_attrs:
+            return None
+        out, pos = [], 0
+        for a in self._owners:
+            out.append((a, pos))
+            pos += a.size
+        return out
+
+    def next_row(self) -> int:
+        """The address of the row the next step is written to (:meth:`gather_sources`)."""
+        return self._row0 + len(self._ks) * self._row_bytes
+
+    def commit(self, k: int) -> None:
+        """Macro step ``k``'s row has been written at :meth:`next_row`: keep it (flush a full batch)."""
+        self._ks.append(k)
+        if len(self._ks) == len(self._rows) or k == self._last_k:
+            self.flush()
 
     def write(self, k: int, s: Any) -> None:
         """Log macro step ``k`` (time k h) with the plant's sensors ``s``: one copy of the exchanged buffers

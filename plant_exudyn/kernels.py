@@ -8,9 +8,9 @@ them when they load and uses the numpy reference otherwise (``ContactModel.backe
 Jacobian products run in another order than numpy's BLAS): tests/test_plant_kernels.py compares them.
 
 The shared library is compiled on first use with the system C compiler (``$CC``, else ``cc``; C99, the
-project's warning flags) into ``plant_exudyn/build/kernels-<hash of the sources>/`` (or, where the package is
+project's warning flags) into ``plant_exudyn/build/r3pk-<hash of the sources>/`` (or, where the package is
 not writable, the temporary directory), written under a temporary name and renamed, so parallel processes
-never load a half-written file. ``R3_PLANT_KERNELS=numpy`` selects the reference without trying the build.
+never load a half-written file (:func:`compile_shared`, which the co-simulation's compiled exchange uses too). ``R3_PLANT_KERNELS=numpy`` selects the reference without trying the build.
 """
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ import sys
 import tempfile
 import warnings
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -67,19 +68,39 @@ class KernelBuildError(RuntimeError):
     """The kernels could not be compiled or loaded (the message says why and how to select the reference)."""
 
 
-def _build_dirs(digest: str) -> list[Path]:
-    name = f"kernels-{digest}"
+def compile_shared(sources: Sequence[Path], stem: str, flags: Sequence[str] = FLAGS) -> ctypes.CDLL:
+    """Compile C ``sources`` into ``lib<stem>`` (hashed by the sources and flags) and load it: into
+    ``build/<stem>-<hash>/`` beside the sources' folder, or, where that is not writable, the temporary
+    directory; written under a temporary name and renamed (parallel processes never load a half-written
+    file), built once. Raises :class:`KernelBuildError` with the compiler's message."""
+    sources = [Path(f) for f in sources]
+    missing = [str(f) for f in sources if not f.is_file()]
+    if missing:
+        raise KernelBuildError(f"the C sources {missing} are missing")
+    digest = hashlib.sha256(b"".join(f.read_bytes() for f in sources) + " ".join(flags).encode()).hexdigest()[:12]
+    ext = ".dll" if sys.platform == "win32" else ".so"
     uid = os.getuid() if hasattr(os, "getuid") else 0
-    return [SOURCES[0].parent.parent / "build" / name, Path(tempfile.gettempdir()) / f"robot3-plant-{uid}" / name]
+    dirs = [sources[0].parent.parent / "build" / f"{stem}-{digest}",
+            Path(tempfile.gettempdir()) / f"robot3-{uid}" / f"{stem}-{digest}"]
+    errors = []
+    for d in dirs:
+        lib = d / f"lib{stem}{ext}"
+        try:
+            if not lib.is_file():
+                _compile(lib, sources, flags)
+            return ctypes.CDLL(str(lib))
+        except (OSError, KernelBuildError) as exc:
+            errors.append(f"{d}: {exc}")
+    raise KernelBuildError("; ".join(errors))
 
 
-def _compile(target: Path) -> None:
+def _compile(target: Path, sources: Sequence[Path], flags: Sequence[str]) -> None:
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not cc:
         raise KernelBuildError("no C compiler (set CC or install gcc)")
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-    cmd = [cc, *FLAGS, "-o", str(tmp), *map(str, SOURCES), "-lm"]
+    cmd = [cc, *flags, "-o", str(tmp), *map(str, sources), "-lm"]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         tmp.unlink(missing_ok=True)
@@ -90,23 +111,7 @@ def _compile(target: Path) -> None:
 @functools.lru_cache(maxsize=1)
 def library() -> ctypes.CDLL:
     """The loaded kernels, compiled first if needed. Raises :class:`KernelBuildError`."""
-    missing = [str(f) for f in SOURCES if not f.is_file()]
-    if missing:
-        raise KernelBuildError(f"the kernel sources {missing} are missing")
-    digest = hashlib.sha256(b"".join(f.read_bytes() for f in SOURCES) + " ".join(FLAGS).encode()).hexdigest()[:12]
-    ext = ".dll" if sys.platform == "win32" else ".so"
-    errors = []
-    for d in _build_dirs(digest):
-        lib = d / f"libr3pk{ext}"
-        try:
-            if not lib.is_file():
-                _compile(lib)
-            cdll = ctypes.CDLL(str(lib))
-            break
-        except (OSError, KernelBuildError) as exc:
-            errors.append(f"{d}: {exc}")
-    else:
-        raise KernelBuildError("; ".join(errors))
+    cdll = compile_shared(SOURCES, "r3pk")
     for name in ("r3pk_evaluate", "r3pk_outputs", "r3pk_moved", "r3pk_check", "r3pk_consistent", "r3pk_sensors_fill"):
         fn = getattr(cdll, name)
         fn.argtypes = [ctypes.c_void_p]

@@ -112,9 +112,11 @@ def _warm_state(dask_worker) -> tuple:
 
 
 def test_invalid_case_and_killed_worker_are_recorded_and_the_rest_kept(fmus, client, tmp_path):
-    # runs of 0.3 s simulated time: long enough that another run is still in flight when the first ends
+    # runs of 1 s simulated time (0.3-0.5 s of wall time): long enough that another run is still in flight when
+    # the first ends, and stays so until the kill lands (a run that finished before it would be in the dead
+    # worker's memory, lost and run again: passed, not killed)
     spec = build_spec("shove", grids=["plant.mu=0.8,0.7,-0.5,0.9,0.6,0.75"],
-                      sets=[s for s in SHORT_SHOVE if not s.startswith("scenario.duration=")] + ["scenario.duration=0.3"])
+                      sets=[s for s in SHORT_SHOVE if not s.startswith("scenario.duration=")] + ["scenario.duration=1.0"])
     bad_id = next(c.case_id for c in spec.expand() if c.params["plant.mu"] == -0.5)
     pids = client.run(os.getpid)
     killed: dict = {}
@@ -144,7 +146,7 @@ def test_invalid_case_and_killed_worker_are_recorded_and_the_rest_kept(fmus, cli
     rest = df.drop(index=[bad_id, dead_id])
     assert len(rest) == 4
     assert set(rest["status"]) <= {"passed", "failed"}
-    assert rest["metric.sim_time"].between(0.299, 0.301).all()
+    assert rest["metric.sim_time"].between(0.999, 1.001).all()
     assert max(most_on_a_worker) == 1
     # the sweep goes on after the kill: the cluster has 2 workers again (the nanny restarted the dead one),
     # and the new worker process was warmed up when it joined

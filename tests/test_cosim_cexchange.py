@@ -1,0 +1,79 @@
+"""The master's compiled exchange (cosim/cexchange.py, cosim/c/exchange.c) against the Python exchange of
+cosim/master.py, its reference: the same run log bit for bit, the same errors for an FMU failing mid-run and
+for a non-finite signal, the same FMI calls for FMI 2 and 3; and the cases it leaves to the Python exchange."""
+from __future__ import annotations
+
+import pytest
+
+from cosim.cexchange import ENV_SELECT, compiled_exchange
+from cosim.fmu import Fmu
+from cosim.run import ensure_fmus, run_scenario
+
+from test_cosim_master import _NaNPlant
+from test_sensor_buffer import SHORT, _messages
+
+
+def _both(monkeypatch, tmp_path, **kw):
+    """The same run with the compiled exchange and with the Python one."""
+    res = {}
+    for backend in ("c", "python"):
+        if backend == "python":
+            monkeypatch.setenv(ENV_SELECT, "python")
+        res[backend] = run_scenario("shove", out_dir=tmp_path / backend, plots=False, **kw)
+        monkeypatch.delenv(ENV_SELECT, raising=False)
+    assert res["c"].summary["exchange"] == "c"
+    assert res["python"].summary["exchange"] == f"{ENV_SELECT}=python"
+    return res["c"], res["python"]
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_the_compiled_exchange_logs_the_same_run(monkeypatch, tmp_path, fmi):
+    """Every message of the run log (the /signals payloads with every exchanged buffer, /tf, /scene, /log)
+    is the same bit for bit, and so are the summary's metrics; the FMUs' time is measured in C."""
+    fmus = ensure_fmus(fmi)
+    c, py = _both(monkeypatch, tmp_path, fmi=fmi, duration=0.1, sets=SHORT, fmus=fmus)
+    a, b = _messages(c.mcap), _messages(py.mcap)
+    assert sorted(a) == sorted(b) == ["/log", "/scene", "/signals", "/tf"]
+    for topic in a:
+        assert a[topic] == b[topic], topic
+    assert c.summary["metrics"] == py.summary["metrics"]
+    t = c.summary["timing"]
+    assert t["controller"] > 0 and t["actuators"] > 0 and t["master"] > 0
+    assert t["controller"] + t["actuators"] + t["master"] + t["logging"] <= t["total"]
+
+
+def test_an_fmu_failing_mid_run_is_the_same_error(monkeypatch, tmp_path):
+    """The controller's DoStep fails from 0.05 s on (the fault injection): the same error, component, call and
+    time, and the same log up to it."""
+    fmus = ensure_fmus(3)
+    c, py = _both(monkeypatch, tmp_path, duration=0.1, fmus=fmus, fault={"controller": 0.05})
+    for key in ("error", "error_component", "error_call", "error_time", "steps"):
+        assert c.summary[key] == py.summary[key], key
+    assert c.summary["error_call"] == "fmi3DoStep" and c.summary["steps"] == 50
+    assert _messages(c.mcap) == _messages(py.mcap)
+
+
+def test_a_non_finite_sensor_is_the_same_error(monkeypatch, tmp_path):
+    """A joint-angle sensor reads NaN from 0.05 s on: both exchanges stop there naming the plant's sensor."""
+    fmus = ensure_fmus(3)
+    c, py = _both(monkeypatch, tmp_path, duration=0.1, fmus=fmus, plant_wrapper=lambda p: _NaNPlant(p, 0.05))
+    for key in ("error", "error_component", "error_call", "error_time", "steps"):
+        assert c.summary[key] == py.summary[key], key
+    assert c.summary["error_component"] == "plant" and "q[6]" in c.summary["error"]
+
+
+class _OwnStep(Fmu):
+    """An FMU instance with its own DoStep (as the target program in qemu has)."""
+
+    def do_step(self, t: float, h: float) -> None:
+        super().do_step(t, h)
+
+
+def test_fmus_with_their_own_hot_path_keep_the_python_exchange():
+    from types import SimpleNamespace
+
+    f = _OwnStep("controller", ensure_fmus(3)["controller"])
+    plan = SimpleNamespace(stages=[SimpleNamespace(role="controller", fmu=f, copies=[], in_port=None)],
+                           plant_inputs=[])
+    cx, why = compiled_exchange(plan, 1e-3, {})
+    assert cx is None and "_OwnStep" in why
