@@ -2,11 +2,12 @@
 set-up each run costs.
 
 Both sweeps run the same 40 cases (shove force swept over 40 values, duration shortened) in this one call,
-each into its own fresh output folder: first serially in this process, then on the Dask LocalCluster of two
-single-threaded worker processes that ``run_sweep`` starts. Prints the serial rate, the two workers' rate
-with their start-up, the start-up split into the cluster's start and the workers' warm-up (imports, FMU
+each into its own fresh output folder: first serially in this process, then on the Dask LocalClusters of one
+and of two single-threaded worker processes that ``run_sweep`` starts. Prints the serial rate, the workers'
+rates with their start-up, the start-up split into the cluster's start and the workers' warm-up (imports, FMU
 extraction, a short run of the first case: ``SweepReport.cluster_start_s``, ``warm_up_s``), and the
-steady-state rate without it, with its ratio to the serial rate (the goal: at least 1.8x on 2 workers).
+steady-state rate without it, with the ratio of 2 workers to the serial rate, and to one worker (the same
+dispatch per run, without the parallelism; the goal: at least 1.8x on 2 workers).
 
 Set-up per run: a third, serial sweep of a quarter of the cases at twice the simulated duration; a run's
 wall time is set-up + duration x cost per simulated second, so set-up = 2 t(D) - t(2 D) from the two serial
@@ -77,21 +78,25 @@ def main() -> int:
         print(f"{'':>10}  set-up per run {2 * mean_d - mean_2d:.3f} s (2 x {mean_d:.3f} - {mean_2d:.3f} s; goal <= 0.1 s), "
               f"{(mean_2d - mean_d) / a.duration:.2f} s per simulated second; reuse "
               f"{'off' if a.fresh else 'on'}", flush=True)
-        last = [0.0]  # when the last record arrived (the cluster's shutdown after it is not counted)
-        t0 = time.perf_counter()
-        rep = run_sweep(spec, Path(tmp) / "parallel", fmus=fmus, n_workers=a.workers, progress=False,
-                        on_record=lambda _r: last.__setitem__(0, time.perf_counter()))
-        wall = last[0] - t0
-        par = f"{a.workers} workers"
-        rates[par] = 60.0 * rep.ran / wall
-        _line(par, rep, wall)
-        startup = rep.cluster_start_s + rep.warm_up_s
-        steady = 60.0 * rep.ran / (wall - startup)
-        print(f"{'':>10}  start-up {startup:.1f} s (cluster start {rep.cluster_start_s:.1f} s, warm-up "
-              f"{rep.warm_up_s:.1f} s), then {steady:.1f} runs/min", flush=True)
+        steady = {}
+        for n in dict.fromkeys((1, a.workers)):  # one worker (the same dispatch, no parallelism), then N
+            last = [0.0]  # when the last record arrived (the cluster's shutdown after it is not counted)
+            t0 = time.perf_counter()
+            rep = run_sweep(spec, Path(tmp) / f"parallel-{n}", fmus=fmus, n_workers=n, progress=False,
+                            on_record=lambda _r: last.__setitem__(0, time.perf_counter()))
+            wall = last[0] - t0
+            par = f"{n} worker{'s' if n > 1 else ''}"
+            rates[par] = 60.0 * rep.ran / wall
+            _line(par, rep, wall)
+            startup = rep.cluster_start_s + rep.warm_up_s
+            steady[n] = 60.0 * rep.ran / (wall - startup)
+            print(f"{'':>10}  start-up {startup:.1f} s (cluster start {rep.cluster_start_s:.1f} s, warm-up "
+                  f"{rep.warm_up_s:.1f} s), then {steady[n]:.1f} runs/min", flush=True)
     print(f"ratio {par} / serial: {rates[par] / rates['serial']:.2f}x with the start-up, "
-          f"{steady / rates['serial']:.2f}x without it (shove, {a.duration} s simulated per run, FMI {a.fmi}; "
+          f"{steady[a.workers] / rates['serial']:.2f}x without it (shove, {a.duration} s simulated per run, FMI {a.fmi}; "
           f"load average {os.getloadavg()[0]:.1f})")
+    if a.workers > 1:
+        print(f"ratio {par} / 1 worker (both without their start-up): {steady[a.workers] / steady[1]:.2f}x (goal >= 1.8x)")
     return 0
 
 
