@@ -130,12 +130,29 @@ def _stage(version: int, stage: Path) -> Path:
     return script
 
 
+def _prebuild_kernels(stage: Path) -> None:
+    """Compile the plant's C kernels (``plant_exudyn.kernels``) into the staged copy of ``plant_exudyn``, where
+    the FMU's plant looks for them first: an importer then needs no C compiler (without the library for its
+    platform the plant warns and runs its numpy reference). Skipped, with the reason, where this machine
+    cannot build them."""
+    from plant_exudyn import kernels
+
+    staged = [stage / "plant_exudyn" / "c" / f.name for f in kernels.SOURCES]
+    try:
+        kernels.compile_shared(staged, "r3pk")
+    except kernels.KernelBuildError as exc:
+        print(f"  RobotPlant: the plant's C kernels are not built into the FMU ({exc}); its plant will build "
+              "them where it runs, or run the numpy reference")
+
+
 def _digest(stage: Path, version: int) -> str:
     h = hashlib.sha256(f"{NAME} fmi{version}".encode())
     import importlib.metadata as im
 
     h.update(im.version("pythonfmu3" if version == 3 else "pythonfmu").encode())
-    for f in sorted(p for p in stage.rglob("*") if p.is_file()):
+    h.update(b"the plant's kernels built in (_prebuild_kernels)")
+    # the sources only: the kernels built into the stage (_prebuild_kernels) follow from them
+    for f in sorted(p for p in stage.rglob("*") if p.is_file() and "build" not in p.relative_to(stage).parts):
         h.update(str(f.relative_to(stage)).encode())
         h.update(f.read_bytes())
     return h.hexdigest()
@@ -155,6 +172,7 @@ def build_plant_fmu(version: int, force: bool = False, build_dir: Path = BUILD_D
         if not force and out.exists() and stamp.exists() and stamp.read_text() == digest:
             return out
         out.parent.mkdir(parents=True, exist_ok=True)
+        _prebuild_kernels(stage)
         files = [p for p in stage.iterdir() if p != script]
         options = {"canBeInstantiatedOnlyOncePerProcess": True, "needsExecutionTool": True}
         if version == 3:

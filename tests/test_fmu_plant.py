@@ -169,3 +169,23 @@ def test_binary_exports_every_fmi_function(version):
                "fmi2CompletedIntegratorStep", "fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives",
                "fmi2GetEventIndicators", "fmi2GetContinuousStates", "fmi2GetNominalsOfContinuousStates"}
     assert declared and missing == (sorted(me_only) if version == 2 else [])
+
+
+def test_the_fmu_carries_the_plant_kernels(tmp_path):
+    """The FMU's copy of plant_exudyn carries its compiled C kernels for this platform (fmus/python_fmu.py,
+    _prebuild_kernels): a Python without any C compiler loads them from the unpacked FMU instead of falling back
+    to the numpy reference."""
+    import zipfile
+
+    with zipfile.ZipFile(_fmu(3)) as z:
+        names = z.namelist()
+        z.extractall(tmp_path)
+    assert any(n.startswith("resources/plant_exudyn/build/r3pk-") and n.endswith("/libr3pk.so") for n in names), names
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); from plant_exudyn import kernels; "
+            "lib, why = kernels.available(); print(why, kernels.SOURCES[0])")
+    env = dict(os.environ, CC="/nonexistent/cc", PATH="/nonexistent")
+    p = subprocess.run([sys.executable, "-c", code, str(tmp_path / "resources")], env=env, capture_output=True,
+                       text=True, timeout=120)
+    why, src = p.stdout.split()
+    assert why == "c", p.stderr
+    assert src.startswith(str(tmp_path))  # the FMU's copy, not the project's
