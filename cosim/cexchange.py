@@ -22,7 +22,7 @@ from typing import Mapping
 import numpy as np
 
 from cosim.exchange import FMU, SCENARIO, VIEW, Copy, ExchangePlan, non_finite
-from cosim.fmu import Fmu, FmuCallError
+from cosim.fmu import Fmu, FmuCallError, SignalError
 from plant_exudyn.kernels import KernelBuildError, compile_shared
 
 SOURCE = Path(__file__).resolve().parent / "c" / "exchange.c"
@@ -143,8 +143,6 @@ class CompiledExchange:
 
     def raise_error(self, code: int, t: float) -> None:
         """Raise what the Python exchange raises for the failure the C step returned as ``code``."""
-        from cosim.master import SignalError
-
         stage, what = divmod(int(code), 16)
         plan = self.plan
         if stage == len(plan.stages) + 1:  # the plant's inputs

@@ -50,6 +50,10 @@ class FmuCallError(CosimError):
     """An FMI call returned Discard, Error or Fatal."""
 
 
+class SignalError(CosimError):
+    """A non-finite value in an exchanged signal."""
+
+
 
 
 @dataclass

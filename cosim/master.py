@@ -30,17 +30,13 @@ from controller.description import RobotDescription
 from cosim.cexchange import compiled_exchange
 from cosim.connections import CONNECTIONS, PLANT_INPUTS, TOPIC_OF, WRENCH, Connection, Logged, logged_signals
 from cosim.exchange import PLANT, SCENARIO, ExchangePlan, compile_plan, non_finite
-from cosim.fmu import ConnectionTableError, CosimError, Fmu, Port
+from cosim.fmu import ConnectionTableError, CosimError, Fmu, Port, SignalError  # noqa: F401 (SignalError re-exported)
 from cosim.master_defaults import MASTER_DEFAULTS
 from cosim.mcap_log import RunLogger
 from cosim.scenario import Schedule
 from cosim.step_log import BATCH_STEPS, StepLogger
 from cosim.param_overrides import resolve_overrides
 from fmus.variables import group_by_signal
-
-
-class SignalError(CosimError):
-    """A non-finite value in an exchanged signal."""
 
 
 class PlantFailure(CosimError):
