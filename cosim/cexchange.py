@@ -22,7 +22,7 @@ from typing import Mapping
 import numpy as np
 
 from cosim.exchange import FMU, SCENARIO, VIEW, Copy, ExchangePlan, non_finite
-from cosim.fmu import Fmu, FmuCallError, SignalError
+from cosim.fmu import CosimError, Fmu, FmuCallError, SignalError
 from plant_exudyn.kernels import KernelBuildError, compile_shared
 
 SOURCE = Path(__file__).resolve().parent / "c" / "exchange.c"
@@ -52,7 +52,7 @@ class GatherRec(ctypes.Structure):
 
 class PlanRec(ctypes.Structure):
     _fields_ = [("n_stages", _I), ("stages", _P), ("n_plant", _I), ("plant", _P), ("h", _D), ("status", _I),
-                ("n_log", _I), ("log", _P)]
+                ("n_log", _I), ("log", _P), ("n_steps", _I)]
 
 
 @functools.lru_cache(maxsize=1)
@@ -112,8 +112,11 @@ class CompiledExchange:
                 in_=_port(st.in_port), n_out=len(st.out_ports), outs=ctypes.addressof(outs), wall=0.0)
         plant = [cp for _, cp in plan.plant_inputs]
         self._plant = (CopyRec * max(1, len(plant)))(*[_copy(cp) for cp in plant])
+        rows = [cp.src.shape[0] for cp in [c for st in plan.stages for c in st.copies] + plant if cp.kind == SCENARIO]
+        self.n_steps = min(rows) if rows else 2 ** 62  # without scenario rows any step index is in range
         self.plan_rec = PlanRec(n_stages=len(plan.stages), stages=ctypes.addressof(self._stages),
-                                n_plant=len(plant), plant=ctypes.addressof(self._plant), h=float(h), status=0)
+                                n_plant=len(plant), plant=ctypes.addressof(self._plant), h=float(h), status=0,
+                                n_steps=self.n_steps)
         #: call as ``step(addr, k, t, row)`` (row: the run log's row address, or None); nonzero: :meth:`raise_error`
         self.addr = ctypes.addressof(self.plan_rec)
         self.step = lib.r3cx_step
@@ -143,6 +146,9 @@ class CompiledExchange:
 
     def raise_error(self, code: int, t: float) -> None:
         """Raise what the Python exchange raises for the failure the C step returned as ``code``."""
+        if code == 1:
+            raise CosimError(f"exchange at t = {t:.6f} s: the macro step lies beyond the schedule's {self.n_steps} "
+                             "steps (the plant ran past the run's end)", "cosim", "exchange", t)
         stage, what = divmod(int(code), 16)
         plan = self.plan
         if stage == len(plan.stages) + 1:  # the plant's inputs

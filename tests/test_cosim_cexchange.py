@@ -77,3 +77,35 @@ def test_fmus_with_their_own_hot_path_keep_the_python_exchange():
                            plant_inputs=[])
     cx, why = compiled_exchange(plan, 1e-3, {})
     assert cx is None and "_OwnStep" in why
+
+
+def test_a_step_beyond_the_schedule_is_refused(tmp_path):
+    """The C exchange reads scenario row k itself, so it refuses a step index outside the schedule (the Python
+    loop's row lookup would raise there) instead of reading past the arrays."""
+    import numpy as np
+
+    from controller.description import load_robot
+    from cosim.fmu import CosimError
+    from cosim.master import CoSimulation
+    from cosim.scenario import load_scenario
+    from plant_exudyn import PlantConfig, Robot3Plant
+
+    robot = load_robot()
+    schedule = load_scenario("stand", {}).schedule(robot, 1e-3, 0.01)
+    plant = Robot3Plant(robot, PlantConfig())
+    plant.reset(preload=True)
+    fmus = ensure_fmus(3)
+    sim = CoSimulation(robot, plant, fmus["controller"], fmus["actuators"], schedule)
+    for f in sim.fmus.values():
+        f.instantiate()
+        f.initialize(0.0, 0.01)
+    try:
+        exchange = sim._exchange(None, None, 0.0)
+        assert sim.exchange_backend == "c"
+        sim._state["k"] = schedule.n_steps  # one step past the last row
+        with pytest.raises(CosimError, match="beyond the schedule"):
+            exchange(0.01, plant.sensors())
+        assert np.isfinite(sim.plan.stages[0].in_port.view).all()
+    finally:
+        for f in sim.fmus.values():
+            f.close()

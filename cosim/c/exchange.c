@@ -78,9 +78,10 @@ typedef struct r3cx_plan {
     int64_t status;             /* the failing call's FMI status */
     int64_t n_log;              /* the run log's sources (cosim/step_log.py), copied into the row of the step */
     const r3cx_gather *log;
+    int64_t n_steps;            /* rows of every scenario array: a step index outside [0, n_steps) is refused */
 } r3cx_plan;
 
-/* codes: 0 ok; else 16 * (stage + 1) + what, with what 1 non-finite input, 2 Set, 3 DoStep, 4 terminate,
+/* codes: 0 ok; 1 the step index k is outside the schedule; else 16 * (stage + 1) + what, with what 1 non-finite input, 2 Set, 3 DoStep, 4 terminate,
  * 5 Get (the output port in status's upper bits: status = fmi status + 8 * port); the plant's inputs:
  * 16 * (n_stages + 1) + 1 + 8 * copy index. */
 enum { R3CX_NAN = 1, R3CX_SET = 2, R3CX_STEP = 3, R3CX_TERMINATE = 4, R3CX_GET = 5 };
@@ -129,6 +130,7 @@ static int port_call(const r3cx_stage *s, const r3cx_port *p, int set)
 R3CX_API int64_t r3cx_step(r3cx_plan *plan, int64_t k, double t, double *row)
 {
     const double h = plan->h;
+    if (k < 0 || k >= plan->n_steps) return 1;
     for (int64_t i = 0; i < plan->n_stages; ++i) {
         r3cx_stage *s = plan->stages + i;
         const int64_t code = 16 * (i + 1);
