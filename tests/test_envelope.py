@@ -106,6 +106,37 @@ def test_cli_refuses_bad_settings_before_running(capsys, tmp_path):
     assert not any(tmp_path.iterdir())  # nothing was run or written
 
 
+def test_mu_sweep_refuses_bad_coefficients(capsys, tmp_path):
+    from cosim.cli import main as robot3
+
+    for args, msg in ((["--mu", "0.5,abc"], "not a number"), (["--mu", "0.5,-1"], "> 0"),
+                      (["--mu", "0.5,0.5"], "twice"), (["--mu", "0.5", "--set", "plant.mu=0.7"], "give one of them")):
+        assert robot3(["envelope", "shove", "--no-build", "--out", str(tmp_path), *args]) == 2
+        assert msg in capsys.readouterr().err
+    assert robot3(["envelope", "walk", "--no-build", "--out", str(tmp_path), "--mu", "0.5"]) == 2
+    assert "--mu sweeps the shove envelope" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_mu_sweep_table_and_plot(tmp_path):
+    """envelope_mu.csv holds every coefficient's rows with the share withstood / limit as the studies gave it;
+    the plot is written."""
+    from cosim.envelope.mu_sweep import MU_CSV, MU_PLOT, read_rows, write_mu_sweep
+
+    def table(mu):
+        return [{"direction_deg": a, "withstood_N": 40.0 * mu + a / 10, "first_failing_N": 42.0 * mu + a / 10,
+                 "limit_N": 133.4 * mu, "limited_by": "sliding", "fraction_of_limit": (40.0 * mu + a / 10) / (133.4 * mu),
+                 "limiting": "ground friction"} for a in (0.0, 90.0, 180.0, 270.0)]
+
+    tables = {0.5: table(0.5), 1.0: table(1.0)}
+    files = write_mu_sweep(tables, tmp_path)
+    assert files == [tmp_path / MU_CSV, tmp_path / MU_PLOT] and (tmp_path / MU_PLOT).stat().st_size > 10_000
+    rows = read_rows(tmp_path / MU_CSV)
+    assert len(rows) == 8 and {float(r["mu"]) for r in rows} == {0.5, 1.0}
+    for r in rows:
+        assert r["fraction_of_limit"] == pytest.approx(r["withstood_N"] / r["limit_N"], rel=1e-12)
+
+
 # ------------------------------------------------------------------------------------------------ diagnosis
 def test_actuator_force_error_inverts_step_8(robot):
     """tau_l = -J_l^T R_BN f_l (step 8) for a rear leg (3 joints, J square): the force error is recovered exactly."""
@@ -273,3 +304,24 @@ def test_real_envelope_run_end_to_end(tmp_path, capsys):
         assert ok == (r["status"] == "passed"), m
     assert (tmp_path / "envelope.png").stat().st_size > 10_000
     assert robot3(argv) == 0 and "3 already done, 0 run" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_real_mu_sweep_end_to_end(tmp_path, capsys):
+    """`robot3 envelope shove --mu 0.5,1.0` with one direction and two bisection runs each: one study per
+    coefficient (its first probe at that coefficient's sliding limit mu m g), then the joined table."""
+    from cosim.cli import main as robot3
+    from cosim.envelope.mu_sweep import MU_CSV, read_rows
+
+    argv = ["envelope", "shove", "--mu", "0.5,1.0", "--directions", "1", "--max-runs", "2", "--serial",
+            "--no-build", "--no-progress", "--shove-duration", "0.1", "--criterion", "return_time=0.5",
+            "--set", "scenario.settle=0.3", "--set", "scenario.shove.period=0.6", "--out", str(tmp_path)]
+    assert robot3(argv) == 0
+    rows = read_rows(tmp_path / MU_CSV)
+    assert [float(r["mu"]) for r in rows] == [0.5, 1.0]
+    for r in rows:
+        mu = float(r["mu"])
+        assert r["limit_N"] <= mu * 13.6 * 9.81 + 1e-3  # min(sliding, tipping) at that coefficient
+        assert (tmp_path / f"mu-{mu:g}" / "envelope.csv").exists()
+    assert rows[0]["limit_N"] == pytest.approx(0.5 * 13.6 * 9.81, abs=1e-3)  # at the front sliding limits
+    assert (tmp_path / "envelope_mu.png").exists()

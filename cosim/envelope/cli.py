@@ -38,6 +38,9 @@ def add_parser(sub: "argparse._SubParsersAction[argparse.ArgumentParser]") -> ar
     w.add_argument("--speed-resolution", type=float, default=0.01,
                    help="stop when the speed bracket is this narrow (m/s, default 0.01)")
     w.add_argument("--walk-time", type=float, default=4.5, help="seconds of walking per run (default 4.5)")
+    e.add_argument("--mu", metavar="MU,MU,...",
+                   help="shove: one envelope per ground friction coefficient (plant.mu), each into OUT/mu-<value>/, "
+                        "and their shares of the physical limit compared in OUT/envelope_mu.csv and .png")
     e.add_argument("--criterion", action="append", default=[], metavar="NAME=VALUE",
                    help="an envelope criterion's limit: slip_max (m), return_tolerance (m), return_time (s), "
                         "unloaded_force (N), unloaded_time_max (s)")
@@ -67,16 +70,25 @@ def cmd_envelope(args: argparse.Namespace) -> int:
     from cosim.sweep.adapter import SweepParameterError, check_cases, default_fmus
     from cosim.sweep.spec import Case, SweepSpecError, case_id, parse_set
 
+    from cosim.envelope.mu_sweep import MuSweepError, parse_mu_list
+
     try:
         sets = dict(parse_set(s) for s in args.set)
         crit = {**DEFAULT_CRITERIA, **dict(parse_set(s) for s in args.criterion)}
-        spec = EnvelopeSpec(scenario=args.scenario, directions=args.directions, shove_duration=args.shove_duration,
-                            resolution=args.resolution, max_runs=10 if args.max_runs is None else args.max_runs,
-                            sets=sets, criteria=crit)
-        study_limits(spec)  # bad plant settings are reported before anything is built
-    except (EnvelopeError, LimitsError, SweepSpecError, TypeError) as exc:
+        mus = parse_mu_list(args.mu) if args.mu else [None]
+        if args.mu and "plant.mu" in sets:
+            raise MuSweepError("--mu and --set plant.mu both set the friction coefficient; give one of them")
+        specs = [EnvelopeSpec(scenario=args.scenario, directions=args.directions, shove_duration=args.shove_duration,
+                              resolution=args.resolution, max_runs=10 if args.max_runs is None else args.max_runs,
+                              sets=sets if mu is None else {**sets, "plant.mu": mu}, criteria=crit) for mu in mus]
+        for spec in specs:
+            study_limits(spec)  # bad plant settings are reported before anything is built
+    except (EnvelopeError, LimitsError, SweepSpecError, MuSweepError, TypeError) as exc:
         print(f"robot3 envelope: {exc}", file=sys.stderr)
         return 2
+    if args.mu:
+        return _mu_sweep(specs, mus, args)
+    spec = specs[0]
     out = Path(args.out) if args.out else default_out_dir(spec, args.fmi)
     fmus = default_fmus(int(args.fmi), build=not args.no_build)
     try:  # every override as a run checks it, once per direction (at its physical limit), before the first run
@@ -89,8 +101,35 @@ def cmd_envelope(args: argparse.Namespace) -> int:
     return _run_and_report(run_envelope, spec, out, fmus, args, format_table)
 
 
+def _mu_sweep(specs: list, mus: list[float], args: argparse.Namespace) -> int:
+    """``--mu``: the envelope study at each coefficient (cosim.envelope.mu_sweep), then the comparison."""
+    from cosim.envelope.mu_sweep import mu_dir, read_rows, write_mu_sweep
+    from cosim.envelope.study import TABLE_CSV, default_out_dir, format_table, run_envelope
+    from cosim.sweep.adapter import default_fmus
+
+    first = default_out_dir(specs[0], args.fmi)  # one folder per sweep: the first coefficient's study, + "-mu"
+    out = Path(args.out) if args.out else first.with_name(first.name + "-mu")
+    fmus = default_fmus(int(args.fmi), build=not args.no_build)
+    tables = {}
+    for mu, spec in zip(mus, specs):
+        sub = mu_dir(out, mu)
+        print(f"robot3 envelope: mu = {mu:g}: {spec.directions} directions of {spec.shove_duration:g} s shoves -> {sub}",
+              flush=True)
+        code = _run_and_report(run_envelope, spec, sub, fmus, args, format_table)
+        if code != 0:
+            return code
+        tables[mu] = read_rows(sub / TABLE_CSV)
+    for f in write_mu_sweep(tables, out):
+        print(f"wrote {f}")
+    return 0
+
+
 def cmd_walk_envelope(args: argparse.Namespace) -> int:
     """``robot3 envelope walk``: the top forward speed per gait (cosim.envelope.walk)."""
+    if args.mu:
+        print("robot3 envelope: --mu sweeps the shove envelope; for walking give --set plant.mu=VALUE",
+              file=sys.stderr)
+        return 2
     from cosim.envelope.walk import (GAIT_SCENARIOS, WalkEnvelopeError, WalkEnvelopeSpec, default_out_dir,
                                      format_table, run_walk_envelope)
     from cosim.sweep.adapter import SweepParameterError, check_cases, default_fmus
