@@ -91,7 +91,7 @@ def plot_mu_sweep(tables: Mapping[float, Sequence[Mapping[str, Any]]], path: str
     ax.set_xticks(range(0, 360, 45))
     ax.set_ylim(0, 105)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="lower center", ncol=3)  # the shares lie above 25 %: the band below is free
     ax.set_title("Shove envelope over the ground's friction coefficient")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
