@@ -32,14 +32,20 @@ NAN, SET, STEP, TERMINATE, GET = 1, 2, 3, 4, 5
 
 
 class PortRec(ctypes.Structure):
+    """``r3cx_port`` of cosim/c/exchange.c, field by field."""
+
     _fields_ = [("vr", _P), ("values", _P), ("n", _I), ("integer", _I)]
 
 
 class CopyRec(ctypes.Structure):
+    """``r3cx_copy`` of cosim/c/exchange.c, field by field."""
+
     _fields_ = [("dst", _P), ("src", _P), ("n", _I), ("row", _I)]
 
 
 class StageRec(ctypes.Structure):
+    """``r3cx_stage`` of cosim/c/exchange.c, field by field."""
+
     _fields_ = [("fmi3", _I), ("instance", _P), ("set_real", _P), ("get_real", _P), ("set_int", _P),
                 ("get_int", _P), ("do_step", _P), ("fault_t", _D), ("n_copies", _I), ("copies", _P),
                 ("in_", PortRec), ("n_out", _I), ("outs", _P), ("wall", _D), ("flags", ctypes.c_bool * 3),
@@ -47,10 +53,14 @@ class StageRec(ctypes.Structure):
 
 
 class GatherRec(ctypes.Structure):
+    """``r3cx_gather`` of cosim/c/exchange.c, field by field."""
+
     _fields_ = [("src", _P), ("n", _I), ("int32", _I), ("offset", _I)]
 
 
 class PlanRec(ctypes.Structure):
+    """``r3cx_plan`` of cosim/c/exchange.c, field by field."""
+
     _fields_ = [("n_stages", _I), ("stages", _P), ("n_plant", _I), ("plant", _P), ("h", _D), ("status", _I),
                 ("n_log", _I), ("log", _P), ("n_steps", _I)]
 
@@ -65,14 +75,17 @@ def library() -> ctypes.CDLL:
 
 
 def _fn(f) -> int:
+    """The address of a ctypes function (an FMI function fmpy loaded)."""
     return ctypes.cast(f, ctypes.c_void_p).value
 
 
 def _port(p) -> PortRec:
+    """The record of a :class:`cosim.fmu.Port` (its value references and values, ctypes arrays)."""
     return PortRec(vr=ctypes.addressof(p.vr), values=ctypes.addressof(p.values), n=p.n, integer=int(p.integer))
 
 
 def _f8_1d(a: np.ndarray) -> bool:
+    """A contiguous float64 vector (the C exchange copies such buffers only)."""
     return isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 1 and a.flags.c_contiguous
 
 
