@@ -62,7 +62,7 @@ class PlanRec(ctypes.Structure):
     """``r3cx_plan`` of cosim/c/exchange.c, field by field."""
 
     _fields_ = [("n_stages", _I), ("stages", _P), ("n_plant", _I), ("plant", _P), ("h", _D), ("status", _I),
-                ("n_log", _I), ("log", _P), ("n_steps", _I)]
+                ("index", _I), ("n_log", _I), ("log", _P), ("n_steps", _I)]
 
 
 @functools.lru_cache(maxsize=1)
@@ -133,7 +133,6 @@ class CompiledExchange:
         #: call as ``step(addr, k, t, row)`` (row: the run log's row address, or None); nonzero: :meth:`raise_error`
         self.addr = ctypes.addressof(self.plan_rec)
         self.step = lib.r3cx_step
-        self.gathers = False
 
     def gather_log(self, sources) -> bool:
         """Copy the run log's sources (:meth:`cosim.step_log.StepLogger.gather_sources`: (array, offset) each,
@@ -150,7 +149,6 @@ class CompiledExchange:
         self._log = (GatherRec * len(recs))(*recs)
         self._keep.append([a for a, _ in sources])
         self.plan_rec.n_log, self.plan_rec.log = len(recs), ctypes.addressof(self._log)
-        self.gathers = True
         return True
 
     def wall(self, i: int) -> float:
@@ -165,7 +163,7 @@ class CompiledExchange:
         stage, what = divmod(int(code), 16)
         plan = self.plan
         if stage == len(plan.stages) + 1:  # the plant's inputs
-            cp = [c for _, c in plan.plant_inputs][(what - NAN) // 8]
+            cp = plan.plant_inputs[int(self.plan_rec.index)][1]
             src, call, text = non_finite((cp,))
             raise SignalError(f"signal into the plant not finite at t = {t:.6f} s: {text}", src, call, t)
         st = plan.stages[stage - 1]
@@ -183,7 +181,7 @@ class CompiledExchange:
         if what == TERMINATE:
             raise f._error("fmi3DoStep", "the FMU requested terminateSimulation")
         if what == GET:
-            f._check(status % 8, f"{prefix}Get (get outputs)")
+            f._check(status, f"{prefix}Get (get outputs)")
         raise FmuCallError(f"compiled exchange: unknown failure code {code} at t = {t:.6f} s", st.role, "exchange", t)
 
 

@@ -79,33 +79,68 @@ def test_fmus_with_their_own_hot_path_keep_the_python_exchange():
     assert cx is None and "_OwnStep" in why
 
 
-def test_a_step_beyond_the_schedule_is_refused(tmp_path):
-    """The C exchange reads scenario row k itself, so it refuses a step index outside the schedule (the Python
-    loop's row lookup would raise there) instead of reading past the arrays."""
-    import numpy as np
-
+def _bare_sim(duration: float = 0.01):
+    """A master over the real FMUs and plant, instantiated and initialised (its exchange not yet made)."""
     from controller.description import load_robot
-    from cosim.fmu import CosimError
     from cosim.master import CoSimulation
     from cosim.scenario import load_scenario
     from plant_exudyn import PlantConfig, Robot3Plant
 
     robot = load_robot()
-    schedule = load_scenario("stand", {}).schedule(robot, 1e-3, 0.01)
+    schedule = load_scenario("stand", {}).schedule(robot, 1e-3, duration)
     plant = Robot3Plant(robot, PlantConfig())
     plant.reset(preload=True)
     fmus = ensure_fmus(3)
     sim = CoSimulation(robot, plant, fmus["controller"], fmus["actuators"], schedule)
     for f in sim.fmus.values():
         f.instantiate()
-        f.initialize(0.0, 0.01)
+        f.initialize(0.0, duration)
+    return sim, plant
+
+
+def test_a_step_beyond_the_schedule_is_refused():
+    """The C exchange reads scenario row k itself, so it refuses a step index outside the schedule (the Python
+    loop's row lookup would raise there) instead of reading past the arrays."""
+    import numpy as np
+
+    from cosim.fmu import CosimError
+
+    sim, plant = _bare_sim()
     try:
         exchange = sim._exchange(None, None, 0.0)
         assert sim.exchange_backend == "c"
-        sim._state["k"] = schedule.n_steps  # one step past the last row
+        sim._state["k"] = sim.schedule.n_steps  # one step past the last row
         with pytest.raises(CosimError, match="beyond the schedule"):
             exchange(0.01, plant.sensors())
         assert np.isfinite(sim.plan.stages[0].in_port.view).all()
     finally:
         for f in sim.fmus.values():
             f.close()
+
+
+@pytest.mark.parametrize("which", ["force", "moment"])
+def test_a_non_finite_plant_input_names_its_connection(monkeypatch, which):
+    """A NaN in the scenario's row of each plant input (the disturbance's force, the moment: the second and
+    third plant input) stops both exchanges with the same error naming that input."""
+    import numpy as np
+
+    from cosim.fmu import SignalError
+
+    errors = {}
+    for backend in ("c", "python"):
+        if backend == "python":
+            monkeypatch.setenv(ENV_SELECT, "python")
+        sim, plant = _bare_sim()
+        try:
+            cp = dict(sim.plan.plant_inputs)[which]
+            cp.src[0, 1] = np.nan  # row 0 of the schedule's array, read at step 0
+            exchange = sim._exchange(None, None, 0.0)
+            assert sim.exchange_backend == ("c" if backend == "c" else f"{ENV_SELECT}=python")
+            with pytest.raises(SignalError) as info:
+                exchange(0.0, plant.sensors())
+            errors[backend] = str(info.value)
+        finally:
+            for f in sim.fmus.values():
+                f.close()
+        monkeypatch.delenv(ENV_SELECT, raising=False)
+    assert errors["c"] == errors["python"] and "into the plant" in errors["c"] and which in errors["c"]

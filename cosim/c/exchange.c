@@ -76,14 +76,15 @@ typedef struct r3cx_plan {
     const r3cx_copy *plant;
     double h;
     int64_t status;             /* the failing call's FMI status */
+    int64_t index;              /* the failing output port (Get) or plant input copy (non-finite) */
     int64_t n_log;              /* the run log's sources (cosim/step_log.py), copied into the row of the step */
     const r3cx_gather *log;
     int64_t n_steps;            /* rows of every scenario array: a step index outside [0, n_steps) is refused */
 } r3cx_plan;
 
-/* codes: 0 ok; 1 the step index k is outside the schedule; else 16 * (stage + 1) + what, with what 1 non-finite input, 2 Set, 3 DoStep, 4 terminate,
- * 5 Get (the output port in status's upper bits: status = fmi status + 8 * port); the plant's inputs:
- * 16 * (n_stages + 1) + 1 + 8 * copy index. */
+/* codes: 0 ok; 1 the step index k is outside the schedule; else 16 * (stage + 1) + what, with what 1 a
+ * non-finite input, 2 Set, 3 DoStep, 4 terminate, 5 Get; stage n_stages is the plant's inputs (what 1). The
+ * failing call's FMI status is in plan->status, the port or copy in plan->index. */
 enum { R3CX_NAN = 1, R3CX_SET = 2, R3CX_STEP = 3, R3CX_TERMINATE = 4, R3CX_GET = 5 };
 
 static double now(void)
@@ -159,7 +160,8 @@ R3CX_API int64_t r3cx_step(r3cx_plan *plan, int64_t k, double t, double *row)
             st = port_call(s, s->outs + j, 0);
             if (st > 1) {
                 s->wall += now() - t0;
-                plan->status = st + 8 * j;
+                plan->status = st;
+                plan->index = j;
                 return code + R3CX_GET;
             }
         }
@@ -168,7 +170,10 @@ R3CX_API int64_t r3cx_step(r3cx_plan *plan, int64_t k, double t, double *row)
     for (int64_t j = 0; j < plan->n_plant; ++j) {
         const r3cx_copy *c = plan->plant + j;
         copy_in(c, k);
-        if (!finite_sum(c->dst, c->n)) return 16 * (plan->n_stages + 1) + R3CX_NAN + 8 * j;
+        if (!finite_sum(c->dst, c->n)) {
+            plan->index = j;
+            return 16 * (plan->n_stages + 1) + R3CX_NAN;
+        }
     }
     if (row != NULL) {
         for (int64_t j = 0; j < plan->n_log; ++j) {
