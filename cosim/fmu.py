@@ -54,8 +54,6 @@ class SignalError(CosimError):
     """A non-finite value in an exchanged signal."""
 
 
-
-
 @dataclass
 class Port:
     """Preallocated value-reference and value buffers for one block of variables of one type."""

@@ -82,12 +82,10 @@ class CoSimulation:
                  scene_rate: float = MASTER_DEFAULTS["scene_rate"],
                  connections: tuple[Connection, ...] = CONNECTIONS,
                  fault: Mapping[str, float] | None = None, pace: Callable[[float], None] | None = None,
-                 log_batch: int = BATCH_STEPS, compiled: bool = True):
+                 log_batch: int = BATCH_STEPS):
         self.robot, self.plant, self.schedule, self.log = robot, plant, schedule, logger
         self.pace, self.log_batch = pace, log_batch
-        # compiled: the FMU part of each step in C (cosim.cexchange) where the plan allows; False: the Python loop
-        self.compiled = bool(compiled)
-        self.exchange_backend = "python"
+        self.exchange_backend = ""  # set when the exchange is made: "c", or why the Python loop runs
         self.h = schedule.h
         self.fault = dict(fault or {})
         # an Fmu instance (e.g. cosim.target.pil.TargetController, the controller as its target program, or a
@@ -189,15 +187,34 @@ class CoSimulation:
         pace = self.pace
         self._stage_time = {role: acc for role, *_, acc in stages}
         state = self._state = {"k": 0}
+
+        def finish(k: int, t: float, s: Any, t0: float, fmu_wall: float, log_step) -> None:
+            """The step after the FMUs (both exchanges): the plant's inputs, the run log, timing, pacing."""
+            set_torques(tau)
+            if wrench_changes[k]:  # the plant holds the wrench until it is changed
+                set_shove(f_dst, None, m_dst if m_dst.any() else None)
+            t5 = pc()
+            if log_step is not None:
+                log_step(k, s)
+            t6 = pc()
+            state["k"] = k + 1
+            tm.logging += t6 - t5
+            tm.master += (t5 - t0) - fmu_wall
+            if pace is not None:  # live view: real-time pacing and the time broadcast, not plant time
+                pace(t + h)
+                tm.paced += pc() - t6
+            if progress is not None and (k + 1) % 100 == 0:
+                progress(k + 1, pc() - wall0)
+
         # the FMU part of the step in C when the plan allows it (cosim.cexchange), else the Python loop below
-        cx, self.exchange_backend = compiled_exchange(plan, h, self.fault) if self.compiled else (None, "off")
+        cx, self.exchange_backend = compiled_exchange(plan, h, self.fault)
         self._compiled = cx
         if cx is not None:
             cx_step, cx_addr = cx.step, cx.addr
             # the run log's row copied in C too when every logged field is a buffer (then commit keeps it)
             gather = step_log is not None and cx.gather_log(step_log.gather_sources())
             next_row = step_log.next_row if gather else (lambda: None)
-            commit = step_log.commit if gather else None
+            log_step = (lambda k, s: step_log.commit(k)) if gather else write_log
 
             def compiled(t_plant: float, s: Any) -> None:
                 t0 = pc()
@@ -206,23 +223,7 @@ class CoSimulation:
                 rc = cx_step(cx_addr, k, t, next_row())
                 if rc:
                     cx.raise_error(rc, t)
-                set_torques(tau)
-                if wrench_changes[k]:
-                    set_shove(f_dst, None, m_dst if m_dst.any() else None)
-                t5 = pc()
-                if commit is not None:
-                    commit(k)
-                elif write_log is not None:
-                    write_log(k, s)
-                t6 = pc()
-                state["k"] = k + 1
-                tm.logging += t6 - t5
-                tm.master += t5 - t0  # the FMUs' share is taken out in _finish_timing
-                if pace is not None:
-                    pace(t + h)
-                    tm.paced += pc() - t6
-                if progress is not None and (k + 1) % 100 == 0:
-                    progress(k + 1, pc() - wall0)
+                finish(k, t, s, t0, 0.0, log_step)  # the FMUs' share is taken out in _finish_timing
 
             return compiled
 
@@ -259,21 +260,7 @@ class CoSimulation:
                 if not isfinite(cp.dst.sum()):
                     src, call, what = non_finite((cp,))
                     raise SignalError(f"signal into the plant not finite at t = {t:.6f} s: {what}", src, call, t)
-            set_torques(tau)
-            if wrench_changes[k]:  # the plant holds the wrench until it is changed
-                set_shove(f_dst, None, m_dst if m_dst.any() else None)
-            t5 = pc()
-            if write_log is not None:
-                write_log(k, s)
-            t6 = pc()
-            state["k"] = k + 1
-            tm.logging += t6 - t5
-            tm.master += (t5 - t0) - fmu_wall
-            if pace is not None:  # live view: real-time pacing and the time broadcast, not plant time
-                pace(t + h)
-                tm.paced += pc() - t6
-            if progress is not None and (k + 1) % 100 == 0:
-                progress(k + 1, pc() - wall0)
+            finish(k, t, s, t0, fmu_wall, write_log)
 
         return exchange
 

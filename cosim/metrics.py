@@ -19,7 +19,6 @@ import numpy as np
 
 from controller.actuator import nominal_torque_ranges
 from controller.description import RobotDescription
-from controller.description.model import rpy_matrix
 from controller.interface import PARAMS
 from cosim.mcap_read import Run
 from cosim.scenario import Scenario, ScenarioError, Schedule

@@ -154,11 +154,8 @@ class StepLogger:
     def write(self, k: int, s: Any) -> None:
         """Log macro step ``k`` (time k h) with the plant's sensors ``s``: one copy of the exchanged buffers
         and the sensors (still in the caches: the plant just made them) into the batch's next row."""
-        i = len(self._ks)
-        np.concatenate(self._owners + self._sensors(s), axis=None, out=self._rows[i])
-        self._ks.append(k)
-        if i + 1 == len(self._rows) or k == self._last_k:
-            self.flush()
+        np.concatenate(self._owners + self._sensors(s), axis=None, out=self._rows[len(self._ks)])
+        self.commit(k)
 
     def flush(self) -> None:
         """Encode and write the buffered steps (called every ``batch`` steps, at the last step, and by

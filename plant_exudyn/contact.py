@@ -168,10 +168,8 @@ class ContactModel:
         """(end_values, foot-centre motion (L, 3, 2)) at state (x, v), cached for the last state (a state is
         the same if its bytes are)."""
         lin, law = self.lin, self.law
-        kern = self._kern
+        kern = self._bound_kernels()
         if kern is not None:  # compiled: cheaper than the cache's key
-            if kern.bound is not lin:
-                kern.bind(lin)
             self._xin[:] = x
             self._vin[:] = v
             kern.evaluate(kern.addr)
@@ -207,10 +205,8 @@ class ContactModel:
         on = self.active[lin.sites] if lin is not None else np.zeros(0, dtype=bool)
         if not on.any():
             return np.zeros((nq, nq)), np.zeros((nq, nq)), np.zeros(nq)
-        kern = self._kern
+        kern = self._bound_kernels()
         if kern is not None:
-            if kern.bound is not lin:
-                kern.bind(lin)
             out = kern.linear()
             return tuple(a.copy() for a in out) if copy else out
         j = lin.jac[on]
@@ -247,10 +243,8 @@ class ContactModel:
         lin = self.lin
         relin = lin is None or self.changed or self._since >= self.relinearise_steps
         if not relin:
-            kern = self._kern
+            kern = self._bound_kernels()
             if kern is not None:
-                if kern.bound is not lin:
-                    kern.bind(lin)
                 self._xin[:] = x0
                 relin = bool(kern.moved(kern.addr))
             else:
@@ -262,6 +256,14 @@ class ContactModel:
         if (self.pending or relin) and self.lin is not None and self.enabled:
             self._consistent(x0, v0)
         return relin or self.changed
+
+    def _bound_kernels(self) -> "kernels.ContactKernels | None":
+        """The compiled kernels bound to the current linearisation (bound anew after a new or restored one),
+        or None with the numpy reference."""
+        kern = self._kern
+        if kern is not None and kern.bound is not self.lin:
+            kern.bind(self.lin)
+        return kern
 
     def _consistent(self, x0: np.ndarray, v0: np.ndarray) -> None:
         """Make the set consistent with the law at the step start: no pulling normal force, no free site
@@ -336,10 +338,8 @@ class ContactModel:
             s = s - (s * n[sl]).sum(axis=1)[:, None] * n[sl]
             self.slip_dir[sites[sl]] = s / np.maximum(np.sqrt((s * s).sum(axis=1)), 1e-300)[:, None]
         self.delta[sites] = dl
-        self.lin = lin = Linearisation(x=np.array(x0, dtype=float), sites=sites, jac=jac, normal=n, gap=gap,
-                                       delta=dl, centres=centres, foot_jv=foot_jv)
-        if self._kern is not None:
-            self._kern.bind(lin)
+        self.lin = Linearisation(x=np.array(x0, dtype=float), sites=sites, jac=jac, normal=n, gap=gap, delta=dl,
+                                 centres=centres, foot_jv=foot_jv)
         self.changed = True
         self._since = 0
 

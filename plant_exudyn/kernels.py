@@ -1,16 +1,18 @@
-"""The contact model's compiled per-step kernels (``plant_exudyn/c/contact_kernels.c``): build, load, bind.
+"""The plant's compiled kernels (``plant_exudyn/c/contact_kernels.c``, ``tree_kernels.c``): build, load, bind.
 
 The kernels do the contact model's work of every step (the linear law at a state, the active-set check, the
 sensor outputs, the re-linearisation test, the linear element's matrices) and the tree's kinematics of a
 re-linearisation (``plant_exudyn/c/tree_kernels.c``: frames and point Jacobians) in C with the same arithmetic
 as the numpy references in :mod:`plant_exudyn.contact` and :mod:`plant_exudyn.kinematics`; the model calls
-them when they load and uses the numpy reference otherwise (``ContactModel.backend`` says which). Their results agree with the reference to round-off (the sums of the
-Jacobian products run in another order than numpy's BLAS): tests/test_plant_kernels.py compares them.
+them when they load and uses the numpy reference otherwise (``ContactModel.backend`` says which). Their
+results agree with the reference to round-off (the sums of the Jacobian products run in another order than
+numpy's BLAS): tests/test_plant_kernels.py compares them.
 
 The shared library is compiled on first use with the system C compiler (``$CC``, else ``cc``; C99, the
 project's warning flags) into ``plant_exudyn/build/r3pk-<hash of the sources>/`` (or, where the package is
 not writable, the temporary directory), written under a temporary name and renamed, so parallel processes
-never load a half-written file (:func:`compile_shared`, which the co-simulation's compiled exchange uses too). ``R3_PLANT_KERNELS=numpy`` selects the reference without trying the build.
+never load a half-written file (:func:`compile_shared`, which the co-simulation's compiled exchange uses
+too). ``R3_PLANT_KERNELS=numpy`` selects the reference without trying the build.
 """
 from __future__ import annotations
 
@@ -61,7 +63,7 @@ class SensorRecord(ctypes.Structure):
 class TreeRecord(ctypes.Structure):
     """``r3pk_tree`` of the C source."""
 
-    _fields_ = [("n", _I), ("legs", _I), ("depth", _I), ("index", _P), ("t", _P), ("off", _P)]
+    _fields_ = [("n", _I), ("legs", _I), ("depth", _I), ("index", _P), ("t", _P), ("off", _P), ("orig", _P)]
 
 
 class KernelBuildError(RuntimeError):
@@ -156,7 +158,7 @@ class ContactKernels:
     def __init__(self, lib: ctypes.CDLL, *, n: int, nf: int, n_sites: int, max_switches: int, law, touch_tol: float,
                  relin_dx: float, radius: np.ndarray, state: tuple, x: np.ndarray, v: np.ndarray, out: np.ndarray):
         active, slip, slip_dir, switched = state
-        if active.dtype != np.bool_ or slip.dtype != np.bool_ or switched.dtype != np.int8 or slip_dir.dtype != np.float64:
+        if (active.dtype, slip.dtype, slip_dir.dtype, switched.dtype) != (np.bool_, np.bool_, np.float64, np.int8):
             raise TypeError("contact state arrays must be bool, bool, float64, int8")
         self.n, self._nf = n, nf
         self.radius = np.ascontiguousarray(radius, dtype=np.float64)
@@ -243,8 +245,9 @@ class TreeKernels:
         self._index = np.ascontiguousarray(index, dtype=np.int64)
         self._t = np.ascontiguousarray(t, dtype=np.float64).reshape(legs, depth, 3, 3)
         self._off = np.ascontiguousarray(offsets, dtype=np.float64).reshape(legs, depth, 3)
+        self._orig = np.zeros((n, 3))  # the kernel's scratch for the joint origins
         self.record = TreeRecord(n=n, legs=legs, depth=depth, index=_ptr(self._index), t=_ptr(self._t),
-                                 off=_ptr(self._off))
+                                 off=_ptr(self._off), orig=_ptr(self._orig))
         self.addr = ctypes.addressof(self.record)
         self.x = np.zeros(n)
         self.rot, self.org = np.zeros((legs, depth, 3, 3)), np.zeros((legs, depth, 3))

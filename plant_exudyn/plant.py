@@ -28,8 +28,8 @@ from exudyn import itemInterface as ei
 
 from .body import body_contact_points
 from .config import PlantConfig, PlantConfigError, PlantSolverError, Sensors
-from .contact import ContactLaw, ContactModel
 from . import kernels
+from .contact import ContactLaw, ContactModel
 from .imu import Imu
 from .kinematics import TreeKinematics
 from .payload import Payload
@@ -366,6 +366,11 @@ class Robot3Plant:
         c, nf, n = self.contact, self.kin.n_legs, self.layout.n
         bound = self._bound_sensors
         if bound is None or bound[0] is not out:
+            o = out.offsets  # the contact outputs' block is the sample's foot_pos .. contact_force, in that order
+            rel = [o[f] - o["foot_pos"] for f in ("foot_vel", "contact_point", "contact_force")]
+            if rel != [3 * nf, 6 * nf, 9 * nf]:
+                raise PlantConfigError("the sensor buffer's foot_pos, foot_vel, contact_point and contact_force must "
+                                       "follow each other (plant_exudyn.sensor_buffer.FLOAT_FIELDS)")
             kb = kernels.BoundSensors(c._lib, n_tree=n, n_joints=self.n_joints, n_system=len(x),
                                       has_payload=self.payload is not None, values=out.values, offsets=out.offsets,
                                       bias_rpy=self.imu.bias_rpy, bias_omega=self.imu.bias_omega)

@@ -1,7 +1,6 @@
 """The plant's compiled per-step kernels (plant_exudyn/kernels.py, plant_exudyn/c/contact_kernels.c) against
 the numpy reference of the contact model and the sensors: the same law and sample to round-off, state by
 state and along whole runs."""
-import os
 
 import numpy as np
 import pytest
@@ -31,15 +30,31 @@ def _numpy_plant(monkeypatch, rb, cfg):
         kernels.available.cache_clear()
 
 
-def test_kernels_build_here():
-    """The README's machine has a C compiler: the kernels must build and load (a failed build would only
-    warn at run time and fall back to the slower reference)."""
-    if os.environ.get(kernels.ENV_SELECT, "c") == "numpy":
-        pytest.skip(f"{kernels.ENV_SELECT}=numpy selects the reference")
-    lib, why = kernels.available()
-    assert lib is not None, why
-    plant = Robot3Plant(robot(), PlantConfig())
-    assert plant.contact.backend == "c"
+def test_kernels_build_here(monkeypatch):
+    """The README's machine has a C compiler: the kernels must build and load and the plant must run them (a
+    failed build would only warn at run time and fall back to the slower reference)."""
+    monkeypatch.delenv(kernels.ENV_SELECT, raising=False)
+    kernels.available.cache_clear()
+    try:
+        lib, why = kernels.available()
+        assert lib is not None and why == "c", why
+        assert Robot3Plant(robot(), PlantConfig()).contact.backend == "c"
+    finally:
+        kernels.available.cache_clear()
+
+
+def test_the_environment_selects_the_reference(monkeypatch, rb):
+    """R3_PLANT_KERNELS=numpy runs the numpy reference and says so; another value is refused by name."""
+    plant = _numpy_plant(monkeypatch, rb, PlantConfig())
+    assert plant.contact.backend == "numpy" and plant.contact.backend_reason == f"{kernels.ENV_SELECT}=numpy"
+    monkeypatch.setenv(kernels.ENV_SELECT, "fortran")
+    kernels.available.cache_clear()
+    try:
+        with pytest.raises(kernels.KernelBuildError, match=kernels.ENV_SELECT):
+            kernels.available()
+    finally:
+        monkeypatch.delenv(kernels.ENV_SELECT)
+        kernels.available.cache_clear()
 
 
 def _models(rb, pts, angle=0.15):

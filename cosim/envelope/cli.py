@@ -65,12 +65,11 @@ def cmd_envelope(args: argparse.Namespace) -> int:
     if args.scenario == "walk":
         return cmd_walk_envelope(args)
     from cosim.envelope.limits import LimitsError
+    from cosim.envelope.mu_sweep import MuSweepError, parse_mu_list
     from cosim.envelope.study import (DEFAULT_CRITERIA, EnvelopeError, EnvelopeSpec, default_out_dir, format_table,
                                       run_envelope, study_limits)
-    from cosim.sweep.adapter import SweepParameterError, check_cases, default_fmus
-    from cosim.sweep.spec import Case, SweepSpecError, case_id, parse_set
-
-    from cosim.envelope.mu_sweep import MuSweepError, parse_mu_list
+    from cosim.sweep.adapter import default_fmus
+    from cosim.sweep.spec import SweepSpecError, parse_set
 
     try:
         sets = dict(parse_set(s) for s in args.set)
@@ -86,39 +85,51 @@ def cmd_envelope(args: argparse.Namespace) -> int:
     except (EnvelopeError, LimitsError, SweepSpecError, MuSweepError, TypeError) as exc:
         print(f"robot3 envelope: {exc}", file=sys.stderr)
         return 2
-    if args.mu:
-        return _mu_sweep(specs, mus, args)
-    spec = specs[0]
-    out = Path(args.out) if args.out else default_out_dir(spec, args.fmi)
     fmus = default_fmus(int(args.fmi), build=not args.no_build)
-    try:  # every override as a run checks it, once per direction (at its physical limit), before the first run
+    for spec in specs:
+        if _probe_error(spec, fmus):
+            return 2
+    if not args.mu:
+        spec = specs[0]
+        out = Path(args.out) if args.out else default_out_dir(spec, args.fmi)
+        print(f"robot3 envelope: {spec.directions} directions of {spec.shove_duration:g} s shoves -> {out}",
+              flush=True)
+        return _run_and_report(run_envelope, spec, out, fmus, args, format_table)[0]
+    return _mu_sweep(specs, mus, fmus, args)
+
+
+def _probe_error(spec: Any, fmus: Any) -> bool:
+    """Check every override as a run checks it, once per direction (at its physical limit), before the first
+    run; True (and the reason printed) if one is refused."""
+    from cosim.envelope.study import study_limits
+    from cosim.sweep.adapter import SweepParameterError, check_cases
+    from cosim.sweep.spec import Case, case_id
+
+    try:
         probes = [spec.params(angle, lim.limit) for angle, lim in zip(spec.angles(), study_limits(spec))]
         check_cases([Case(case_id(spec.scenario, p), spec.scenario, p, k, 0) for k, p in enumerate(probes)], fmus)
     except SweepParameterError as exc:
         print(f"robot3 envelope: {exc}", file=sys.stderr)
-        return 2
-    print(f"robot3 envelope: {spec.directions} directions of {spec.shove_duration:g} s shoves -> {out}", flush=True)
-    return _run_and_report(run_envelope, spec, out, fmus, args, format_table)
+        return True
+    return False
 
 
-def _mu_sweep(specs: list, mus: list[float], args: argparse.Namespace) -> int:
+def _mu_sweep(specs: list, mus: list[float], fmus: Any, args: argparse.Namespace) -> int:
     """``--mu``: the envelope study at each coefficient (cosim.envelope.mu_sweep), then the comparison."""
-    from cosim.envelope.mu_sweep import mu_dir, read_rows, write_mu_sweep
-    from cosim.envelope.study import TABLE_CSV, default_out_dir, format_table, run_envelope
-    from cosim.sweep.adapter import default_fmus
+    from cosim.envelope.mu_sweep import mu_dir, write_mu_sweep
+    from cosim.envelope.study import default_out_dir, format_table, run_envelope
 
     first = default_out_dir(specs[0], args.fmi)  # one folder per sweep: the first coefficient's study, + "-mu"
     out = Path(args.out) if args.out else first.with_name(first.name + "-mu")
-    fmus = default_fmus(int(args.fmi), build=not args.no_build)
     tables = {}
     for mu, spec in zip(mus, specs):
         sub = mu_dir(out, mu)
-        print(f"robot3 envelope: mu = {mu:g}: {spec.directions} directions of {spec.shove_duration:g} s shoves -> {sub}",
-              flush=True)
-        code = _run_and_report(run_envelope, spec, sub, fmus, args, format_table)
+        print(f"robot3 envelope: mu = {mu:g}: {spec.directions} directions of {spec.shove_duration:g} s shoves "
+              f"-> {sub}", flush=True)
+        code, res = _run_and_report(run_envelope, spec, sub, fmus, args, format_table)
         if code != 0:
             return code
-        tables[mu] = read_rows(sub / TABLE_CSV)
+        tables[mu] = res.rows()
     for f in write_mu_sweep(tables, out):
         print(f"wrote {f}")
     return 0
@@ -155,13 +166,14 @@ def cmd_walk_envelope(args: argparse.Namespace) -> int:
         return 2
     print(f"robot3 envelope: top walking speed of {', '.join(spec.gaits)} ({spec.walk_time:g} s walks) -> {out}",
           flush=True)
-    return _run_and_report(run_walk_envelope, spec, out, fmus, args, format_table)
+    return _run_and_report(run_walk_envelope, spec, out, fmus, args, format_table)[0]
 
 
 def _run_and_report(run: Callable[..., Any], spec: Any, out: Path, fmus: Any, args: argparse.Namespace,
-                    format_table: Callable[[Any], str]) -> int:
+                    format_table: Callable[[Any], str]) -> tuple[int, Any]:
     """Run a study (``run_envelope`` or ``run_walk_envelope``) with the command line's execution options and
-    print its report, table and files; 130 when interrupted (the finished runs stay journaled)."""
+    print its report, table and files: (0, the result), or (130, None) when interrupted (the finished runs stay
+    journaled)."""
     try:
         res = run(spec, out, fmus=fmus, serial=args.serial, scheduler=args.scheduler, n_workers=args.workers,
                   timeout_s=args.timeout, mcap=args.mcap, retry_errors=args.retry_errors,
@@ -169,9 +181,9 @@ def _run_and_report(run: Callable[..., Any], spec: Any, out: Path, fmus: Any, ar
     except KeyboardInterrupt:
         print(f"robot3 envelope: interrupted; finished runs are in {out}; run the same command again to continue",
               file=sys.stderr)
-        return 130
+        return 130, None
     print(res.report.summary())
     print(format_table(res.rows()))
     for f in res.files:
         print(f"wrote {f}")
-    return 0
+    return 0, res

@@ -22,6 +22,7 @@ typedef struct r3pk_tree {
     const int64_t *index; /* (L, D) tree index of each (leg, depth); n = padding */
     const double *t;    /* (L, D, 3, 3) constant joint transformations T_d */
     const double *off;  /* (L, D, 3) joint offsets o_d */
+    double *orig;       /* (n, 3) scratch: the joint origins O_i */
 } r3pk_tree;
 
 /* rot (L, D, 3, 3), org (L, D, 3): link frames; w, wxo (n, 3): world joint axes and w x O (O the joint
@@ -37,8 +38,7 @@ R3PK_API void r3pk_frames(const r3pk_tree *tr, const double *x, double *rot, dou
                           -sp, cp * sr, cp * cr};
     for (int a = 0; a < 9; ++a) body_rot[a] = rb[a];
     for (int64_t i = 0; i < 3 * n; ++i) w[i] = 0.0;
-    double o[3 * 64];
-    double *orig = n <= 64 ? o : wxo; /* joint origins; n <= 64 for any robot here (wxo is written last) */
+    double *orig = tr->orig;
     for (int64_t i = 0; i < 6; ++i)
         for (int a = 0; a < 3; ++a) orig[3 * i + a] = x[a];
     /* base axes (tree order yaw, pitch, roll): e_z, Rz e_y, Rz Ry e_x */

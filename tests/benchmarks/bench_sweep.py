@@ -28,7 +28,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from cosim.sweep.adapter import REUSE_ENV, default_fmus  # noqa: E402
-from cosim.sweep.execute import local_cluster, run_sweep  # noqa: E402
+from cosim.sweep.execute import run_sweep  # noqa: E402
 from cosim.sweep.spec import build_spec  # noqa: E402
 
 
