@@ -55,7 +55,11 @@ class StageRec(ctypes.Structure):
 class GatherRec(ctypes.Structure):
     """``r3cx_gather`` of cosim/c/exchange.c, field by field."""
 
-    _fields_ = [("src", _P), ("n", _I), ("int32", _I), ("offset", _I)]
+    _fields_ = [("src", _P), ("n", _I), ("kind", _I), ("offset", _I)]
+
+
+#: ``r3cx_gather.kind`` of each source dtype the compiled row copy converts to double
+GATHER_KINDS = {np.dtype(np.float64): 0, np.dtype(np.int32): 1, np.dtype(np.bool_): 2}
 
 
 class PlanRec(ctypes.Structure):
@@ -136,16 +140,16 @@ class CompiledExchange:
 
     def gather_log(self, sources) -> bool:
         """Copy the run log's sources (:meth:`cosim.step_log.StepLogger.gather_sources`: (array, offset) each,
-        float64 or int32, 1-D contiguous) into the row of each step in C; False (nothing set) if there are
-        none or one is of another kind."""
+        float64, int32 or bool, 1-D contiguous) into the row of each step in C, each value as a double (as
+        ``np.concatenate`` into the row converts it); False (nothing set) if there are none or one is of
+        another kind."""
         if not sources:
             return False
         recs = []
         for a, off in sources:
-            if not (isinstance(a, np.ndarray) and a.ndim == 1 and a.flags.c_contiguous
-                    and a.dtype in (np.float64, np.int32)):
+            if not (isinstance(a, np.ndarray) and a.ndim == 1 and a.flags.c_contiguous and a.dtype in GATHER_KINDS):
                 return False
-            recs.append(GatherRec(src=a.ctypes.data, n=a.size, int32=int(a.dtype == np.int32), offset=int(off)))
+            recs.append(GatherRec(src=a.ctypes.data, n=a.size, kind=GATHER_KINDS[a.dtype], offset=int(off)))
         self._log = (GatherRec * len(recs))(*recs)
         self._keep.append([a for a, _ in sources])
         self.plan_rec.n_log, self.plan_rec.log = len(recs), ctypes.addressof(self._log)

@@ -8,7 +8,7 @@ Foxglove's URDF layer and 3D panel show the robot from ``robot3.urdf``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields as dataclass_fields
 from typing import Sequence
 
 import numpy as np
@@ -108,6 +108,11 @@ class TfTree:
         self._left = np.stack([np.stack([w, -z, y, x], -1), np.stack([z, w, -x, y], -1),
                                np.stack([-y, x, w, z], -1), np.stack([-x, -y, -z, w], -1)], axis=1)
         self._templates: dict[int, _TransformsTemplate] = {}
+
+    def __reduce__(self):
+        """Pickled as its fields (the caches built by ``__post_init__`` hold foxglove-sdk objects, which do not
+        pickle): a batch writer in another process rebuilds the same tree."""
+        return (type(self), tuple(getattr(self, f.name) for f in dataclass_fields(self)))
 
     @classmethod
     def from_robot(cls, robot: RobotDescription) -> "TfTree":

@@ -70,6 +70,7 @@ class RunOutcome:
     timing: Timing
     fmu_info: dict[str, dict[str, str]] = field(default_factory=dict)
     exchange: str = ""  # which exchange ran the FMUs: "c" (cosim.cexchange) or why the Python one did
+    log_rows: str = ""  # who copied the run log's rows: "c" (inside the compiled exchange) or "python"
 
 
 class CoSimulation:
@@ -86,6 +87,7 @@ class CoSimulation:
         self.robot, self.plant, self.schedule, self.log = robot, plant, schedule, logger
         self.pace, self.log_batch = pace, log_batch
         self.exchange_backend = ""  # set when the exchange is made: "c", or why the Python loop runs
+        self.log_rows = ""  # set when the exchange is made: "c" or "python" (RunOutcome.log_rows)
         self.h = schedule.h
         self.fault = dict(fault or {})
         # an Fmu instance (e.g. cosim.target.pil.TargetController, the controller as its target program, or a
@@ -213,19 +215,28 @@ class CoSimulation:
             cx_step, cx_addr = cx.step, cx.addr
             # the run log's row copied in C too when every logged field is a buffer (then commit keeps it)
             gather = step_log is not None and cx.gather_log(step_log.gather_sources())
-            next_row = step_log.next_row if gather else (lambda: None)
-            log_step = (lambda k, s: step_log.commit(k)) if gather else write_log
+            # the rows of a batch: step k at base + (k - first) * stride; the batch is handed over after `full`
+            base = list(step_log.gather_base()) if gather else [0, 0, -1, 0]
+            self.log_rows = "c" if gather else "python"
+
+            def written(k: int, s: Any) -> None:
+                if k >= base[2]:
+                    base[:] = step_log.written_through(k)
+
+            log_step = written if gather else write_log
 
             def compiled(t_plant: float, s: Any) -> None:
                 t0 = pc()
                 k = state["k"]
                 t = k * h
-                rc = cx_step(cx_addr, k, t, next_row())
+                rc = cx_step(cx_addr, k, t, base[0] + (k - base[1]) * base[3] if gather else None)
                 if rc:
                     cx.raise_error(rc, t)
                 finish(k, t, s, t0, 0.0, log_step)  # the FMUs' share is taken out in _finish_timing
 
             return compiled
+
+        self.log_rows = "python"
 
         def exchange(t_plant: float, s: Any) -> None:
             t0 = pc()
@@ -279,6 +290,7 @@ class CoSimulation:
             exchange = self._exchange(step_log, progress, wall0)
             error = self._run_plant(n * h, exchange)
             if error is None and step_log is not None:
+                step_log.sync(self._state["k"])
                 step_log.close()  # a run that ended without its last step still writes what it buffered
         except CosimError as exc:
             error = exc
@@ -288,13 +300,15 @@ class CoSimulation:
         steps = self._state["k"]
         self._finish_timing(steps)
         if error is not None and step_log is not None:
+            step_log.sync(steps)
             step_log.fatal(steps, f"run stopped: {error}", error.component)
         elif error is not None and self.log is not None and not self.log.finished:
             self.log.log(0, "FATAL", f"run stopped: {error}", name=f"robot3.{error.component or 'cosim'}")
         if progress is not None:
             progress(steps, time.perf_counter() - wall0)
         return RunOutcome(steps=steps, sim_time=steps * h, error=error, timing=self.timing,
-                          fmu_info=self.fmu_info(), exchange=self.exchange_backend)
+                          fmu_info=self.fmu_info(), exchange=self.exchange_backend,
+                          log_rows=self.log_rows if step_log is not None else "")
 
     def _run_plant(self, t_end: float, exchange: Callable[[float, Any], None]) -> CosimError | None:
         """One plant solver run with ``exchange`` inside; a failure becomes the returned error."""

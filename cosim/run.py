@@ -11,6 +11,7 @@ import contextlib
 import dataclasses
 import functools
 import importlib.metadata as im
+import os
 import platform
 import time
 from dataclasses import dataclass, field
@@ -24,6 +25,8 @@ from cosim.connections import COMPONENT_FMUS, CONNECTIONS, FMU_ROLES, Connection
 from cosim.coupling import InterfaceDampedPlant
 from cosim.fmu import ConnectionTableError, CosimError
 from cosim.master import CoSimulation, RunOutcome
+from cosim.log_process import ProcessRunLogger
+from cosim.master_defaults import LOG_PROCESS_MIN_STEPS
 from cosim.mcap_log import RunLogger
 from cosim.live import LiveOptions
 from cosim.mcap_read import Run, read_run
@@ -183,7 +186,9 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
     t_wall = time.perf_counter()
     urdf = robot.urdf_text().encode()
     with contextlib.ExitStack() as stack:
-        log = stack.enter_context(RunLogger(mcap_path, flush_period=master["flush_period"]))
+        writer = log_writer(master["log_process"], live is not None, reuse is not None, schedule.n_steps)
+        logger_cls = ProcessRunLogger if writer == "process" else RunLogger
+        log = stack.enter_context(logger_cls(mcap_path, flush_period=master["flush_period"]))
         log.add_attachment("robot3.urdf", urdf, "application/xml")
         if sc.path is not None:
             log.add_attachment(sc.path.name, sc.path.read_bytes(), "application/toml")
@@ -230,7 +235,8 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
             outcome = RunOutcome(steps=0, sim_time=0.0, error=exc, timing=_zero_timing())
         if outcome.error is None:
             log.log(schedule.n_steps * int(round(h * 1e9)), "INFO", f"run finished: {outcome.steps} steps")
-        counts = dict(log.counts)
+    counts = dict(log.counts)  # after the finish: a writer process reports them then
+    log_cpu = getattr(log, "cpu_time", None)
     wall = time.perf_counter() - t_wall
     run = read_run(mcap_path)
     metrics: list[dict] = []
@@ -266,6 +272,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
         "sim_time": outcome.sim_time, "wall_time": wall,
         "real_time_factor": outcome.sim_time / tm.total if tm.total > 0 else 0.0,
         "timing": tm.as_dict(), "exchange": outcome.exchange, "plant_timing": plant_timing,
+        "log_writer": {"where": writer, "rows": outcome.log_rows, "cpu_time": log_cpu},
         "message_counts": counts, "metrics": metrics,
         "not_evaluated": [m["name"] for m in unevaluated],
         "duration_needed": max((m["needs"] for m in unevaluated), default=None),
@@ -285,6 +292,20 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
     (out / "summary.json").write_bytes(orjson.dumps(summary, option=orjson.OPT_INDENT_2 | orjson.OPT_SERIALIZE_NUMPY))
     return RunResult(summary=summary, out_dir=out, mcap=mcap_path, outcome=outcome, run=run, scenario=sc,
                      schedule=schedule, plots=pngs)
+
+
+def log_writer(mode: float, live: bool, sweep_worker: bool, n_steps: int) -> str:
+    """Where the run's MCAP file is written (``master.log_process``, :mod:`cosim.master_defaults`): "process"
+    (a writer process, :mod:`cosim.log_process`) or "in-process"."""
+    if mode == 0 or live:
+        return "in-process"
+    if mode == 2:
+        return "process"
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    return "process" if cpus >= 2 and not sweep_worker and n_steps >= LOG_PROCESS_MIN_STEPS else "in-process"
 
 
 def _log_batch(live: bool, flush_period: float, h: float) -> int:

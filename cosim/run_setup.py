@@ -30,7 +30,7 @@ import numpy as np
 
 from controller.description import RobotDescription
 from controller.interface import PARAMS
-from cosim.master_defaults import MASTER_DEFAULTS, POSITIVE
+from cosim.master_defaults import LOG_PROCESS_MODES, MASTER_DEFAULTS, POSITIVE
 from cosim.scenario import OPTIONAL_KEYS, Scenario, ScenarioError, Schedule, load_scenario
 from cosim.param_overrides import is_number as _is_number, read_groups, resolve_overrides
 
@@ -125,6 +125,9 @@ def _master(settings: Mapping[str, Any]) -> dict[str, float]:
     for k in POSITIVE:
         if not master[k] > 0:
             raise ScenarioError(f"master.{k} = {master[k]} must be > 0 (default {MASTER_DEFAULTS[k]})")
+    if master["log_process"] not in LOG_PROCESS_MODES:
+        raise ScenarioError(f"master.log_process = {master['log_process']:g} must be 0 (in the run's process), "
+                            f"1 (a writer process where it pays, the default) or 2 (a writer process)")
     if master["interface_damping"] < 0:
         raise ScenarioError(f"master.interface_damping = {master['interface_damping']} must be >= 0 (default 1)")
     return master

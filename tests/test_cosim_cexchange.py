@@ -23,6 +23,9 @@ def _both(monkeypatch, tmp_path, **kw):
         monkeypatch.delenv(ENV_SELECT, raising=False)
     assert res["c"].summary["exchange"] == "c"
     assert res["python"].summary["exchange"] == f"{ENV_SELECT}=python"
+    # the compiled exchange copies the run log's rows too (the plant's contact flags, bool, converted in C)
+    assert res["c"].summary["log_writer"]["rows"] == "c"
+    assert res["python"].summary["log_writer"]["rows"] == "python"
     return res["c"], res["python"]
 
 

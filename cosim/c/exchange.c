@@ -62,10 +62,12 @@ typedef struct r3cx_stage {
     double last_time;
 } r3cx_stage;
 
+enum { R3CX_DOUBLE = 0, R3CX_INT32 = 1, R3CX_BOOL = 2 }; /* r3cx_gather.kind */
+
 typedef struct r3cx_gather {
-    const void *src;            /* a buffer the run log copies every step (double, or int32 converted) */
+    const void *src;            /* a buffer the run log copies every step (double, or int32 or bool converted) */
     int64_t n;
-    int64_t int32;
+    int64_t kind;               /* R3CX_DOUBLE, R3CX_INT32 or R3CX_BOOL (one byte, 0 or 1) */
     int64_t offset;             /* where in the log's row */
 } r3cx_gather;
 
@@ -179,9 +181,12 @@ R3CX_API int64_t r3cx_step(r3cx_plan *plan, int64_t k, double t, double *row)
         for (int64_t j = 0; j < plan->n_log; ++j) {
             const r3cx_gather *g = plan->log + j;
             double *dst = row + g->offset;
-            if (g->int32) {
+            if (g->kind == R3CX_INT32) {
                 const int32_t *src = (const int32_t *)g->src;
                 for (int64_t i = 0; i < g->n; ++i) dst[i] = (double)src[i];
+            } else if (g->kind == R3CX_BOOL) {
+                const unsigned char *src = (const unsigned char *)g->src;
+                for (int64_t i = 0; i < g->n; ++i) dst[i] = src[i] ? 1.0 : 0.0;
             } else {
                 const double *src = (const double *)g->src;
                 for (int64_t i = 0; i < g->n; ++i) dst[i] = src[i];

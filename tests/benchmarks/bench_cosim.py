@@ -117,6 +117,13 @@ def main() -> int:
     if pt.get("solver"):  # Exudyn's own CPU time without the plant's Python user functions, same run
         print(f"  Exudyn's solver alone {pt['solver'] / steps * 1e6:8.1f} us/step: plant-to-solver ratio "
               f"{t['plant'] / pt['solver']:.2f} (goal <= 1.3)")
+    lw = s.get("log_writer", {})
+    where = {"process": "by a writer process", "in-process": "in the run's process"}.get(lw.get("where"), "?")
+    where = f"the run log written {where}, its rows copied by {lw.get('rows') or '?'}"
+    if lw.get("cpu_time") is not None:  # a writer process: the logging's CPU, spent on another core
+        where += (f"; the writer process's CPU {lw['cpu_time'] / steps * 1e6:.1f} us/step = "
+                  f"{100 * lw['cpu_time'] / max(t['plant'], 1e-12):.1f} % of plant time (on another core)")
+    print(f"  logging target <= 3 % of plant time: {100 * t['logging'] / max(t['plant'], 1e-12):.1f} %; {where}")
     print(f"  RTF target >= 1: {'met' if s['real_time_factor'] >= 1 else 'NOT met'}")
     print(f"  MCAP {res.mcap} ({res.mcap.stat().st_size / 1e6:.1f} MB), end-to-end wall {s['wall_time']:.1f} s")
     if a.reference:
