@@ -249,12 +249,30 @@ class ProcessRunLogger:
             pass
 
 
+def _row_file(size: int) -> tuple[str, int]:
+    """(path, open fd) of a new file of ``size`` bytes with its blocks allocated: in /dev/shm (memory), else in
+    the temporary folder. The blocks are reserved here because writing a page of a mapped file that the file
+    system cannot back kills the process (SIGBUS) instead of raising an error."""
+    dirs = [d for d in (_SHM_DIR, tempfile.gettempdir()) if os.path.isdir(d) and os.access(d, os.W_OK)]
+    errors = []
+    for d in dirs:
+        fd, path = tempfile.mkstemp(prefix="robot3-log-rows-", suffix=".f64", dir=d)
+        try:
+            os.posix_fallocate(fd, 0, size)
+            return path, fd
+        except OSError as exc:
+            errors.append(f"{d}: {exc}")
+            os.close(fd)
+            os.unlink(path)
+    where = " or ".join(dirs) or "any writable folder"
+    raise LogError(f"no room for the run log's row buffers ({size / 1e6:.1f} MB) in {where} ({'; '.join(errors)}); "
+                   "free space there, or write the log in the run's process with --set master.log_process=0")
+
+
 def _mapped(fd: int, shape: tuple[int, int, int], write: bool) -> np.ndarray:
-    """A plain float64 array over the file ``fd`` mapped shared (sized here when ``write``). Not a
-    ``np.memmap``: its Python-level indexing costs several microseconds per row."""
+    """A plain float64 array over the file ``fd`` (of the array's size) mapped shared. Not a ``np.memmap``:
+    its Python-level indexing costs several microseconds per row."""
     size = int(np.prod(shape)) * 8
-    if write:
-        os.ftruncate(fd, size)
     mm = mmap.mmap(fd, size, flags=mmap.MAP_SHARED, prot=mmap.PROT_READ | (mmap.PROT_WRITE if write else 0))
     arr = np.frombuffer(mm, dtype=np.float64).reshape(shape)
     return arr  # read-only in the writer (a map without PROT_WRITE)
@@ -266,11 +284,10 @@ class _ProcessSink:
 
     def __init__(self, owner: ProcessRunLogger, index: int, batch: int, width: int):
         self.owner, self.index = owner, index
-        shm = _SHM_DIR if os.path.isdir(_SHM_DIR) and os.access(_SHM_DIR, os.W_OK) else None
-        fd, path = tempfile.mkstemp(prefix="robot3-log-rows-", suffix=".f64", dir=shm)
-        self.path = path
+        shape = (SLOTS, batch, width)
+        self.path, fd = _row_file(int(np.prod(shape)) * 8)
         try:
-            self._map = _mapped(fd, (SLOTS, batch, width), write=True)
+            self._map = _mapped(fd, shape, write=True)
         finally:
             os.close(fd)
         self.busy = [False] * SLOTS

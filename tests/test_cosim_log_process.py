@@ -168,3 +168,21 @@ def test_where_the_log_is_written(monkeypatch, mode, live, worker, steps, cpus, 
 def test_a_bad_log_process_setting_is_refused(value):
     with pytest.raises(ScenarioError, match="master.log_process"):
         prepare_run("stand", {"master": {"log_process": float(value)}}, None, None, load_robot())
+
+
+def test_no_room_for_the_row_buffers_is_a_clear_error(monkeypatch, tmp_path):
+    """A file system that cannot back the row buffers (full /dev/shm and temporary folder) is refused up front,
+    with the fix, instead of a SIGBUS at the first row written into an unbacked page; nothing is left behind."""
+    import errno
+    import os
+
+    monkeypatch.setattr(lp.tempfile, "gettempdir", lambda: str(tmp_path))
+    monkeypatch.setattr(lp, "_SHM_DIR", str(tmp_path / "shm"))
+
+    def full(fd, offset, size):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(lp.os, "posix_fallocate", full)
+    with pytest.raises(LogError, match=r"no room for the run log's row buffers \(1\.0 MB\).*master.log_process=0"):
+        lp._row_file(10 ** 6)
+    assert list(tmp_path.iterdir()) == []
