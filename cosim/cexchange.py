@@ -66,7 +66,8 @@ class PlanRec(ctypes.Structure):
     """``r3cx_plan`` of cosim/c/exchange.c, field by field."""
 
     _fields_ = [("n_stages", _I), ("stages", _P), ("n_plant", _I), ("plant", _P), ("h", _D), ("status", _I),
-                ("index", _I), ("n_log", _I), ("log", _P), ("n_steps", _I)]
+                ("index", _I), ("n_log", _I), ("log", _P), ("n_steps", _I), ("n_tau", _I), ("tau", _P),
+                ("tau_out", _P), ("damp", _P), ("qd", _P)]
 
 
 @functools.lru_cache(maxsize=1)
@@ -153,6 +154,23 @@ class CompiledExchange:
         self._log = (GatherRec * len(recs))(*recs)
         self._keep.append([a for a, _ in sources])
         self.plan_rec.n_log, self.plan_rec.log = len(recs), ctypes.addressof(self._log)
+        return True
+
+    def route_torques(self, tau: np.ndarray, out: np.ndarray, damping: np.ndarray | None = None,
+                      qd: np.ndarray | None = None) -> bool:
+        """Write the checked joint torques ``tau`` (the plant input's buffer) into the plant's own torque buffer
+        ``out`` at every step, in C: ``out = tau``, or ``out = damping * qd + tau`` (the interface correction of
+        :class:`cosim.coupling.InterfaceDampedPlant`, ``qd`` the step's sample); the master then skips
+        ``set_torques``. False (nothing set) unless every buffer is a contiguous float64 vector of one size."""
+        bufs = [tau, out] + ([] if damping is None else [damping, qd])
+        if not all(_f8_1d(b) for b in bufs) or len({b.size for b in bufs}) != 1:
+            return False
+        r = self.plan_rec
+        r.tau, r.tau_out = tau.ctypes.data, out.ctypes.data
+        r.damp = None if damping is None else damping.ctypes.data
+        r.qd = None if qd is None else qd.ctypes.data
+        self._keep.append(bufs)
+        r.n_tau = tau.size
         return True
 
     def wall(self, i: int) -> float:

@@ -38,12 +38,31 @@ class InterfaceDampedPlant:
         self.damping = c
         self._qd = np.zeros(plant.n_joints)
         self._tau = np.zeros(plant.n_joints)  # buffer of the applied torque (no allocation per step)
+        self._routed = False  # the caller writes c qd_k + tau into the plant itself (torque_route)
         plant.set_joint_servo(0.0, c)  # the implicit half: -c qd(t) inside the plant's step
+
+    def torque_route(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(the wrapped plant's torque buffer, the damping c) for a caller that writes ``c qd_k + tau`` into
+        that buffer itself (the compiled exchange, with qd_k the step's sample): what :meth:`set_torques`
+        computes, summed in the same order. None if the wrapped plant has no such buffer (its own class
+        must define ``torque_route``, and without a correction of its own). Call :meth:`torques_routed` once
+        the caller does so."""
+        if getattr(type(self._plant), "torque_route", None) is None:
+            return None
+        route = self._plant.torque_route()
+        if route is None or route[1] is not None:
+            return None
+        return route[0], self.damping
+
+    def torques_routed(self) -> None:
+        """The caller writes the torques through :meth:`torque_route` from now on: :meth:`run` no longer
+        records each step's velocity for :meth:`set_torques`."""
+        self._routed = True
 
     def run(self, t_end: float, exchange: Callable[[float, Any], None] | None = None, **kw: Any) -> None:
         """``Robot3Plant.run`` with the velocity of each macro step recorded before ``exchange``."""
-        if exchange is None:
-            return self._plant.run(t_end, None, **kw)
+        if exchange is None or self._routed:
+            return self._plant.run(t_end, exchange, **kw)
 
         def recording_exchange(t: float, sensors: Any) -> None:
             self._qd[:] = sensors.qd

@@ -71,6 +71,7 @@ class RunOutcome:
     fmu_info: dict[str, dict[str, str]] = field(default_factory=dict)
     exchange: str = ""  # which exchange ran the FMUs: "c" (cosim.cexchange) or why the Python one did
     log_rows: str = ""  # who copied the run log's rows: "c" (inside the compiled exchange) or "python"
+    torques: str = ""  # how the torques reached the plant: "c" (the compiled exchange's torque route) or "set_torques"
 
 
 class CoSimulation:
@@ -88,6 +89,7 @@ class CoSimulation:
         self.pace, self.log_batch = pace, log_batch
         self.exchange_backend = ""  # set when the exchange is made: "c", or why the Python loop runs
         self.log_rows = ""  # set when the exchange is made: "c" or "python" (RunOutcome.log_rows)
+        self._routed = [False]  # set when the exchange is made (RunOutcome.torques)
         self.h = schedule.h
         self.fault = dict(fault or {})
         # an Fmu instance (e.g. cosim.target.pil.TargetController, the controller as its target program, or a
@@ -190,9 +192,12 @@ class CoSimulation:
         self._stage_time = {role: acc for role, *_, acc in stages}
         state = self._state = {"k": 0}
 
+        routed = self._routed = [False]  # the compiled exchange writes the torques into the plant (torque_route)
+
         def finish(k: int, t: float, s: Any, t0: float, fmu_wall: float, log_step) -> None:
             """The step after the FMUs (both exchanges): the plant's inputs, the run log, timing, pacing."""
-            set_torques(tau)
+            if not routed[0]:
+                set_torques(tau)
             if wrench_changes[k]:  # the plant holds the wrench until it is changed
                 set_shove(f_dst, None, m_dst if m_dst.any() else None)
             t5 = pc()
@@ -218,6 +223,7 @@ class CoSimulation:
             # the rows of a batch: step k at base + (k - first) * stride; the batch is handed over after `full`
             base = list(step_log.gather_base()) if gather else [0, 0, -1, 0]
             self.log_rows = "c" if gather else "python"
+            routed[0] = self._route_torques(cx, tau)
 
             def written(k: int, s: Any) -> None:
                 if k >= base[2]:
@@ -275,6 +281,24 @@ class CoSimulation:
 
         return exchange
 
+    def _route_torques(self, cx: Any, tau: np.ndarray) -> bool:
+        """Let the compiled exchange write the checked torques ``tau`` into the plant's own buffer (with the
+        interface correction of :class:`cosim.coupling.InterfaceDampedPlant`), if the plant's class offers
+        ``torque_route`` (a wrapper reached through attribute delegation does not count: its own
+        ``set_torques`` would be bypassed) and the plant hands over a preallocated sample."""
+        if getattr(type(self.plant), "torque_route", None) is None or self.sensors is None:
+            return False
+        route = self.plant.torque_route()
+        if route is None:
+            return False
+        out, damping = route
+        if not cx.route_torques(tau, out, damping, None if damping is None else np.asarray(self.sensors.qd)):
+            return False
+        done = getattr(type(self.plant), "torques_routed", None)
+        if done is not None:
+            self.plant.torques_routed()
+        return True
+
     # ------------------------------------------------------------------ run
     def run(self, progress: Callable[[int, float], None] | None = None) -> RunOutcome:
         """Run the whole schedule. Never raises for a run failure: the error is in the outcome and in /log."""
@@ -308,7 +332,8 @@ class CoSimulation:
             progress(steps, time.perf_counter() - wall0)
         return RunOutcome(steps=steps, sim_time=steps * h, error=error, timing=self.timing,
                           fmu_info=self.fmu_info(), exchange=self.exchange_backend,
-                          log_rows=self.log_rows if step_log is not None else "")
+                          log_rows=self.log_rows if step_log is not None else "",
+                          torques="c" if self._routed[0] else "set_torques")
 
     def _run_plant(self, t_end: float, exchange: Callable[[float, Any], None]) -> CosimError | None:
         """One plant solver run with ``exchange`` inside; a failure becomes the returned error."""

@@ -223,6 +223,12 @@ class Robot3Plant:
             raise PlantConfigError(f"set_torques: tau must be {self.n_joints} finite values (N m), got {tau!r}")
         self._tau[:] = tau
 
+    def torque_route(self) -> tuple[np.ndarray, None]:
+        """(the plant's own torque buffer, None): the 24 joint torques (N m) its next step applies, for a
+        caller that writes checked values into it directly instead of calling :meth:`set_torques` (the
+        co-simulation's compiled exchange, which checks them finite first). None: no correction term."""
+        return self._tau, None
+
     def set_joint_servo(self, kp, kd, q_ref: Optional[Sequence[float]] = None) -> None:
         """An implicit joint PD, tau = kp (q_ref - q) - kd qdot, added to the torques (kp in N m/rad, kd in
         N m s/rad, scalars or 24-vectors; q_ref default the description's nominal_q).  Integrated

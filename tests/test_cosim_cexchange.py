@@ -35,6 +35,9 @@ def test_the_compiled_exchange_logs_the_same_run(monkeypatch, tmp_path, fmi):
     is the same bit for bit, and so are the summary's metrics; the FMUs' time is measured in C."""
     fmus = ensure_fmus(fmi)
     c, py = _both(monkeypatch, tmp_path, fmi=fmi, duration=0.1, sets=SHORT, fmus=fmus)
+    # the compiled exchange also writes the torques into the plant, the interface correction included
+    # (cosim/coupling.py): the same torques, so the same plant motion and log
+    assert c.summary["plant_torques"] == "c" and py.summary["plant_torques"] == "set_torques"
     a, b = _messages(c.mcap), _messages(py.mcap)
     assert sorted(a) == sorted(b) == ["/log", "/scene", "/signals", "/tf"]
     for topic in a:
@@ -63,6 +66,8 @@ def test_a_non_finite_sensor_is_the_same_error(monkeypatch, tmp_path):
     for key in ("error", "error_component", "error_call", "error_time", "steps"):
         assert c.summary[key] == py.summary[key], key
     assert c.summary["error_component"] == "plant" and "q[6]" in c.summary["error"]
+    # a plant wrapper without a torque route of its own keeps its set_torques (it is not bypassed)
+    assert c.summary["plant_torques"] == "set_torques"
 
 
 class _OwnStep(Fmu):

@@ -82,6 +82,11 @@ typedef struct r3cx_plan {
     int64_t n_log;              /* the run log's sources (cosim/step_log.py), copied into the row of the step */
     const r3cx_gather *log;
     int64_t n_steps;            /* rows of every scenario array: a step index outside [0, n_steps) is refused */
+    int64_t n_tau;              /* with a torque route (not 0): the plant's torque input, written here */
+    const double *tau;          /* the checked joint torques (a plant input copy's destination) */
+    double *tau_out;            /* the plant's own torque buffer: tau_out = tau, or damp * qd + tau */
+    const double *damp;         /* NULL, or the interface damping per joint (cosim/coupling.py) */
+    const double *qd;           /* the step's joint velocities (the plant's sample), with damp */
 } r3cx_plan;
 
 /* codes: 0 ok; 1 the step index k is outside the schedule; else 16 * (stage + 1) + what, with what 1 a
@@ -175,6 +180,13 @@ R3CX_API int64_t r3cx_step(r3cx_plan *plan, int64_t k, double t, double *row)
         if (!finite_sum(c->dst, c->n)) {
             plan->index = j;
             return 16 * (plan->n_stages + 1) + R3CX_NAN;
+        }
+    }
+    if (plan->n_tau > 0) {  /* cosim/coupling.py: tau + c qd_k, summed as numpy does, (c qd_k) + tau */
+        if (plan->damp != NULL) {
+            for (int64_t i = 0; i < plan->n_tau; ++i) plan->tau_out[i] = plan->damp[i] * plan->qd[i] + plan->tau[i];
+        } else {
+            for (int64_t i = 0; i < plan->n_tau; ++i) plan->tau_out[i] = plan->tau[i];
         }
     }
     if (row != NULL) {
