@@ -117,6 +117,9 @@ class ProcessRunLogger:
     def __init__(self, path: str | Path, *, flush_period: float = MASTER_DEFAULTS["flush_period"]):
         if not flush_period > 0:
             raise LogError(f"flush_period = {flush_period} s must be > 0 (the longest span a killed run loses)")
+        if os.name != "posix":
+            raise LogError("a writer process needs a POSIX system (its socket and shared row buffers); write the "
+                           "log in the run's process with --set master.log_process=0")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.context = None  # the SDK context lives in the writer process (no live server here)

@@ -302,6 +302,8 @@ def log_writer(mode: float, live: bool, sweep_worker: bool, n_steps: int) -> str
         return "in-process"
     if mode == 2:
         return "process"
+    if os.name != "posix":  # the writer's socket and shared map are POSIX (ProcessRunLogger refuses others)
+        return "in-process"
     try:
         cpus = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux

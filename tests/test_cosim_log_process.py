@@ -164,6 +164,15 @@ def test_where_the_log_is_written(monkeypatch, mode, live, worker, steps, cpus, 
     assert log_writer(mode, live, worker, steps) == where
 
 
+def test_the_automatic_choice_keeps_a_non_posix_system_in_process(monkeypatch, tmp_path):
+    monkeypatch.setattr(run_mod.os, "sched_getaffinity", lambda pid: {0, 1})
+    monkeypatch.setattr(run_mod.os, "name", "nt")
+    assert log_writer(1, False, False, 10 ** 6) == "in-process"
+    monkeypatch.setattr(lp.os, "name", "nt")
+    with pytest.raises(LogError, match="POSIX.*master.log_process=0"):
+        ProcessRunLogger(tmp_path / "w.mcap")
+
+
 @pytest.mark.parametrize("value", ["3", "0.5", "-1"])
 def test_a_bad_log_process_setting_is_refused(value):
     with pytest.raises(ScenarioError, match="master.log_process"):
