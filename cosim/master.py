@@ -235,6 +235,10 @@ class CoSimulation:
                 t0 = pc()
                 k = state["k"]
                 t = k * h
+                if gather and not base[1] <= k <= base[2]:  # the C writes the row: never outside the batch
+                    raise CosimError(f"exchange at t = {t:.6f} s: step {k} lies outside the run log's batch of "
+                                     f"steps {base[1]}..{base[2]} (steps must follow each other)", "cosim",
+                                     "exchange", t)
                 rc = cx_step(cx_addr, k, t, base[0] + (k - base[1]) * base[3] if gather else None)
                 if rc:
                     cx.raise_error(rc, t)

@@ -126,6 +126,29 @@ def test_a_step_beyond_the_schedule_is_refused():
             f.close()
 
 
+def test_the_compiled_row_copy_stays_inside_its_batch(tmp_path):
+    """The C exchange writes the run log's row at an address the master computes from the step; a step
+    outside the batch in progress is refused before any write (no write past the row buffers)."""
+    from cosim.fmu import CosimError
+    from cosim.mcap_log import RunLogger
+
+    sim, plant = _bare_sim()
+    with RunLogger(tmp_path / "b.mcap") as log:
+        from cosim.master import CoSimulation
+
+        sim = CoSimulation(sim.robot, plant, sim.fmus["controller"], sim.fmus["actuators"], sim.schedule, logger=log)
+        try:
+            exchange = sim._exchange(sim.step_log, None, 0.0)
+            assert sim.exchange_backend == "c" and sim.log_rows == "c"
+            exchange(0.0, plant.sensors())  # step 0: row 0
+            sim._state["k"] = sim.schedule.n_steps + 5  # beyond the batch (and the schedule)
+            with pytest.raises(CosimError, match="outside the run log's batch of steps 0..9"):
+                exchange(0.0, plant.sensors())
+        finally:
+            for f in sim.fmus.values():
+                f.close()
+
+
 @pytest.mark.parametrize("which", ["force", "moment"])
 def test_a_non_finite_plant_input_names_its_connection(monkeypatch, which):
     """A NaN in the scenario's row of each plant input (the disturbance's force, the moment: the second and
