@@ -19,7 +19,7 @@ cost stays on the thread that pays for it), at the compressor's default level un
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import foxglove
 import numpy as np

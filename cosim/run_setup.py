@@ -26,8 +26,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-import numpy as np
-
 from controller.description import RobotDescription
 from controller.interface import PARAMS
 from cosim.master_defaults import LOG_PROCESS_MODES, MASTER_DEFAULTS, POSITIVE
