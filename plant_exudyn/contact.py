@@ -417,11 +417,13 @@ class ContactModel:
         return {"foot_pos": feet, "foot_vel": fv[:, :, 1], "contact_point": point, "forces": forces,
                 "in_contact": self.active[:nf].copy(), "slip": (self.active & self.slip)[:nf]}
 
-    def outputs_block(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def outputs_block(self, x: np.ndarray, v: np.ndarray, sample: bool = False) -> np.ndarray:
         """The compiled kernels' :meth:`outputs` at state (x, v) as one array, rewritten by the next call:
         foot_pos, foot_vel, contact_point (L x 3 each), then the forces on every site (S x 3), in the order of
-        the sensor sample (``plant_exudyn.sensor_buffer``). Only with ``backend == "c"``."""
+        the sensor sample (``plant_exudyn.sensor_buffer``). With ``sample`` the kernels also write the
+        contact part of the sensor sample bound with ``ContactKernels.write_sample``. Only with
+        ``backend == "c"``."""
         kern = self._kern
         self._evaluate(x, v)  # binds the linearisation
-        kern.outputs(kern.addr)
+        (kern.outputs_sample if sample else kern.outputs)(kern.addr)
         return self._out

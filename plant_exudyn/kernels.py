@@ -48,7 +48,8 @@ class ContactRecord(ctypes.Structure):
                 ("stacked", _P), ("xl", _P), ("normal", _P), ("gap0", _P), ("delta0", _P), ("centres", _P),
                 ("radius", _P), ("sites", _P), ("active", _P), ("slip", _P), ("slip_dir", _P), ("switched", _P),
                 ("x", _P), ("v", _P), ("dx", _P), ("motion", _P), ("gap", _P), ("fn", _P), ("ft", _P), ("vt", _P),
-                ("delta", _P), ("feet", _P), ("out", _P), ("pending", _I)]
+                ("delta", _P), ("feet", _P), ("out", _P), ("pending", _I), ("sample_feet", _P), ("sample_body", _P),
+                ("in_contact", _P), ("foot_slip", _P)]
 
 
 class SensorRecord(ctypes.Structure):
@@ -114,7 +115,8 @@ def _compile(target: Path, sources: Sequence[Path], flags: Sequence[str]) -> Non
 def library() -> ctypes.CDLL:
     """The loaded kernels, compiled first if needed. Raises :class:`KernelBuildError`."""
     cdll = compile_shared(SOURCES, "r3pk")
-    for name in ("r3pk_evaluate", "r3pk_outputs", "r3pk_moved", "r3pk_check", "r3pk_consistent", "r3pk_sensors_fill"):
+    for name in ("r3pk_evaluate", "r3pk_outputs", "r3pk_outputs_sample", "r3pk_moved", "r3pk_check",
+                 "r3pk_consistent", "r3pk_sensors_fill"):
         fn = getattr(cdll, name)
         fn.argtypes = [ctypes.c_void_p]
         fn.restype = ctypes.c_int64 if name in ("r3pk_moved", "r3pk_check", "r3pk_consistent") else None
@@ -187,6 +189,7 @@ class ContactKernels:
         self.addr = ctypes.addressof(self.record)
         self.evaluate, self.outputs, self.moved, self.check, self.consistent = (
             lib.r3pk_evaluate, lib.r3pk_outputs, lib.r3pk_moved, lib.r3pk_check, lib.r3pk_consistent)
+        self.outputs_sample = lib.r3pk_outputs_sample  # outputs, then the sample of write_sample
         self._linear = lib.r3pk_linear
         self._linear_args = (self.addr, _ptr(self.K), _ptr(self.D), _ptr(self.F), _ptr(self._scratch))
         self.bound = None
@@ -205,6 +208,22 @@ class ContactKernels:
         #: views of the per-site results of this linearisation's candidates
         self.results = (self._gap[:k], self._fn[:k], self._ft[:k], self._vt[:k], self._delta[:k])
         self.bound = lin
+
+    def write_sample(self, feet: np.ndarray, body: np.ndarray, in_contact: np.ndarray, foot_slip: np.ndarray) -> None:
+        """From now on ``outputs_sample`` (``outputs``, then this) also writes a sensor sample's contact part: ``feet`` (the first 12 nf
+        outputs: foot_pos, foot_vel, contact_point, the feet's forces), ``body`` (the sum of the other sites'
+        forces), ``in_contact`` and ``foot_slip`` (bool, per foot). The arrays stay the caller's; they are kept
+        alive here."""
+        nf = self._nf
+        if not (feet.dtype == body.dtype == np.float64 and in_contact.dtype == foot_slip.dtype == np.bool_
+                and feet.shape == (12 * nf,) and body.shape == (3,) and in_contact.shape == foot_slip.shape == (nf,)
+                and all(a.flags.c_contiguous for a in (feet, body, in_contact, foot_slip))):
+            raise TypeError("write_sample: feet (12 nf float64), body (3 float64), in_contact and foot_slip (nf bool), "
+                            "all contiguous")
+        self._sample = (feet, body, in_contact, foot_slip)
+        r = self.record
+        r.sample_feet, r.sample_body = _ptr(feet), _ptr(body)
+        r.in_contact, r.foot_slip = _ptr(in_contact), _ptr(foot_slip)
 
     def linear(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """K, D, F of the bound linearisation for the current set (the kernels' buffers, rewritten by the next

@@ -380,19 +380,18 @@ class Robot3Plant:
             kb = kernels.BoundSensors(c._lib, n_tree=n, n_joints=self.n_joints, n_system=len(x),
                                       has_payload=self.payload is not None, values=out.values, offsets=out.offsets,
                                       bias_rpy=self.imu.bias_rpy, bias_omega=self.imu.bias_omega)
+            a = o["foot_pos"]
+            s = out.sensors
+            # the contact outputs go straight into the sample (feet, the body's force, the contact flags)
+            c._kern.write_sample(out.values[a:a + 12 * nf], s.body_contact_force, s.in_contact, s.foot_slip)
             self._bound_sensors = bound = (out, kb)
         kb = bound[1]
-        blk = c.outputs_block(x[:n], v[:n])
-        a = out.offsets["foot_pos"]
-        out.values[a:a + 12 * nf] = blk[:12 * nf]
+        c.outputs_block(x[:n], v[:n], sample=True)
         kb.x[:] = x
         kb.v[:] = v
         kb.fill(kb.addr)
         s = out.sensors
         s.t = float(t)
-        s.body_contact_force[:] = blk[12 * nf:].reshape(-1, 3).sum(axis=0)
-        s.in_contact[:] = c.active[:nf]
-        np.logical_and(c.active[:nf], c.slip[:nf], out=s.foot_slip)
         self.imu.add_noise(s.imu_rpy, s.imu_omega)
         return s
 

@@ -219,3 +219,22 @@ def test_compiled_sample_matches_the_reference(monkeypatch, rb):
             assert np.array_equal(got.in_contact, want.in_contact) and np.array_equal(got.foot_slip, want.foot_slip)
         assert want.in_contact.all() and np.all(np.isfinite(want.payload_pos))
     assert samples[2].q is not buf.sensors.q  # a fresh sample owns its arrays
+
+
+def test_the_sample_binding_refuses_other_arrays(rb):
+    """ContactKernels.write_sample takes the sample's own contiguous float64 and bool arrays of the right sizes
+    (the C writes through their pointers at every step): anything else is a TypeError before any pointer is set."""
+    plant = Robot3Plant(rb)
+    plant.reset(preload=True)
+    kern = plant.contact._kern
+    if kern is None:
+        pytest.fail(f"the compiled kernels did not load: {plant.contact.backend_reason}")
+    nf = plant.kin.n_legs
+    good = (np.zeros(12 * nf), np.zeros(3), np.zeros(nf, dtype=bool), np.zeros(nf, dtype=bool))
+    kern.write_sample(*good)
+    before = (kern.record.sample_feet, kern.record.in_contact)
+    for bad in ((np.zeros(12 * nf - 1),) + good[1:], (good[0], np.zeros(3, dtype=np.float32)) + good[2:],
+                good[:2] + (np.zeros(nf, dtype=np.int8), good[3]), (np.zeros(24 * nf)[::2],) + good[1:]):
+        with pytest.raises(TypeError, match="write_sample"):
+            kern.write_sample(*bad)
+    assert (kern.record.sample_feet, kern.record.in_contact) == before

@@ -15,6 +15,7 @@
  */
 #include <math.h>
 #include <stdint.h>
+#include <stddef.h>
 
 #if defined(_WIN32)
 #define R3PK_API __declspec(dllexport)
@@ -50,6 +51,11 @@ typedef struct r3pk_contact {
     double *feet;          /* (nf, 3, 2) foot-centre displacement and velocity */
     double *out;           /* foot_pos (nf, 3), foot_vel (nf, 3), contact_point (nf, 3), forces (n_sites, 3) */
     int64_t pending;       /* set by r3pk_check: a change was wanted that the step did not solve for */
+    /* the sensor sample r3pk_outputs_sample also writes (plant_exudyn/sensor_buffer.py), or NULL: */
+    double *sample_feet;   /* foot_pos, foot_vel, contact_point: the first 9 nf values of out */
+    double *sample_body;   /* (3) the sum of the forces on the sites after the feet (the body's contact force) */
+    uint8_t *in_contact;   /* (nf) numpy bool: the foot's site is active */
+    uint8_t *foot_slip;    /* (nf) numpy bool: active and sliding */
 } r3pk_contact;
 
 R3PK_API void r3pk_evaluate(r3pk_contact *m)
@@ -148,6 +154,26 @@ R3PK_API void r3pk_outputs(r3pk_contact *m)
     for (int64_t l = 0; l < nf; ++l) { /* the feet are the first nf candidates */
         const double depth = m->gap[l] + m->radius[l];
         for (int a = 0; a < 3; ++a) point[3 * l + a] = pos[3 * l + a] - depth * m->normal[3 * l + a];
+    }
+}
+
+/* r3pk_outputs, then the contact part of the bound sensor sample (write_sample; nothing without one) */
+R3PK_API void r3pk_outputs_sample(r3pk_contact *m)
+{
+    r3pk_outputs(m);
+    const int64_t nf = m->nf;
+    const double *forces = m->out + 9 * nf;
+    if (m->sample_feet != NULL) {
+        for (int64_t r = 0; r < 12 * nf; ++r) m->sample_feet[r] = m->out[r];
+        /* summed site by site, as numpy's reshape(-1, 3).sum(axis=0) adds the rows */
+        double b[3] = {0.0, 0.0, 0.0};
+        for (int64_t s = nf; s < m->n_sites; ++s)
+            for (int a = 0; a < 3; ++a) b[a] += forces[3 * s + a];
+        for (int a = 0; a < 3; ++a) m->sample_body[a] = b[a];
+        for (int64_t l = 0; l < nf; ++l) {
+            m->in_contact[l] = m->active[l] ? 1 : 0;
+            m->foot_slip[l] = (m->active[l] && m->slip[l]) ? 1 : 0;
+        }
     }
 }
 
