@@ -61,6 +61,12 @@ class SensorRecord(ctypes.Structure):
                 ("bias_rpy", _P), ("bias_omega", _P)]
 
 
+class StepRecord(ctypes.Structure):
+    """``r3pk_step`` of the C source."""
+
+    _fields_ = [("n_system", _I), ("n0", _I), ("nj", _I), ("x", _P), ("v", _P), ("lower", _P), ("upper", _P)]
+
+
 class TreeRecord(ctypes.Structure):
     """``r3pk_tree`` of the C source."""
 
@@ -116,10 +122,11 @@ def library() -> ctypes.CDLL:
     """The loaded kernels, compiled first if needed. Raises :class:`KernelBuildError`."""
     cdll = compile_shared(SOURCES, "r3pk")
     for name in ("r3pk_evaluate", "r3pk_outputs", "r3pk_outputs_sample", "r3pk_moved", "r3pk_check",
-                 "r3pk_consistent", "r3pk_sensors_fill"):
+                 "r3pk_consistent", "r3pk_sensors_fill", "r3pk_step_flags"):
         fn = getattr(cdll, name)
         fn.argtypes = [ctypes.c_void_p]
-        fn.restype = ctypes.c_int64 if name in ("r3pk_moved", "r3pk_check", "r3pk_consistent") else None
+        fn.restype = (ctypes.c_int64 if name in ("r3pk_moved", "r3pk_check", "r3pk_consistent", "r3pk_step_flags")
+                      else None)
     cdll.r3pk_linear.argtypes = [ctypes.c_void_p] * 5
     cdll.r3pk_linear.restype = None
     cdll.r3pk_frames.argtypes = [ctypes.c_void_p] * 7
@@ -253,6 +260,28 @@ class BoundSensors:
             bias_omega=_ptr(self._bias[1]))
         self.addr = ctypes.addressof(rec)
         self.fill = lib.r3pk_sensors_fill
+
+
+class StepChecks:
+    """The checks at a solver step's start (``r3pk_step_flags``): copy the state into :attr:`x`, :attr:`v`,
+    then :meth:`flags` is 1 if either is not finite, else 2 if a joint (``x[n0:n0 + len(lower)]``) is beyond
+    ``lower`` or ``upper``, else 0."""
+
+    NOT_FINITE, BEYOND_LIMITS = 1, 2
+
+    def __init__(self, lib: ctypes.CDLL, *, n_system: int, n0: int, lower: np.ndarray, upper: np.ndarray):
+        self.x, self.v = np.zeros(n_system), np.zeros(n_system)
+        self._limits = (np.ascontiguousarray(lower, dtype=np.float64), np.ascontiguousarray(upper, dtype=np.float64))
+        nj = len(self._limits[0])
+        if len(self._limits[1]) != nj or n0 + nj > n_system:
+            raise ValueError(f"StepChecks: {nj} lower and {len(self._limits[1])} upper limits for joints from "
+                             f"coordinate {n0} of {n_system}")
+        self.record = StepRecord(n_system=n_system, n0=n0, nj=nj, x=_ptr(self.x), v=_ptr(self.v),
+                                 lower=_ptr(self._limits[0]), upper=_ptr(self._limits[1]))
+        self._call, self._addr = lib.r3pk_step_flags, ctypes.addressof(self.record)
+
+    def flags(self) -> int:
+        return self._call(self._addr)
 
 
 class TreeKernels:

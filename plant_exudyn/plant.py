@@ -89,6 +89,7 @@ class Robot3Plant:
         self._initial_states: dict = {}  # reset's initial states by arguments (_initial_state)
         self._bound_sensors = None  # (sensor buffer, its kernels.BoundSensors) of the compiled sensor path
         self._own_buffer: Optional[SensorBuffer] = None  # the compiled path's buffer for fresh samples
+        self._step_checks: Optional[kernels.StepChecks] = None  # the compiled checks at a step's start
         self._build()
         self.reset()
 
@@ -290,8 +291,9 @@ class Robot3Plant:
             mbs.SetObjectParameter(self._linear, "forceVector", self._f_contact)
             self._shove_on = False
 
-    def _apply(self, x: np.ndarray) -> None:
-        """Write torques, joint-limit stops, servo, contact and shove into the Exudyn model."""
+    def _apply(self, x: np.ndarray, beyond: Optional[bool] = None) -> None:
+        """Write torques, joint-limit stops, servo, contact and shove into the Exudyn model. ``beyond``: whether a
+        joint of ``x`` is beyond its limits, if the caller knows it (the compiled step checks)."""
         cfg, lay, mbs = self.config, self.layout, self.mbs
         n0 = N_BASE
         tvec = self._tvec
@@ -299,8 +301,10 @@ class Robot3Plant:
         mbs.SetObjectParameter(self._tree, "jointForceVector", tvec)
         q = x[n0:lay.n]
         stops = self._stops
+        if beyond is None:
+            beyond = bool((q > lay.upper).any() or (q < lay.lower).any())
         # joint-limit stops: recomputed only when a joint is beyond a limit now or a stop was engaged
-        if cfg.limit_stiffness > 0 and (self._any_stop or (q > lay.upper).any() or (q < lay.lower).any()):
+        if cfg.limit_stiffness > 0 and (self._any_stop or beyond):
             stops = np.where(q > lay.upper, 1, np.where(q < lay.lower, -1, 0)).astype(np.int8)
         if self._servo_changed or stops is not self._stops and np.any(stops != self._stops):
             self._any_stop = bool(stops.any())
@@ -415,7 +419,15 @@ class Robot3Plant:
         try:
             x = np.asarray(sd.GetODE2Coordinates())
             v = np.asarray(sd.GetODE2Coordinates_t())
-            if not (math.isfinite(x.sum()) and math.isfinite(v.sum())):
+            checks = self._step_checks_for(len(x))
+            if checks is not None:  # the finiteness and the joint-limit test in one C call
+                checks.x[:] = x
+                checks.v[:] = v
+                flags = checks.flags()
+                finite, beyond = not flags & checks.NOT_FINITE, bool(flags & checks.BEYOND_LIMITS)
+            else:
+                finite, beyond = math.isfinite(x.sum()) and math.isfinite(v.sum()), None
+            if not finite:
                 ps["error"] = (t, None, "")
                 return False
             tc = time.perf_counter()
@@ -434,12 +446,25 @@ class Robot3Plant:
                 self.timing["sensors"] += t1 - t0
                 self.timing["exchange"] += t2 - t1
             t2 = time.perf_counter()
-            self._apply(x)
+            self._apply(x, beyond)
             self.timing["apply"] += time.perf_counter() - t2
             return True
         except BaseException as exc:  # stop the solver cleanly, re-raise after it returned
             ps["error"] = (t, exc, "pre-step exchange")
             return False
+
+    def _step_checks_for(self, n_system: int) -> Optional["kernels.StepChecks"]:
+        """The compiled step-start checks for a state of ``n_system`` coordinates (built on first use), or None
+        with the numpy reference."""
+        sc = self._step_checks
+        if sc is None or len(sc.x) != n_system:
+            c = self.contact
+            if c.backend != "c":
+                return None
+            lay = self.layout
+            sc = self._step_checks = kernels.StepChecks(c._lib, n_system=n_system, n0=N_BASE, lower=lay.lower,
+                                                        upper=lay.upper)
+        return sc
 
     def _post_newton_function(self, mbs, t: float):
         """Exudyn calls this after every converged Newton solve: the contact set's check (discontinuous

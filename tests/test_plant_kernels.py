@@ -9,7 +9,7 @@ from plant_exudyn import PlantConfig, Robot3Plant, kernels
 from plant_exudyn.contact import ContactLaw, ContactModel
 from plant_exudyn.kinematics import TreeKinematics
 from plant_exudyn.terrain import Plane
-from plant_exudyn.tree import build_layout
+from plant_exudyn.tree import N_BASE, build_layout
 
 from _plant_support import robot
 
@@ -238,3 +238,45 @@ def test_the_sample_binding_refuses_other_arrays(rb):
         with pytest.raises(TypeError, match="write_sample"):
             kern.write_sample(*bad)
     assert (kern.record.sample_feet, kern.record.in_contact) == before
+
+
+def test_the_step_checks_match_numpy(rb):
+    """The compiled step-start checks against the reference tests: math.isfinite of each vector's sum, and any
+    joint of x beyond the layout's limits, for states within, at, and beyond the limits, and non-finite."""
+    plant = Robot3Plant(rb)
+    plant.reset(preload=True)
+    n = len(plant._x0)
+    checks = plant._step_checks_for(n)
+    if checks is None:
+        pytest.fail(f"the compiled kernels did not load: {plant.contact.backend_reason}")
+    lay, n0 = plant.layout, N_BASE
+    rng = np.random.default_rng(5)
+
+    def reference(x, v):
+        if not (np.isfinite(x.sum()) and np.isfinite(v.sum())):
+            return checks.NOT_FINITE
+        q = x[n0:lay.n]
+        return checks.BEYOND_LIMITS if ((q > lay.upper).any() or (q < lay.lower).any()) else 0
+
+    cases = []
+    for _ in range(50):
+        x, v = plant._x0 + rng.normal(0, 0.3, n), rng.normal(0, 1, n)
+        cases.append((x, v))
+    x = plant._x0.copy()
+    x[n0:lay.n] = lay.upper  # at the limits: not beyond
+    cases.append((x, np.zeros(n)))
+    for j, bound, step in ((3, lay.upper, 1e-12), (17, lay.lower, -1e-12)):
+        x = plant._x0.copy()
+        x[n0 + j] = bound[j] + step
+        cases.append((x, np.zeros(n)))
+    for bad in (np.nan, np.inf, -np.inf):
+        x, v = plant._x0.copy(), np.zeros(n)
+        x[2] = bad
+        cases += [(x, v), (plant._x0.copy(), np.where(np.arange(n) == 9, bad, 0.0))]
+    seen = set()
+    for x, v in cases:
+        checks.x[:] = x
+        checks.v[:] = v
+        assert checks.flags() == reference(x, v)
+        seen.add(reference(x, v))
+    assert seen == {0, checks.NOT_FINITE, checks.BEYOND_LIMITS}

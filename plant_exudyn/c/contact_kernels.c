@@ -302,3 +302,28 @@ R3PK_API void r3pk_sensors_fill(const r3pk_sensors *m)
         o[m->o_pay_vel + a] = m->has_payload ? v[m->n_tree + a] : NAN;
     }
 }
+
+/* The checks at the start of every solver step (plant_exudyn/plant.py, the pre-step function): the state
+ * finite (each vector's sum, as math.isfinite(x.sum()) judges it) and any joint beyond its limits. */
+typedef struct r3pk_step {
+    int64_t n_system;      /* coordinates of x and v */
+    int64_t n0, nj;        /* the joints: x[n0 .. n0 + nj) */
+    const double *x, *v;   /* (n_system) the step's start state */
+    const double *lower, *upper; /* (nj) joint limits */
+} r3pk_step;
+
+/* 1: x or v not finite (nothing else looked at); else 2 if a joint is beyond a limit, else 0 */
+R3PK_API int64_t r3pk_step_flags(const r3pk_step *s)
+{
+    double sx = 0.0, sv = 0.0;
+    for (int64_t i = 0; i < s->n_system; ++i) {
+        sx += s->x[i];
+        sv += s->v[i];
+    }
+    if (!isfinite(sx) || !isfinite(sv)) return 1;
+    for (int64_t j = 0; j < s->nj; ++j) {
+        const double q = s->x[s->n0 + j];
+        if (q > s->upper[j] || q < s->lower[j]) return 2;
+    }
+    return 0;
+}
