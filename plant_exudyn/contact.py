@@ -34,6 +34,8 @@ new point, or mu f_n / k_t along s for a slipping site: the return mapping) onto
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -349,7 +351,8 @@ class ContactModel:
 
     def check(self, x1: np.ndarray, v1: np.ndarray) -> int:
         """Active-set check at the end of a converged step; returns the number of sites whose state changed
-        (the law changed: the step must be repeated with the new ``linearisation``)."""
+        (the law changed: the step must be repeated with the new ``linearisation``). A state that is not finite
+        changes nothing (0; the step's start check stops the run)."""
         lin, law = self.lin, self.law
         if lin is None:
             return 0
@@ -357,10 +360,14 @@ class ContactModel:
         if kern is not None:
             self._evaluate(x1, v1)  # binds lin
             changes = int(kern.check(kern.addr))
+            if changes < 0:  # not finite (the kernel's test, as below)
+                return 0
             self.pending = bool(kern.record.pending)
             if changes:
                 self.changed = True
             return changes
+        if not math.isfinite(x1.sum() + v1.sum()):
+            return 0
         gap, fn, ft, vt, _ = self.end_values(x1, v1)
         i = lin.sites
         act = self.active[i]

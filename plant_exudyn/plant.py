@@ -477,7 +477,7 @@ class Robot3Plant:
             n = self.layout.n
             x = np.asarray(sd.GetODE2Coordinates())[:n]
             v = np.asarray(sd.GetODE2Coordinates_t())[:n]
-            changes = self.contact.check(x, v) if math.isfinite(x.sum() + v.sum()) else 0
+            changes = self.contact.check(x, v)  # 0 for a state that is not finite
             if changes:
                 self.timing["contact_iterations"] += 1
                 self._write_linear()

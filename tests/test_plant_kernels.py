@@ -280,3 +280,30 @@ def test_the_step_checks_match_numpy(rb):
         assert checks.flags() == reference(x, v)
         seen.add(reference(x, v))
     assert seen == {0, checks.NOT_FINITE, checks.BEYOND_LIMITS}
+
+
+def test_the_check_of_a_non_finite_state_changes_nothing(rb):
+    """A converged step that ends in a NaN or inf state (the run is about to stop at the next step's start
+    check): both backends return 0 changes and leave the contact set, the slip state and the pending flag."""
+    lay = build_layout(rb)
+    x = np.zeros(lay.n)
+    x[6:] = rb.nominal_q
+    kin = TreeKinematics(lay, rb.rotation)
+    feet, _ = kin.feet(kin.frames(x))
+    x[2] -= np.min(feet[:, 2] - lay.foot_radius) + 4e-4  # the lowest foot 0.4 mm into the ground
+    ref, comp = _models(rb, np.zeros((0, 3)))
+    for bad in (np.nan, np.inf):
+        for m in (ref, comp):
+            m.reset()
+            active = np.zeros(m.n_sites, dtype=bool)
+            active[:6] = True
+            m.set_state(active, np.zeros((m.n_sites, 3)))
+            m.begin_step(0.0, x, np.zeros(lay.n))
+            m.pending = True
+            state = (m.active.copy(), m.slip.copy(), m.slip_dir.copy(), m.switched.copy())
+            xs, vs = x.copy(), np.zeros(lay.n)
+            (xs if bad is np.nan else vs)[7] = bad
+            assert m.check(xs, vs) == 0
+            assert m.pending
+            for a, b in zip(state, (m.active, m.slip, m.slip_dir, m.switched)):
+                assert np.array_equal(a, b)

@@ -93,6 +93,13 @@ static double norm3(const double *f) { return sqrt(f[0] * f[0] + f[1] * f[1] + f
 
 R3PK_API int64_t r3pk_check(r3pk_contact *m)
 {
+    /* -1, nothing changed, for a state that is not finite (as math.isfinite(x.sum() + v.sum()) judges it) */
+    double sx = 0.0, sv = 0.0;
+    for (int64_t j = 0; j < m->n; ++j) {
+        sx += m->x[j];
+        sv += m->v[j];
+    }
+    if (!isfinite(sx + sv)) return -1;
     const int64_t k = m->k;
     const double mu = m->mu, tol = m->touch_tol;
     int all_ok = 1;
