@@ -43,16 +43,18 @@ def print_timing(label: str, t: dict, sim_time: float) -> None:
 
 
 def load_reference_plant(ref: str, tmp: Path):
-    """The ``plant_exudyn`` package of git revision ``ref``, imported as ``plant_exudyn_ref``."""
-    files = subprocess.run(["git", "-C", str(ROOT), "ls-tree", "--name-only", f"{ref}:plant_exudyn"],
+    """The ``plant_exudyn`` package of git revision ``ref``, imported as ``plant_exudyn_ref``: every tracked file
+    of it (its Python modules and, since the compiled kernels, the C sources they build from; without those
+    the reference would silently run its numpy fallback)."""
+    files = subprocess.run(["git", "-C", str(ROOT), "ls-tree", "-r", "--name-only", f"{ref}:plant_exudyn"],
                            check=True, capture_output=True, text=True).stdout.split()
     pkg = tmp / "plant_exudyn_ref"
     pkg.mkdir()
     for name in files:
-        if name.endswith(".py"):
-            src = subprocess.run(["git", "-C", str(ROOT), "show", f"{ref}:plant_exudyn/{name}"], check=True,
-                                 capture_output=True, text=True).stdout
-            (pkg / name).write_text(src)
+        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{ref}:plant_exudyn/{name}"], check=True,
+                             capture_output=True).stdout
+        (pkg / name).parent.mkdir(parents=True, exist_ok=True)
+        (pkg / name).write_bytes(src)
     spec = importlib.util.spec_from_file_location("plant_exudyn_ref", pkg / "__init__.py",
                                                   submodule_search_locations=[str(pkg)])
     mod = importlib.util.module_from_spec(spec)
