@@ -4,16 +4,16 @@
 process that owns the real ``RunLogger`` (the foxglove-sdk MCAP writer) and a
 :class:`cosim.batch_writer.BatchWriter`. The run's :class:`cosim.step_log.StepLogger` writes its rows into
 row buffers that both processes map (a file in ``/dev/shm``, unlinked as soon as the writer has mapped it).
-It hands each full buffer over with a short message on a pipe and goes on with the next buffer. Encoding,
+It hands each full buffer over with a short message on a socket and goes on with the next buffer. Encoding,
 ``/tf``, ``/scene``, the events and the SDK's writing run on another core, in parallel with the plant. The
 logged messages are the same as those of the in-process writer.
 
-Everything else a run writes goes through the same pipe, in order: attachments, metadata, ``/log`` entries
-and the finish. The pipe keeps the order, so a FATAL entry follows the batches before it.
+Everything else a run writes goes through the same socket, in order: attachments, metadata, ``/log``
+entries and the finish. The socket keeps the order, so a FATAL entry follows the batches before it.
 
 - **Errors.** An error in the writer process reaches the run as a :class:`cosim.mcap_log.LogError` at its
   next call (a batch handed over, a /log entry, the finish), with the writer's message.
-- **A killed run.** If the run's process dies, the writer sees the pipe close. It then finishes the file
+- **A killed run.** If the run's process dies, the writer sees the socket close. It then finishes the file
   with every batch it received, so the file is indexed; the batch in progress is lost, as in-process.
 - **CPU.** ``cpu_time`` (after :meth:`ProcessRunLogger.finish`) is the writer's CPU time for the run: the
   logging still costs that much CPU, on the other core.
@@ -132,7 +132,7 @@ class ProcessRunLogger:
         self._conn = self._writer.conn
         self._send("open", str(self.path), float(flush_period))
 
-    # -- the pipe ------------------------------------------------------------------------------------------
+    # -- the socket ----------------------------------------------------------------------------------------
     def _send(self, *msg: Any) -> None:
         if self.finished:
             raise LogError(f"{msg[0]}: the log {self.path} was already finished")
