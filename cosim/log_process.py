@@ -99,6 +99,16 @@ def _give_back(w: _Writer) -> None:
         _IDLE.append(w)
 
 
+def _forget_idle() -> None:
+    """In a forked child: the parent's idle writers are the parent's (their sockets are shared with it), so
+    the child starts without any (it closes only its copies of their sockets)."""
+    _IDLE.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_idle)
+
+
 @atexit.register
 def _close_idle() -> None:
     with _IDLE_LOCK:

@@ -195,3 +195,24 @@ def test_no_room_for_the_row_buffers_is_a_clear_error(monkeypatch, tmp_path):
     with pytest.raises(LogError, match=r"no room for the run log's row buffers \(1\.0 MB\).*master.log_process=0"):
         lp._row_file(10 ** 6)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_forked_child_does_not_take_the_parent_s_writer(tmp_path):
+    """A process that forks after a run: the child must not talk to the parent's idle writer over the shared
+    socket; it starts its own, and the parent's writer still serves the parent."""
+    import os
+
+    with ProcessRunLogger(tmp_path / "parent1.mcap") as log:
+        log.add_metadata("who", {"p": "parent"})
+    assert len(lp._IDLE) == 1
+    parent_writer = lp._IDLE[0]
+    pid = os.fork()
+    if pid == 0:  # the child: no inherited idle writer
+        code = 0 if not lp._IDLE else 1
+        os._exit(code)
+    _, status = os.waitpid(pid, 0)
+    assert os.WEXITSTATUS(status) == 0
+    with ProcessRunLogger(tmp_path / "parent2.mcap") as log:  # the parent's writer is intact
+        assert log._writer is parent_writer
+        log.add_metadata("who", {"p": "parent again"})
+    assert read_run(tmp_path / "parent2.mcap").meta("who") == {"p": "parent again"}
