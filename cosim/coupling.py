@@ -41,6 +41,14 @@ class InterfaceDampedPlant:
         self._routed = False  # the caller writes c qd_k + tau into the plant itself (torque_route)
         plant.set_joint_servo(0.0, c)  # the implicit half: -c qd(t) inside the plant's step
 
+    def reset(self, *args: Any, **kwargs: Any) -> None:
+        """The wrapped plant's ``reset``, then the implicit half again: the plant's reset removes every joint
+        servo, and the explicit half alone (+ c qd_k) makes the coupling unstable (the solver gives up within
+        a few steps)."""
+        self._plant.reset(*args, **kwargs)
+        self._plant.set_joint_servo(0.0, self.damping)
+        self._qd[:] = 0.0
+
     def torque_route(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(the wrapped plant's torque buffer, the damping c) for a caller that writes ``c qd_k + tau`` into
         that buffer itself (the compiled exchange, with qd_k the step's sample): what :meth:`set_torques`
@@ -54,10 +62,11 @@ class InterfaceDampedPlant:
             return None
         return route[0], self.damping
 
-    def torques_routed(self) -> None:
-        """The caller writes the torques through :meth:`torque_route` from now on: :meth:`run` no longer
-        records each step's velocity for :meth:`set_torques`."""
-        self._routed = True
+    def torques_routed(self, routed: bool = True) -> None:
+        """Whether the caller writes the torques through :meth:`torque_route` (from now on): then :meth:`run`
+        does not record each step's velocity for :meth:`set_torques`; ``False`` (a later run that calls
+        ``set_torques`` again) records it again."""
+        self._routed = bool(routed)
 
     def run(self, t_end: float, exchange: Callable[[float, Any], None] | None = None, **kw: Any) -> None:
         """``Robot3Plant.run`` with the velocity of each macro step recorded before ``exchange``."""

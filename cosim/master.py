@@ -247,6 +247,8 @@ class CoSimulation:
             return compiled
 
         self.log_rows = "python"
+        if getattr(type(self.plant), "torques_routed", None) is not None:
+            self.plant.torques_routed(False)  # set_torques below: the plant records what it needs again
 
         def exchange(t_plant: float, s: Any) -> None:
             t0 = pc()
@@ -289,19 +291,17 @@ class CoSimulation:
         """Let the compiled exchange write the checked torques ``tau`` into the plant's own buffer (with the
         interface correction of :class:`cosim.coupling.InterfaceDampedPlant`), if the plant's class offers
         ``torque_route`` (a wrapper reached through attribute delegation does not count: its own
-        ``set_torques`` would be bypassed) and the plant hands over a preallocated sample."""
-        if getattr(type(self.plant), "torque_route", None) is None or self.sensors is None:
-            return False
-        route = self.plant.torque_route()
-        if route is None:
-            return False
-        out, damping = route
-        if not cx.route_torques(tau, out, damping, None if damping is None else np.asarray(self.sensors.qd)):
-            return False
-        done = getattr(type(self.plant), "torques_routed", None)
-        if done is not None:
-            self.plant.torques_routed()
-        return True
+        ``set_torques`` would be bypassed) and the plant hands over a preallocated sample. The plant is told
+        either way (``torques_routed``, where it has it)."""
+        routed = False
+        if getattr(type(self.plant), "torque_route", None) is not None and self.sensors is not None:
+            route = self.plant.torque_route()
+            if route is not None:
+                out, damping = route
+                routed = cx.route_torques(tau, out, damping, None if damping is None else np.asarray(self.sensors.qd))
+        if getattr(type(self.plant), "torques_routed", None) is not None:
+            self.plant.torques_routed(routed)
+        return routed
 
     # ------------------------------------------------------------------ run
     def run(self, progress: Callable[[int, float], None] | None = None) -> RunOutcome:

@@ -175,3 +175,26 @@ def test_a_non_finite_plant_input_names_its_connection(monkeypatch, which):
                 f.close()
         monkeypatch.delenv(ENV_SELECT, raising=False)
     assert errors["c"] == errors["python"] and "into the plant" in errors["c"] and which in errors["c"]
+
+
+def test_the_exchange_tells_a_damped_plant_whether_its_torques_are_routed(monkeypatch):
+    """InterfaceDampedPlant skips its per-step velocity recording only while the compiled exchange writes
+    its torques: making a compiled exchange routes them, making the Python loop afterwards (the same
+    wrapper) turns the recording on again, so its set_torques never uses a stale velocity."""
+    from cosim.coupling import InterfaceDampedPlant
+    from cosim.master import CoSimulation
+    from pneumatics_modelica_export.coupling import torque_velocity_slope
+
+    sim, plant = _bare_sim()
+    try:
+        damped = InterfaceDampedPlant(plant, torque_velocity_slope(robot=sim.robot))
+        fmus = sim.fmus
+        sim = CoSimulation(sim.robot, damped, fmus["controller"], fmus["actuators"], sim.schedule)
+        sim._exchange(None, None, 0.0)
+        assert sim.exchange_backend == "c" and sim._routed[0] and damped._routed
+        monkeypatch.setenv(ENV_SELECT, "python")
+        sim._exchange(None, None, 0.0)
+        assert not sim._routed[0] and not damped._routed
+    finally:
+        for f in fmus.values():
+            f.close()

@@ -87,3 +87,35 @@ def test_interface_damping_removes_the_coupling_chatter(fmus, tmp_path):
     ch_e, ch_d = _chatter(read_run(explicit.mcap)), _chatter(read_run(damped.mcap))
     assert ch_e > 0.05, f"explicit coupling should chatter (measured {ch_e} rad/s)"
     assert ch_d < 0.05 * ch_e, (ch_d, ch_e)
+
+
+def test_a_reset_through_the_wrapper_keeps_the_implicit_half(fmus, tmp_path):
+    """The plant's reset removes its joint servos; reset through the wrapper puts the implicit half back, so
+    wrapping and then resetting runs the same (bit for bit) as resetting and then wrapping, instead of the
+    explicit half alone, with which the solver gives up within a few steps."""
+    from controller.description import load_robot
+    from cosim.master import CoSimulation
+    from cosim.mcap_log import RunLogger
+    from cosim.scenario import load_scenario
+    from plant_exudyn import PlantConfig, Robot3Plant
+    from pneumatics_modelica_export.coupling import torque_velocity_slope
+    from test_sensor_buffer import _messages
+
+    robot = load_robot()
+    schedule = load_scenario("stand", {}).schedule(robot, 1e-3, 0.05)
+    slope = torque_velocity_slope(robot=robot)
+    runs = {}
+    for order in ("reset, wrap", "wrap, reset"):
+        base = Robot3Plant(robot, PlantConfig())
+        if order == "reset, wrap":
+            base.reset(preload=True)
+            plant = InterfaceDampedPlant(base, slope)
+        else:
+            plant = InterfaceDampedPlant(base, slope)
+            plant.reset(preload=True)
+        path = tmp_path / f"{order.replace(', ', '-')}.mcap"
+        with RunLogger(path) as log:
+            out = CoSimulation(robot, plant, fmus["controller"], fmus["actuators"], schedule, logger=log).run()
+        assert out.error is None and out.steps == 50, order
+        runs[order] = _messages(path)
+    assert runs["reset, wrap"] == runs["wrap, reset"]
