@@ -94,6 +94,15 @@ def _take_writer() -> _Writer:
     return _Writer()
 
 
+def prestart() -> None:
+    """Start a writer process now if none is idle, so that its start (about 0.3 s) overlaps the run's set-up
+    (the build check, the FMUs, the plant) instead of the first batches."""
+    with _IDLE_LOCK:
+        if any(w.alive() for w in _IDLE):
+            return
+    _give_back(_Writer())
+
+
 def _give_back(w: _Writer) -> None:
     with _IDLE_LOCK:
         _IDLE.append(w)

@@ -25,6 +25,7 @@ from cosim.connections import COMPONENT_FMUS, CONNECTIONS, FMU_ROLES, Connection
 from cosim.coupling import InterfaceDampedPlant
 from cosim.fmu import ConnectionTableError, CosimError
 from cosim.master import CoSimulation, RunOutcome
+from cosim import log_process
 from cosim.log_process import ProcessRunLogger
 from cosim.master_defaults import LOG_PROCESS_MIN_STEPS
 from cosim.mcap_log import RunLogger
@@ -175,6 +176,9 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
         raise ScenarioError(f"--controller must be one of {CONTROLLER_KINDS}, got {controller!r}")
     robot = robot or load_robot()
     setup = prepare_run(name, sets_d, duration, None, robot)  # bad settings fail here, before any build
+    writer = log_writer(setup.master["log_process"], live is not None, reuse is not None, setup.schedule.n_steps)
+    if writer == "process":
+        log_process.prestart()  # the writer starts while the FMUs are checked and the plant is built
     paths = dict(fmus) if fmus is not None else ensure_fmus(fmi, build)
     for role in ("controller", "actuators"):
         check_fmu_parameters(role, Path(paths[role]), setup.params[role])
@@ -186,7 +190,6 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
     t_wall = time.perf_counter()
     urdf = robot.urdf_text().encode()
     with contextlib.ExitStack() as stack:
-        writer = log_writer(master["log_process"], live is not None, reuse is not None, schedule.n_steps)
         logger_cls = ProcessRunLogger if writer == "process" else RunLogger
         log = stack.enter_context(logger_cls(mcap_path, flush_period=master["flush_period"]))
         log.add_attachment("robot3.urdf", urdf, "application/xml")
