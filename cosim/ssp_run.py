@@ -259,4 +259,7 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    from cosim.host_exit import exit_after_hosting
+
+    # the plant's Python FMU ran in this process: end without the C exit handlers (cosim/host_exit.py)
+    exit_after_hosting(main(sys.argv[1:]))

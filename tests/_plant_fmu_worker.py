@@ -230,3 +230,8 @@ if __name__ == "__main__":
     case, version, path = sys.argv[1], int(sys.argv[2]), sys.argv[3]
     args = json.loads(sys.argv[4]) if len(sys.argv) > 4 else {}
     print(json.dumps(CASES[case](version, path, args)), flush=True)
+    from cosim.host_exit import exit_after_hosting
+
+    # PythonFMU's export library reads freed memory in its destructor at process exit and now and then aborts
+    # the process after the case is done (cosim/host_exit.py): end without the C exit handlers
+    exit_after_hosting(0)
