@@ -244,11 +244,10 @@ class ProcessRunLogger:
                         raise LogError(self._died("it ended before the finish"))
                     continue
                 msg = self._recv()
+                self._answer(msg)
                 if msg[0] == "finished":
-                    self.counts, self.cpu_time = dict(msg[1]), float(msg[2])
                     reusable = self._error is None
                     break
-                self._answer(msg)
         finally:
             self.finished = True
             for s in self._sinks:

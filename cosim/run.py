@@ -23,6 +23,7 @@ import orjson
 from controller.description import RobotDescription, load_robot
 from cosim.connections import COMPONENT_FMUS, CONNECTIONS, FMU_ROLES, Connection
 from cosim.coupling import InterfaceDampedPlant
+from cosim.cpus import usable_cpus
 from cosim.fmu import ConnectionTableError, CosimError
 from cosim.master import CoSimulation, RunOutcome
 from cosim import log_process
@@ -307,11 +308,7 @@ def log_writer(mode: float, live: bool, sweep_worker: bool, n_steps: int) -> str
         return "process"
     if os.name != "posix":  # the writer's socket and shared map are POSIX (ProcessRunLogger refuses others)
         return "in-process"
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cpus = os.cpu_count() or 1
-    return "process" if cpus >= 2 and not sweep_worker and n_steps >= LOG_PROCESS_MIN_STEPS else "in-process"
+    return "process" if usable_cpus() >= 2 and not sweep_worker and n_steps >= LOG_PROCESS_MIN_STEPS else "in-process"
 
 
 def _log_batch(live: bool, flush_period: float, h: float) -> int:

@@ -143,7 +143,7 @@ class StepLogger:
         self._sink = open_sink(log, spec, batch, width)
         self._use(self._sink.rows)
         self._no_attrs = not attrs  # every field is a buffer (gather_sources)
-        self._ks: Sequence[int] = []
+        self._ks: list[int] | range = []  # the buffered steps (a range where a compiled exchange wrote them)
         self._k0 = 0  # the step in the buffer's first row (a compiled exchange writes row k - k0)
         self._gathered = False  # a compiled exchange writes the rows (gather_base, written_through)
 
@@ -154,7 +154,7 @@ class StepLogger:
 
     def gather_sources(self) -> list[tuple[np.ndarray, int]] | None:
         """The row's sources as (buffer, offset in the row) when every field is a buffer (no sensor read by
-        name): a compiled exchange then copies them into :meth:`next_row` itself and calls :meth:`commit`."""
+        name): a compiled exchange then copies them into the rows itself (:meth:`gather_base`)."""
         if not self._no_attrs:
             return None
         out, pos = [], 0
@@ -184,23 +184,15 @@ class StepLogger:
         if self._gathered and k_next > self._k0:
             self._ks = range(self._k0, min(k_next, self._k0 + len(self._rows)))
 
-    def next_row(self) -> int:
-        """The address of the row the next step is written to (:meth:`gather_sources`)."""
-        return self._row0 + len(self._ks) * self._row_bytes
-
-    def commit(self, k: int) -> None:
-        """Macro step ``k``'s row has been written at :meth:`next_row`: keep it (flush a full batch)."""
-        if not isinstance(self._ks, list):
-            self._ks = list(self._ks)
-        self._ks.append(k)
-        if len(self._ks) == len(self._rows) or k == self._last_k:
-            self.flush()
-
     def write(self, k: int, s: Any) -> None:
         """Log macro step ``k`` (time k h) with the plant's sensors ``s``: one copy of the exchanged buffers
-        and the sensors (still in the caches: the plant just made them) into the batch's next row."""
-        np.concatenate(self._owners + self._sensors(s), axis=None, out=self._rows[len(self._ks)])
-        self.commit(k)
+        and the sensors (still in the caches: the plant just made them) into the batch's next row (a full
+        batch is flushed)."""
+        ks = self._ks
+        np.concatenate(self._owners + self._sensors(s), axis=None, out=self._rows[len(ks)])
+        ks.append(k)
+        if len(ks) == len(self._rows) or k == self._last_k:
+            self.flush()
 
     def flush(self) -> None:
         """Hand the buffered steps to the sink (called every ``batch`` steps, at the last step, and by

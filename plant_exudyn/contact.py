@@ -366,7 +366,7 @@ class ContactModel:
             if changes:
                 self.changed = True
             return changes
-        if not math.isfinite(x1.sum() + v1.sum()):
+        if not (math.isfinite(x1.sum()) and math.isfinite(v1.sum())):  # as the kernel judges it
             return 0
         gap, fn, ft, vt, _ = self.end_values(x1, v1)
         i = lin.sites

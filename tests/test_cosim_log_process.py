@@ -160,12 +160,12 @@ run_scenario("stand", out_dir={str(out)!r}, build=False, plots=False, progress=p
     (1, False, False, 10 ** 6, 1, "in-process"),
 ])
 def test_where_the_log_is_written(monkeypatch, mode, live, worker, steps, cpus, where):
-    monkeypatch.setattr(run_mod.os, "sched_getaffinity", lambda pid: set(range(cpus)))
+    monkeypatch.setattr(run_mod, "usable_cpus", lambda: cpus)
     assert log_writer(mode, live, worker, steps) == where
 
 
 def test_the_automatic_choice_keeps_a_non_posix_system_in_process(monkeypatch, tmp_path):
-    monkeypatch.setattr(run_mod.os, "sched_getaffinity", lambda pid: {0, 1})
+    monkeypatch.setattr(run_mod, "usable_cpus", lambda: 2)
     monkeypatch.setattr(run_mod.os, "name", "nt")
     assert log_writer(1, False, False, 10 ** 6) == "in-process"
     monkeypatch.setattr(lp.os, "name", "nt")

@@ -40,6 +40,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import orjson
 
+from cosim.cpus import usable_cpus
 from cosim.sweep.results import SPEC_FILE, Journal, RunRecord, ThrottledTable
 from cosim.sweep.reuse import process_reuse
 from cosim.sweep.runner import FMUCache, FMUCachePlugin, execute_case
@@ -60,10 +61,7 @@ THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 def default_workers() -> int:
     """Worker count for a local cluster: the CPUs this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not Linux
-        return max(1, os.cpu_count() or 1)
+    return usable_cpus()
 
 
 def local_cluster(n_workers: int | None = None, **kwargs: Any) -> Any:

@@ -91,15 +91,21 @@ R3PK_API void r3pk_evaluate(r3pk_contact *m)
 
 static double norm3(const double *f) { return sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]); }
 
+/* 1 if the state (x, v) of n coordinates is finite, judged as math.isfinite(x.sum()) and
+ * math.isfinite(v.sum()) judge it: a NaN or inf anywhere makes a sum non-finite */
+static int finite_state(const double *x, const double *v, int64_t n)
+{
+    double sx = 0.0, sv = 0.0;
+    for (int64_t i = 0; i < n; ++i) {
+        sx += x[i];
+        sv += v[i];
+    }
+    return isfinite(sx) && isfinite(sv);
+}
+
 R3PK_API int64_t r3pk_check(r3pk_contact *m)
 {
-    /* -1, nothing changed, for a state that is not finite (as math.isfinite(x.sum() + v.sum()) judges it) */
-    double sx = 0.0, sv = 0.0;
-    for (int64_t j = 0; j < m->n; ++j) {
-        sx += m->x[j];
-        sv += m->v[j];
-    }
-    if (!isfinite(sx + sv)) return -1;
+    if (!finite_state(m->x, m->v, m->n)) return -1; /* nothing changed for a state that is not finite */
     const int64_t k = m->k;
     const double mu = m->mu, tol = m->touch_tol;
     int all_ok = 1;
@@ -311,7 +317,7 @@ R3PK_API void r3pk_sensors_fill(const r3pk_sensors *m)
 }
 
 /* The checks at the start of every solver step (plant_exudyn/plant.py, the pre-step function): the state
- * finite (each vector's sum, as math.isfinite(x.sum()) judges it) and any joint beyond its limits. */
+ * finite (finite_state) and any joint beyond its limits. */
 typedef struct r3pk_step {
     int64_t n_system;      /* coordinates of x and v */
     int64_t n0, nj;        /* the joints: x[n0 .. n0 + nj) */
@@ -322,12 +328,7 @@ typedef struct r3pk_step {
 /* 1: x or v not finite (nothing else looked at); else 2 if a joint is beyond a limit, else 0 */
 R3PK_API int64_t r3pk_step_flags(const r3pk_step *s)
 {
-    double sx = 0.0, sv = 0.0;
-    for (int64_t i = 0; i < s->n_system; ++i) {
-        sx += s->x[i];
-        sv += s->v[i];
-    }
-    if (!isfinite(sx) || !isfinite(sv)) return 1;
+    if (!finite_state(s->x, s->v, s->n_system)) return 1;
     for (int64_t j = 0; j < s->nj; ++j) {
         const double q = s->x[s->n0 + j];
         if (q > s->upper[j] || q < s->lower[j]) return 2;
