@@ -1,8 +1,8 @@
 """Robot III pneumatics: the Modelica package (``package.mo``) and its export pipeline to C.
 
 Pipeline (``build()``, the ``pneumatics`` step of ``robot3 build``): Modelica ``JointActuator`` -> pymoca ->
-CasADi implicit DAE (:mod:`.frontend`) -> explicit ODE by causalisation -> fixed-step RK4 over 24 joints
-(:mod:`.discrete`) -> self-contained C with prefix ``r3pn_`` (:mod:`.codegen`, C API in
+CasADi implicit DAE (:mod:`.frontend`) -> explicit ODE by causalisation -> sub-steps over 24 joints
+(:mod:`.discrete`: RK4 for true PWM, an L-stable Rosenbrock step for the averaged drive) -> self-contained C with prefix ``r3pn_`` (:mod:`.codegen`, C API in
 ``c/pneumatic_actuators.h``) -> mean force vs duty and its logistic fit, checked against the controller's
 committed actuator curve (:mod:`.curve`).
 """

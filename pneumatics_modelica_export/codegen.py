@@ -1,4 +1,4 @@
-"""Export pipeline: Modelica -> pymoca -> explicit ODE -> RK4 sub-step -> self-contained C -> library.
+"""Export pipeline: Modelica -> pymoca -> explicit ODE -> sub-steps (RK4, ROS3) -> self-contained C -> library.
 
 ``export()`` writes into ``pneumatics_modelica_export/build/`` (git-ignored):
 
@@ -31,7 +31,8 @@ from controller.build_lock import build_lock as file_lock
 from controller.description import load_robot
 from controller.description.model import DEFAULT_URDF
 
-from .discrete import DiscreteModel, build_discrete, stiffness_report
+from .discrete import (API_OUTPUT_ORDER, AVERAGED_MAX_SUBSTEPS, AVERAGED_TOL, DiscreteModel, build_discrete,
+                       stiffness_report)
 from .errors import PneumaticsError
 from .frontend import PACKAGE_DIR, causalise, load_dae
 from . import cgen_interface as cgi
@@ -101,6 +102,11 @@ def _model_header(model: DiscreteModel) -> str:
         f"#define R3PN_GEN_LAMBDA_MAX {lam!r}",
         f"#define R3PN_GEN_STROKE {g['stroke']!r}",
         f"#define R3PN_GEN_N_OUT {model.output.size1_out(0)}",
+        "/* rows of r3pn_gen_output per joint */",
+        *[f"#define R3PN_GEN_ROW_{name.upper()} {k}" for k, name in enumerate(API_OUTPUT_ORDER)],
+        "/* averaged drive: largest accepted relative error estimate of a step, most sub-steps per macro step */",
+        f"#define R3PN_GEN_AVG_TOL {AVERAGED_TOL!r}",
+        f"#define R3PN_GEN_AVG_MAX_SUBSTEPS {AVERAGED_MAX_SUBSTEPS}",
         "#endif", ""])
 
 

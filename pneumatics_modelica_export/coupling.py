@@ -19,7 +19,7 @@ import numpy as np
 from controller.description import RobotDescription, load_robot
 
 from .codegen import make_model
-from .discrete import STATE_SHORT, DiscreteModel, OUTPUT_ORDER
+from .discrete import API_OUTPUT_ORDER, STATE_SHORT, DiscreteModel
 
 
 @lru_cache(maxsize=1)
@@ -31,7 +31,7 @@ def _slope_function() -> tuple[ca.Function, np.ndarray]:
     qd = ca.MX.sym("qd", n)
     duty = ca.MX.sym("duty", n)
     y = model.output(0.0, x, duty, q, qd, model.pr_default)
-    tau = y[OUTPUT_ORDER.index("tau"), :].T
+    tau = y[API_OUTPUT_ORDER.index("tau"), :].T
     jac = ca.jacobian(tau, qd)
     return ca.Function("tau_qd_slope", [x, duty, q, qd], [-ca.diag(jac)]), model.pr_default
 

@@ -38,9 +38,9 @@ NX_JOINT = 7  # p_a, m_a, p_b, m_b, s_a, s_b, m_sup (discrete.STATE_ORDER)
 #: default internal RK4 sub-step of the switching drive (s): a quarter of it resolves a PWM edge; docs/pneumatics.md
 #: gives the stiffness and accuracy argument
 DEFAULT_SUBSTEP = 2e-4
-#: default internal RK4 sub-step of the cycle-averaged drive (s): three sub-steps per 1 ms macro step, the fewest
-#: that keep RK4 stable on the fastest pressure eigenvalue (|lambda h| = 2.14 of 2.78; docs/pneumatics.md)
-DEFAULT_SUBSTEP_AVERAGED = 1e-3 / 3
+#: default internal sub-step of the cycle-averaged drive (s): one L-stable Rosenbrock step per 1 ms macro step,
+#: refined where its error estimate asks for it (pneumatics_modelica_export.discrete; docs/pneumatics.md)
+DEFAULT_SUBSTEP_AVERAGED = 1e-3
 #: JointActuator parameters that differ per joint (the linkage and the PWM carrier's phase), in this order
 JOINT_PARAMS = ("n_cyl", "a", "b", "phi0", "sgn", "pwm_phase")
 
@@ -115,7 +115,8 @@ PARAMS: tuple[Param, ...] = (
           min_open=True),
     Param(None, "substep", "s", "internal fixed RK4 sub-step of the switching drive (at most this)",
           lambda r: DEFAULT_SUBSTEP, min=0.0, max=1e-3, min_open=True),
-    Param(None, "substep_averaged", "s", "internal fixed RK4 sub-step of the cycle-averaged drive (at most this)",
+    Param(None, "substep_averaged", "s", "internal sub-step of the cycle-averaged drive (at most this; halved "
+          "while the step's error estimate exceeds its tolerance)",
           lambda r: DEFAULT_SUBSTEP_AVERAGED, min=0.0, max=1e-3, min_open=True),
     Param("switching", "drive_mode", "1", "0: cycle-averaged duty, 1: true PWM switching", lambda r: 0.0, min=0.0,
           max=1.0, integer=True),

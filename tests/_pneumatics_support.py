@@ -20,7 +20,7 @@ import numpy as np
 from controller.description import load_robot
 from pneumatics_modelica_export import clib
 from pneumatics_modelica_export.codegen import export
-from pneumatics_modelica_export.discrete import STATE_ORDER
+from pneumatics_modelica_export.discrete import STATE_ORDER, build_discrete
 from pneumatics_modelica_export.frontend import causalise, load_dae
 from pneumatics_modelica_export.modelica_data import global_params, joint_params
 
@@ -42,6 +42,12 @@ def _dae():
 @functools.lru_cache(maxsize=1)
 def _ode():
     return causalise(_dae())
+
+
+@functools.lru_cache(maxsize=1)
+def discrete_model():
+    """The discretised model (the CasADi functions the C is generated from), default parameters."""
+    return build_discrete(_ode(), ROBOT)
 
 
 @functools.lru_cache(maxsize=4)

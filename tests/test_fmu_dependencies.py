@@ -78,8 +78,8 @@ def test_pneumatics_initial_unknowns_list_every_known_that_changes_them(version)
             new = 1.0 - st
         else:
             new = st * 1.02 + (0.01 if k.causality == "input" else 0.0)
-            if k.max is not None and new > float(k.max):
-                new = st * 0.98 - 0.01
+            if k.max is not None and new > float(k.max):  # a start at its maximum is moved down
+                new = st * 0.98 - (0.01 if k.causality == "input" else 0.0)
             if k.min is not None and new < float(k.min):
                 new = float(k.min)
         y = _initial_outputs(version, {k.name: new})

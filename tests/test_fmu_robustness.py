@@ -211,9 +211,10 @@ def test_null_instance_is_an_error_not_a_crash(version):
 
 @pytest.mark.parametrize("version", [2, 3])
 def test_parameters_the_model_rejects_fail_initialisation_with_the_reason(version):
-    """substep within the table's range but beyond the model's RK4 stability limit (checked by r3pn_init)."""
+    """The switching drive's substep within the table's range but beyond the model's RK4 stability limit
+    (checked by r3pn_init)."""
     inst = Instance("PneumaticActuators", version)
-    _expect_error(inst, lambda: inst.init({"substep": 1e-3}), match="substep")
+    _expect_error(inst, lambda: inst.init({"substep": 1e-3, "drive_mode": 1}), match="substep")
     inst.fmu.reset()  # recoverable: reset, keep the default sub-step
     inst.init()
     inst.step(1e-3)

@@ -26,11 +26,15 @@ SUP_ATM, SUP_PS = ROBOT.supply.atmosphere, ROBOT.supply.pressure_abs
                                          ("heat_capacity_ratio", 2.0), ("drive_mode", 3),
                                          ("valve_delay_open", 1e-5), ("valve_delay_close", 0.0)])
 def test_bad_parameters_fail_at_init_with_a_named_message(field, value):
+    # a valve lag shorter than the switching drive's RK4 sub-step is refused there; the averaged drive solves
+    # the lag exactly and accepts it (test_averaged_drive_accepts_short_valve_lags)
+    mode = clib.MODE_SWITCHING if (field, value) == ("valve_delay_open", 1e-5) else clib.MODE_AVERAGED
     with pytest.raises(PneumaticsParameterError, match=f"r3pn_params.{field}"):
-        clib.Actuators(library(), **{field: value})
+        clib.Actuators(library(), **{"drive_mode": mode, field: value})
     lib = library()
     p = clib.Params()
     lib.r3pn_params_default(ct.byref(p))
+    p.drive_mode = mode
     setattr(p, field, value)
     s = clib.state_type(lib)()
     assert lib.r3pn_init(ct.byref(s), ct.byref(p)) == -2  # R3PN_ERR_PARAM
@@ -38,14 +42,26 @@ def test_bad_parameters_fail_at_init_with_a_named_message(field, value):
 
 
 def test_substep_too_large_for_the_pressure_dynamics_is_rejected():
-    # a 7x smaller dead volume: |lambda| about 4.5e4 1/s, both default sub-steps beyond |lambda h| <= 2.5
+    # a 7x smaller dead volume: |lambda| about 4.5e4 1/s, the switching drive's sub-step beyond |lambda h| <= 2.5
     with pytest.raises(PneumaticsParameterError, match=r"r3pn_params\.substep = .*dead_volume") as e:
-        clib.Actuators(library(), dead_volume=5e-7)
+        clib.Actuators(library(), dead_volume=5e-7, drive_mode=clib.MODE_SWITCHING)
     lam = float(str(e.value).rsplit("about ", 1)[1].split()[0])
     assert lam == pytest.approx(6.4e3 * 3.5e-6 / 5e-7, rel=0.02)  # the closed form of docs/pneumatics.md
-    with pytest.raises(PneumaticsParameterError, match=r"r3pn_params\.substep_averaged = .*dead_volume"):
-        clib.Actuators(library(), dead_volume=5e-7, substep=2e-5)
-    clib.Actuators(library(), dead_volume=5e-7, substep=2e-5, substep_averaged=0.99 * 2.5 / lam)
+    clib.Actuators(library(), dead_volume=5e-7, substep=0.99 * 2.5 / lam, drive_mode=clib.MODE_SWITCHING)
+    # the averaged drive's L-stable step has no such limit (its accuracy: test_pneumatics_reference)
+    clib.Actuators(library(), dead_volume=5e-7)
+
+
+def test_averaged_drive_accepts_short_valve_lags():
+    """The averaged drive advances the spools by their exact solution s(t) = c + (s0 - c) exp(-t / tau):
+    after a duty step from 0.5 to 1 held for 1 ms, s = 1 - 0.5 exp(-1 ms / tau), also for a lag far below the
+    step."""
+    for tau in (1e-5, 3e-3):
+        act = clib.Actuators(library(), valve_delay_open=tau, valve_delay_close=tau)
+        act.step(1.0, Q_MID, 0.0, 1e-3)
+        s_a, s_b = act.x[:, 4], act.x[:, 5]
+        assert np.allclose(s_a, 1 - 0.5 * np.exp(-1e-3 / tau), rtol=0, atol=1e-14)
+        assert np.allclose(s_b, 0.5 * np.exp(-1e-3 / tau), rtol=0, atol=1e-14)
 
 
 def test_non_finite_state_is_rolled_back_and_flagged():

@@ -54,10 +54,10 @@ def _table() -> tuple[FmuVariable, ...]:
 
 TABLE = _table()
 
-#: FMU output (``interface.OUTPUTS``) -> row of the exported model's output function (``discrete.OUTPUT_ORDER``)
+#: FMU output (``interface.OUTPUTS``) -> row of the exported model's output function (``discrete.API_OUTPUT_ORDER``)
 _MODEL_ROW = {"tau": "tau", "p_a": "p_a", "p_b": "p_b", "force": "F", "x": "x", "air_used": "m_supply"}
-#: r3pn_init's settling step is min(1 ms, 1 / lambda(C, kappa, T, V_dead), valve lags)
-#: (pneumatic_actuators.c, r3pn_init and r3pn_lambda_estimate): these parameters shape the settled state too
+#: r3pn_init settles for 1 s with the averaged drive's step at 1 ms (pneumatic_actuators.c): the parameters of the
+#: pressure dynamics and the valve lags shape how far it settles, so the settled state is declared to depend on them
 _SETTLE_STEP_PARAMS = ("sonic_conductance", "heat_capacity_ratio", "temperature", "dead_volume", "valve_delay_open",
                        "valve_delay_close")
 
@@ -79,7 +79,7 @@ def initial_dependencies() -> dict[str, tuple[str, ...]]:
 
     from pneumatics_modelica_export import interface as pitf
     from pneumatics_modelica_export.codegen import make_model
-    from pneumatics_modelica_export.discrete import OUTPUT_ORDER
+    from pneumatics_modelica_export.discrete import API_OUTPUT_ORDER
 
     model, _ = make_model()
     param = [pitf.name_of(k) for k in pitf.RUNTIME]  # FMU parameter of each entry of the model's pr vector
@@ -95,7 +95,7 @@ def initial_dependencies() -> dict[str, tuple[str, ...]]:
     jac = {a: pattern(y, a) for a in ("x", *inputs, "pr")}
     out: dict[str, tuple[str, ...]] = {}
     for name, row in _MODEL_ROW.items():
-        r0 = OUTPUT_ORDER.index(row)
+        r0 = API_OUTPUT_ORDER.index(row)
         for j in range(pitf.N_JOINTS):
             r = r0 + n_rows * j
             deps = {element_names(a, pitf.N_JOINTS)[i] for a in inputs for i in np.flatnonzero(jac[a][r])}

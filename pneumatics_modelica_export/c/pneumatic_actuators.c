@@ -43,11 +43,12 @@ static double r3pn_lambda_estimate(const r3pn_params *p)
            (d.dead_volume / p->dead_volume);
 }
 
-/* Largest |lambda h| accepted for a sub-step h: RK4 is stable on the negative real axis up to 2.785; the margin
- * covers the estimate's scaling of lambda from the exported value (r3pn_lambda_estimate). */
+/* Largest |lambda h| accepted for a sub-step h of the switching drive's RK4: stable on the negative real axis up
+ * to 2.785; the margin covers the estimate's scaling of lambda from the exported value (r3pn_lambda_estimate).
+ * The averaged drive's Rosenbrock step is L-stable and solves the spool lag exactly: no such limit. */
 #define R3PN_LAMBDA_H_MAX 2.5
 
-/* The checks of one sub-step (the switching drive's substep or the averaged drive's substep_averaged). */
+/* The RK4 stability checks of the switching drive's sub-step. */
 static int r3pn_substep_error(const r3pn_params *p, const char *field, double h, char *msg, unsigned long len)
 {
     double lam = r3pn_lambda_estimate(p);
@@ -78,24 +79,25 @@ static int r3pn_substep_error(const r3pn_params *p, const char *field, double h,
 
 int r3pn_param_error(const r3pn_params *p, char *msg, unsigned long len)
 {
-    int rc;
     if (!p) return R3PN_ERR_NULL;
     if (msg && len > 0) msg[0] = '\0';
     if (r3pn_itf_check(p, msg, len) != 0) return R3PN_ERR_PARAM; /* the interface table's ranges */
-    rc = r3pn_substep_error(p, "substep", p->substep, msg, len);
-    if (rc != R3PN_OK) return rc;
-    return r3pn_substep_error(p, "substep_averaged", p->substep_averaged, msg, len);
+    /* only the drive in use is checked: the switching drive's RK4 sub-step is not used in averaged mode */
+    if (p->drive_mode != R3PN_MODE_SWITCHING) return R3PN_OK;
+    return r3pn_substep_error(p, "substep", p->substep, msg, len);
 }
 
-/* One RK4 sub-step of all joints: x <- substep(t, x, duty, q, qd, h); in averaged mode (pr packed with
- * drive mode R3PN_MODE_AVERAGED) the generated variant that evaluates the time-independent right-hand side
- * once per RK4 stage. */
+/* One sub-step of all joints: x <- substep(t, x, duty, q, qd, h). The switching drive's RK4; in averaged mode
+ * (pr packed with drive mode R3PN_MODE_AVERAGED) the Rosenbrock step, whose largest relative error estimate
+ * over the joints is added to *err_max (err_max may be NULL for the switching drive). */
 static int r3pn_substep(r3pn_state *s, double t, const double *duty, const double *q, const double *qd,
-                        double h, const double *pr, int mode)
+                        double h, const double *pr, int mode, double *err_max)
 {
     const casadi_real *arg[R3PN_MAX_ARG];
     casadi_real *res[R3PN_MAX_ARG];
     double xn[R3PN_NX];
+    double err[R3PN_N_JOINTS];
+    int i;
     arg[0] = &t;
     arg[1] = s->x;
     arg[2] = duty;
@@ -104,10 +106,16 @@ static int r3pn_substep(r3pn_state *s, double t, const double *duty, const doubl
     arg[5] = &h;
     arg[6] = pr;
     res[0] = xn;
+    res[1] = err;
     if (mode == R3PN_MODE_SWITCHING) {
         if (r3pn_gen_substep(arg, res, s->iw, s->w, 0) != 0) return R3PN_ERR_INTERNAL;
     } else {
         if (r3pn_gen_substep_avg(arg, res, s->iw, s->w, 0) != 0) return R3PN_ERR_INTERNAL;
+        if (err_max && *err_max == *err_max) {
+            for (i = 0; i < R3PN_N_JOINTS; ++i) {
+                if (err[i] != err[i] || err[i] > *err_max) *err_max = err[i]; /* a NaN sticks */
+            }
+        }
     }
     memcpy(s->x, xn, sizeof xn);
     return R3PN_OK;
@@ -154,16 +162,13 @@ int r3pn_init(r3pn_state *s, const r3pn_params *p)
         s->duty_hold[i] = 0.5;
         s->q_hold[i] = 0.0;
     }
-    /* settle to the cycle-averaged equilibrium of duty 0.5 with the model itself */
+    /* settle to the cycle-averaged equilibrium of duty 0.5 with the model itself: the averaged drive's
+     * Rosenbrock step is L-stable, and an equilibrium of the model is a fixed point of it for any step */
     r3pn_itf_pack(p, R3PN_MODE_AVERAGED, pr);
-    /* only the steady state matters here: the largest RK4-stable step (lambda h <= 1, h <= valve lags) */
     hs = 1e-3;
-    if (r3pn_lambda_estimate(p) * hs > 1.0) hs = 1.0 / r3pn_lambda_estimate(p);
-    if (hs > p->valve_delay_open) hs = p->valve_delay_open;
-    if (hs > p->valve_delay_close) hs = p->valve_delay_close;
     n = (int)ceil(R3PN_INIT_SETTLE_TIME / hs);
     for (i = 0; i < n; ++i) {
-        rc = r3pn_substep(s, 0.0, duty, q, qd, hs, pr, R3PN_MODE_AVERAGED);
+        rc = r3pn_substep(s, 0.0, duty, q, qd, hs, pr, R3PN_MODE_AVERAGED, NULL);
         if (rc != R3PN_OK) return rc;
     }
     for (i = 0; i < R3PN_N_JOINTS; ++i) {
@@ -244,14 +249,14 @@ static int r3pn_write_outputs(r3pn_state *s, const double *duty, const double *q
     res[0] = y;
     if (r3pn_gen_output(arg, res, s->iw, s->w, 0) != 0) return R3PN_ERR_INTERNAL;
     for (i = 0; i < R3PN_N_JOINTS; ++i) {
-        const double *yi = y + R3PN_GEN_N_OUT * i; /* tau p_a p_b F x mdot_a mdot_b V_a V_b m_supply */
-        out->tau[i] = yi[0];
-        out->p_a[i] = yi[1];
-        out->p_b[i] = yi[2];
-        out->force[i] = yi[3];
-        out->x[i] = yi[4];
-        out->air_used[i] = yi[9];
-        if (yi[4] < 0.0 || yi[4] > R3PN_GEN_STROKE) flags |= R3PN_FLAG_END_STOP;
+        const double *yi = y + R3PN_GEN_N_OUT * i;
+        out->tau[i] = yi[R3PN_GEN_ROW_TAU];
+        out->p_a[i] = yi[R3PN_GEN_ROW_P_A];
+        out->p_b[i] = yi[R3PN_GEN_ROW_P_B];
+        out->force[i] = yi[R3PN_GEN_ROW_F];
+        out->x[i] = yi[R3PN_GEN_ROW_X];
+        out->air_used[i] = yi[R3PN_GEN_ROW_M_SUPPLY];
+        if (out->x[i] < 0.0 || out->x[i] > R3PN_GEN_STROKE) flags |= R3PN_FLAG_END_STOP;
     }
     out->flags = flags;
     return R3PN_OK;
@@ -277,15 +282,24 @@ int r3pn_step(r3pn_state *s, const r3pn_input *in, double h, r3pn_output *out)
     hs = s->par.drive_mode == R3PN_MODE_SWITCHING ? s->par.substep : s->par.substep_averaged;
     n = (int)ceil(h / hs - 1e-9);
     if (n < 1) n = 1;
-    hs = h / n;
-    for (k = 0; k < n; ++k) {
-        double tk = t0 + k * hs;
-        for (i = 0; i < R3PN_N_JOINTS; ++i) qk[i] = q[i] + qd[i] * (k * hs);
-        rc = r3pn_substep(s, tk, duty, qk, qd, hs, pr, s->par.drive_mode);
-        if (rc != R3PN_OK) {
-            memcpy(s->x, x0, sizeof x0);
-            return rc;
+    for (;;) {
+        double err = 0.0;
+        hs = h / n;
+        for (k = 0; k < n; ++k) {
+            double tk = t0 + k * hs;
+            for (i = 0; i < R3PN_N_JOINTS; ++i) qk[i] = q[i] + qd[i] * (k * hs);
+            rc = r3pn_substep(s, tk, duty, qk, qd, hs, pr, s->par.drive_mode, &err);
+            if (rc != R3PN_OK) {
+                memcpy(s->x, x0, sizeof x0);
+                return rc;
+            }
         }
+        /* averaged drive: the macro step again with twice the sub-steps while the error estimate is too large
+         * (a non-finite estimate too: the state check below then rolls back what is left) */
+        if (s->par.drive_mode == R3PN_MODE_SWITCHING || err <= R3PN_GEN_AVG_TOL || 2 * n > R3PN_GEN_AVG_MAX_SUBSTEPS)
+            break;
+        memcpy(s->x, x0, sizeof x0);
+        n *= 2;
     }
     for (i = 0; i < R3PN_NX; ++i) {
         if (!r3pn_finite(s->x[i])) {

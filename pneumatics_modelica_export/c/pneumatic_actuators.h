@@ -65,12 +65,13 @@ typedef struct {
     long long iw[R3PN_WORK_INTS];
 } r3pn_state;
 
-/* Fill p with the defaults of the robot description (averaged mode; sub-steps 0.2 ms switching, 1/3 ms
+/* Fill p with the defaults of the robot description (averaged mode; sub-steps 0.2 ms switching, 1 ms
  * averaged). */
 void r3pn_params_default(r3pn_params *p);
 
-/* Check p (the interface table's ranges, then for both sub-steps, substep and substep_averaged: valve delays
- * >= the sub-step, and the sub-step within RK4 stability of the fastest pressure eigenvalue, |lambda h| <= 2.5);
+/* Check p (the interface table's ranges, then in the switching drive for its RK4 sub-step, substep: valve delays
+ * >= the sub-step, and the sub-step within RK4 stability of the fastest pressure eigenvalue, |lambda h| <= 2.5;
+ * the averaged drive's Rosenbrock step has no such limit);
  * returns R3PN_OK or R3PN_ERR_PARAM. If msg is not NULL, a message
  * naming the bad field and its valid range is written to it (at most len bytes, NUL-terminated). */
 int r3pn_param_error(const r3pn_params *p, char *msg, unsigned long len);
@@ -83,8 +84,10 @@ int r3pn_init(r3pn_state *s, const r3pn_params *p);
  * Returns R3PN_ERR_ARG if a pressure is not finite or <= 0. */
 int r3pn_set_pressures(r3pn_state *s, const double p_a[R3PN_N_JOINTS], const double p_b[R3PN_N_JOINTS]);
 
-/* Advance by the macro step h (s, > 0) with internal fixed sub-steps of at most par.substep (switching drive)
- * or par.substep_averaged (cycle-averaged drive), and write the outputs at the end of the step. */
+/* Advance by the macro step h (s, > 0) with internal sub-steps: fixed RK4 sub-steps of at most par.substep
+ * (switching drive); Rosenbrock sub-steps of at most par.substep_averaged (cycle-averaged drive), the macro step
+ * repeated with twice the sub-steps while their error estimate exceeds R3PN_GEN_AVG_TOL (relative chamber
+ * pressure), up to R3PN_GEN_AVG_MAX_SUBSTEPS; then write the outputs at the end of the step. */
 int r3pn_step(r3pn_state *s, const r3pn_input *in, double h, r3pn_output *out);
 
 /* Outputs for the current state and input, without advancing (e.g. at FMU initialisation). */

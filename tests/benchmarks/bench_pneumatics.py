@@ -113,13 +113,13 @@ def main() -> None:
         t2 = time.perf_counter()
         compile_library(tmp / "gen", tmp)
         t3 = time.perf_counter()
-    print(f"export: Modelica->pymoca->explicit ODE->RK4 {t_front:.2f} s, C generation {t2 - t1:.3f} s, "
+    print(f"export: Modelica->pymoca->explicit ODE->sub-steps {t_front:.2f} s, C generation {t2 - t1:.3f} s, "
           f"compilation {t3 - t2:.2f} s, total {t3 - t0:.2f} s")
     st = stiffness_report(model)
     print(f"stiffness: |lambda|max {st['lambda_max']:.0f} 1/s (tau {st['tau_fast'] * 1e3:.3f} ms), "
           f"RK4 stable sub-step < {st['rk4_h_limit'] * 1e3:.3f} ms; default sub-steps "
           f"{DEFAULT_SUBSTEP * 1e3:.3f} ms switching (|lambda h| {st['lambda_max'] * DEFAULT_SUBSTEP:.2f}), "
-          f"{DEFAULT_SUBSTEP_AVERAGED * 1e3:.3f} ms averaged (|lambda h| "
+          f"{DEFAULT_SUBSTEP_AVERAGED * 1e3:.3f} ms averaged (L-stable Rosenbrock step, |lambda h| "
           f"{st['lambda_max'] * DEFAULT_SUBSTEP_AVERAGED:.2f})")
 
     res = export()
@@ -161,6 +161,51 @@ def main() -> None:
         err = np.max(np.abs(xc[:, [0, 2]] - xr[:, [0, 2]]) / xr[:, [0, 2]])
         print(f"switching, duties 0.3337/0.7123 (edges off the grid), sub-step {sub * 1e3:.2f} ms: "
               f"max pressure error vs CVODES {err * 100:.3f} %")
+    averaged_accuracy(model)
+
+
+#: averaged-drive accuracy cases: (what, joint, q0 offset from mid-stroke (rad), qd (rad/s), duty segments)
+_STEPS = [(0.04, 0.0), (0.10, 1.0), (0.16, 0.3), (0.22, 0.7), (0.26, 0.55)]
+_HARD = [(0.03, 0.02), (0.08, 0.97), (0.12, 0.02), (0.17, 0.97), (0.2, 0.5)]
+ACCURACY_CASES = (
+    ("LF_cf (two cylinders), blocked at mid-stroke", 3, 0.0, 0.0, _STEPS),
+    ("LF_ft swinging through mid-stroke at 1 rad/s", 4, -0.13, 1.0, _STEPS),
+    ("LF_bcz (one cylinder), blocked at mid-stroke", 0, 0.0, 0.0, _HARD),
+    ("LF_bcz, cap chamber at its dead volume", 0, -0.667, 0.0, _HARD),
+    ("LF_bcz, driven into its end stop at 3 rad/s", 0, -0.45, -3.0, _HARD),
+)
+
+
+def averaged_accuracy(model) -> None:
+    """Largest relative chamber-pressure error of the averaged drive against CVODES: the C API (its Rosenbrock
+    step with the error-estimate refinement, at two sub-step bounds) beside the RK4 step of the switching
+    drive run with the averaged duty at 1/3 ms (the averaged drive's earlier method), evaluated in CasADi."""
+    from _pneumatics_support import Q_MID, c_run, reference_run
+    from pneumatics_modelica_export.interface import RUNTIME
+
+    pr = model.pr_default.copy()
+    pr[list(RUNTIME).index("switching")] = 0.0  # pr_default is the averaged drive already; said explicitly
+    print("averaged drive, max relative pressure error vs CVODES: C 1 ms | C 0.5 ms | RK4 1/3 ms")
+    for what, joint, dq, qd, segs in ACCURACY_CASES:
+        q0 = Q_MID[joint] + dq
+        errs = []
+        for sub in (1e-3, 5e-4):
+            tc, xc, _ = c_run(joint, segs, q0, qd, clib.MODE_AVERAGED, substep_averaged=sub)
+            tr, xr = reference_run(joint, xc[0], segs, q0, qd, switching=False)
+            errs.append(np.max(np.abs(xc[:, [0, 2]] - xr[:, [0, 2]]) / xr[:, [0, 2]]))
+        x, xs, t, k = xc[0].copy(), [xc[0].copy()], 0.0, 0
+        for t_end, duty in segs:
+            for _ in range(int(round((t_end - t) / 1e-3))):
+                for j in range(3):
+                    tj = k * 1e-3 + j * 1e-3 / 3
+                    x = np.array(model.joint_substep(tj, x, duty, q0 + qd * tj, qd, 1e-3 / 3, model.pj[:, joint],
+                                                     pr)).ravel()
+                xs.append(x.copy())
+                k += 1
+            t = t_end
+        xs = np.array(xs)
+        errs.append(np.max(np.abs(xs[:, [0, 2]] - xr[:, [0, 2]]) / xr[:, [0, 2]]))
+        print(f"  {what}: " + " | ".join(f"{e:.1e}" for e in errs))
 
 
 if __name__ == "__main__":
