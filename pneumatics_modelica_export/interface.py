@@ -200,6 +200,8 @@ FLAGS: tuple[Flag, ...] = (
     Flag("NAN_INPUT", 0x2, "some input was NaN/Inf and was replaced"),
     Flag("STATE_RESET", 0x4, "the step produced a non-finite state; it was rolled back"),
     Flag("END_STOP", 0x8, "some piston is beyond its stroke (end-stop force active)"),
+    Flag("ACCURACY_LIMIT", 0x10, "averaged drive: the step's error estimate stayed above its tolerance at the most "
+         "sub-steps; the result was kept"),
 )
 
 

@@ -270,3 +270,28 @@ def test_c_checks_and_python_validation_are_the_same_table():
                 assert not c_ok and text.startswith(f"r3pn_params.{p.api} ="), (p.api, value, text)
             checked += 1
     assert checked >= 3 * len([p for p in pitf.API if p.min is not None])
+
+
+def _fast_strokes(h: float, qd: float = 20.0, duration: float = 0.06) -> tuple[int, bool]:
+    """Steps of h with every piston swung at qd through +-0.5 rad about mid-stroke (beyond its stroke ends)
+    and the duty switching between 0 and 1 every 10 ms; returns the steps flagged ACCURACY_LIMIT and
+    whether the state stayed finite."""
+    act = clib.Actuators(library())
+    q, flagged = Q_MID.copy(), 0
+    for k in range(int(round(duration / h))):
+        out = act.step(1.0 if int(k * h / 0.01) % 2 else 0.0, q, qd, h)
+        flagged += bool(out.flags & clib.FLAG_ACCURACY_LIMIT)
+        q = q + qd * h
+        if abs(q[0] - Q_MID[0]) > 0.5:
+            qd = -qd
+    return flagged, bool(np.all(np.isfinite(act.x)))
+
+
+def test_averaged_step_flags_an_estimate_it_cannot_refine():
+    """A 10 ms macro step starts with 10 sub-steps of 1 ms and cannot double them within the limit of 16:
+    where its error estimate is too large the result is kept and flagged; at 1 ms steps the same motion is
+    refined and never flagged."""
+    flagged, finite = _fast_strokes(1e-2)
+    assert flagged > 0 and finite
+    flagged, finite = _fast_strokes(1e-3)
+    assert flagged == 0 and finite

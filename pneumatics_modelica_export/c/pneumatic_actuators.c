@@ -296,8 +296,11 @@ int r3pn_step(r3pn_state *s, const r3pn_input *in, double h, r3pn_output *out)
         }
         /* averaged drive: the macro step again with twice the sub-steps while the error estimate is too large
          * (a non-finite estimate too: the state check below then rolls back what is left) */
-        if (s->par.drive_mode == R3PN_MODE_SWITCHING || err <= R3PN_GEN_AVG_TOL || 2 * n > R3PN_GEN_AVG_MAX_SUBSTEPS)
+        if (s->par.drive_mode == R3PN_MODE_SWITCHING || err <= R3PN_GEN_AVG_TOL) break;
+        if (2 * n > R3PN_GEN_AVG_MAX_SUBSTEPS) {
+            flags |= R3PN_FLAG_ACCURACY_LIMIT;
             break;
+        }
         memcpy(s->x, x0, sizeof x0);
         n *= 2;
     }
