@@ -182,11 +182,11 @@ PARAMS: tuple[Signal, ...] = (
            "than this above its target and has stopped descending", 0.004, 0.0005, 0.05),
     Signal("touchdown_press_force", 1, "N", "least downward force of the swing spring on a descending swing "
            "foot once its target has come down past it (the descent half of the swing and after): more than the "
-           "legs' piston friction holds, so a foot that stops is held by the ground, not by friction; 0 = off",
-           0.0, 0.0, 200.0),
+           "legs' piston friction holds, so a foot that stops is held by the ground, not by friction; 0 = off "
+           "(docs/walking.md: why 25 N)", 25.0, 0.0, 200.0),
     Signal("touchdown_press_time", 1, "s", "touch-down evidence counts only this long after the swing's apex: "
            "the least press must first be built by the actuators (their lag) and have turned the foot down; 0 = from "
-           "the apex", 0.0, 0.0, 1.0),
+           "the apex (docs/walking.md: why 0.06 s)", 0.06, 0.0, 1.0),
     Signal("touchdown_descent_rate", 1, "m/s", "after the swing time without contact the target keeps "
            "descending at this rate (late touch-down)", 0.05, 0.001, 1.0),
     Signal("touchdown_depth_max", 1, "m", "deepest target below the expected ground; reached without contact "

@@ -98,6 +98,27 @@ def _integral(prev, increment, limit, on):
     return ca.fmin(ca.fmax(raw, -limit), limit), ca.mmax(ca.fabs(raw) - limit) > 0
 
 
+def _to_heading(v, cy, sy):
+    """A vector in N expressed in the heading frame H (N turned about z by the yaw with cosine ``cy`` and sine
+    ``sy``): Rz(yaw)^T v."""
+    return ca.vertcat(cy * v[0] + sy * v[1], -sy * v[0] + cy * v[1], v[2])
+
+
+def _from_heading(v, cy, sy):
+    """A vector in H expressed in N: Rz(yaw) v."""
+    return ca.vertcat(cy * v[0] - sy * v[1], sy * v[0] + cy * v[1], v[2])
+
+
+def _points_to_heading(p, cy, sy):
+    """3 x k points in N expressed in H (:func:`_to_heading` per column)."""
+    return ca.vertcat(cy * p[0, :] + sy * p[1, :], -sy * p[0, :] + cy * p[1, :], p[2, :])
+
+
+def _rz(cy, sy):
+    """Rz(yaw), H -> N, from the yaw's cosine and sine."""
+    return ca.vertcat(ca.horzcat(cy, -sy, 0), ca.horzcat(sy, cy, 0), ca.horzcat(0, 0, 1))
+
+
 def _wrap(a):
     """a wrapped to [-pi, pi) (exactly a inside; no sine, cosine or atan2)."""
     return a - 2 * np.pi * ca.floor((a + np.pi) / (2 * np.pi))
@@ -286,12 +307,20 @@ class _Stages:
         # dampers act on the velocity error and m_online r'' drives the body along the prefiltered path
         ff = P["cmd_ff"]
         rdd = P["cmd_omega"] ** 2 * (U["pose_cmd"] - r_next) - 2 * P["cmd_omega"] * rd_next
-        force = (scale * (P["Kp"] * e_pos - P["Kd"] * (v_lin - ff * rd_ff[:3])) + ff * m_online * rdd[:3]
+        # the springs and dampers act along the body's heading axes H (N turned by the estimated yaw): their
+        # gains are per body axis (x along the body, roll about it), and roll and pitch are angles about H's
+        # axes. F and M are in N (the odometry frame's axes, the frame of the contact points), so the heading
+        # frame's parts are turned into N; in N itself a roll spring would act about the world's x axis, which
+        # at 90 deg of yaw is the body's pitch axis: no restoring moment, a circulatory one (docs/controller.md)
+        cy, sy = pe["odo"][3], pe["odo"][4]  # cos and sin of the estimated yaw
+        force_h = scale * (P["Kp"] * _to_heading(e_pos, cy, sy) - P["Kd"] * _to_heading(v_lin - ff * rd_ff[:3], cy, sy))
+        force = (_from_heading(force_h, cy, sy) + ff * m_online * rdd[:3]
                  + ca.vertcat(xyi_next, weight_force + zi_next))
         # whole-robot COM moment feed-forward: sum p x f must balance the supported weight at the COM
         com_b = robot_com(robot, chains)
         m_ff = ca.cross(ca.mtimes(R, com_b), ca.vertcat(0, 0, m_online * self.g))
-        moment = P["Kr"] * e_att - P["Cr"] * (omega - ff * rd_ff[3:]) + P["gravity_comp"] * m_ff + ai_next
+        moment_h = P["Kr"] * e_att - P["Cr"] * (_to_heading(omega, cy, sy) - ff * rd_ff[3:]) + ai_next
+        moment = _from_heading(moment_h, cy, sy) + P["gravity_comp"] * m_ff
         fz_floor = ca.fmax(P["Fz_min"], FZ_ABS_MIN)
         fz_low = force[2] < fz_floor
         fz = ca.fmax(force[2], fz_floor)
@@ -313,7 +342,7 @@ class _Stages:
                         # (exactly, not up to the rounding of R n_B)
                         terrain_normal=ca.if_else(w_imu > 0, pe["terrain_normal"], ca.DM([0.0, 0.0, 1.0])),
                         att_feet=pe["att_feet"],
-                        int_limited=int_limited, force=force_c, moment=moment, fz_low=fz_low, zbar=zbar,
+                        int_limited=int_limited, force=force_c, moment=moment, fz_low=fz_low, zbar=zbar, cy=cy, sy=sy,
                         cop_req=cop_req, n_star=n_star, lo=lo, hi=hi, wsum=wsum, feet_b=feet_b,
                         foot_target=ca.reshape(gs["target"], 18, 1), gait_limited=gs["limited"],
                         gait_missed=gs["missed"], gait_mem=ca.vertcat(*[gs["mem"][k] for k in GAIT_MEMORY]),
@@ -331,17 +360,24 @@ class _Stages:
         any_stance = ctx["wsum"] > 1e-9
         n, cop, cop_err, clamped = select_vertical(x1, x1h, hard_ok, ctx["pts"], ctx["n_star"], ctx["lo"],
                                                    ctx["hi"], ctx["cop_req"], any_stance)
-        # the friction pyramid about the terrain normal the feet give (level ground with the feet alone)
-        c_mid, c_half = friction_box(P["mu"], ctx["terrain_normal"])
+        # the horizontal directions c are planned in the heading frame H (N turned by the estimated yaw): the
+        # friction pyramid is a box in c, not invariant under a turn about the vertical, so in N a robot would
+        # plan another distribution for every heading; in H it plans the same one (the vertical QP is
+        # invariant and stays in N). The pyramid about the terrain normal the feet give (level ground with the
+        # feet alone)
+        cy, sy = ctx["cy"], ctx["sy"]
+        pts_h = _points_to_heading(ctx["pts"], cy, sy)
+        c_mid, c_half = friction_box(P["mu"], _to_heading(ctx["terrain_normal"], cy, sy))
         c_lo, c_hi = c_mid - c_half, c_mid + c_half
         f_max = force_limit(P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
-        c_bn = ctx["R"].T
-        cstar = ca.vertcat(*[cstar_kernel(robot, leg, self.calls)(ctx["jc"][:, leg.q_slice], c_bn,
+        c_bh = ca.mtimes(ctx["R"].T, _rz(cy, sy))  # H -> B
+        cstar = ca.vertcat(*[cstar_kernel(robot, leg, self.calls)(ctx["jc"][:, leg.q_slice], c_bh,
                                                                    ctx["arms"][leg.q_slice], f_max, c_mid, c_half)
                              for leg in robot.legs])
-        ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=clamped, c_lo=c_lo, c_hi=c_hi, cstar=cstar))
-        qp2 = horizontal_qp_data(ctx["pts"], n, ctx["zbar"], cstar, c_lo, c_hi, ctx["force"], ctx["moment"],
-                                 ctx["force"][2])
+        force_h, moment_h = _to_heading(ctx["force"], cy, sy), _to_heading(ctx["moment"], cy, sy)
+        ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=clamped, c_lo=c_lo, c_hi=c_hi, cstar=cstar,
+                        pts_h=pts_h, c_bh=c_bh, force_h=force_h, moment_h=moment_h))
+        qp2 = horizontal_qp_data(pts_h, n, ctx["zbar"], cstar, c_lo, c_hi, force_h, moment_h, ctx["force"][2])
         return StageOut(ctx, qp2)
 
     def to_outputs(self, ctx, x2, parts=False):
@@ -352,18 +388,22 @@ class _Stages:
         U = _split(ctx["us"], itf.INPUTS)
         P = _split(ctx["ps"], itf.PARAMS)
         M = _split(ctx["m"], itf.MEMORY)
-        c = x2[:HORIZONTAL_DIRECTIONS] * (ctx["wsum"] > 1e-9) + ctx["cstar"] * (ctx["wsum"] <= 1e-9)
+        c_h = x2[:HORIZONTAL_DIRECTIONS] * (ctx["wsum"] > 1e-9) + ctx["cstar"] * (ctx["wsum"] <= 1e-9)  # in H
         n = ctx["n"]
-        slack = friction_slack(c, ctx["c_lo"], ctx["c_hi"])
+        slack = friction_slack(c_h, ctx["c_lo"], ctx["c_hi"])
         fz = ctx["force"][2]
-        f = leg_forces(n, c, fz)
-        fsum, msum = wrench_of(ctx["pts"], f)
+        f = leg_forces(n, c_h, fz)  # in H
+        fsum, msum = wrench_of(ctx["pts_h"], f)
         any_stance = ctx["wsum"] > 1e-9
-        res_f = ca.norm_2(fsum - ctx["force"]) * any_stance
-        res_m = ca.norm_2(msum - ctx["moment"]) * any_stance
+        res_f = ca.norm_2(fsum - ctx["force_h"]) * any_stance
+        res_m = ca.norm_2(msum - ctx["moment_h"]) * any_stance
+        cy, sy = ctx["cy"], ctx["sy"]
+        c = ca.vertcat(*[ca.vertcat(cy * c_h[2 * l] - sy * c_h[2 * l + 1], sy * c_h[2 * l] + cy * c_h[2 * l + 1])
+                         for l in range(6)])  # the output's directions in N
         # --- step 8: torques
         R = ctx["R"]
         c_bn = R.T
+        c_bh = ctx["c_bh"]
         q, qd = U["q"], U["qd"]
         g_b = ca.mtimes(c_bn, ca.DM([0, 0, -self.g]))  # gravity in B: leg-gravity torques J_m^T g_B
         w = ctx["w"]
@@ -378,7 +418,7 @@ class _Stages:
             tau, duty, sat = act_kernel(robot, leg, self.calls)(
                 ctx["jc"][:, cols], ctx["jw"][:, cols], ctx["jm"][:, cols], q[leg.q_slice], qd[leg.q_slice],
                 ctx["arms"][leg.q_slice], ctx["feet_b"][:, l], ctx["foot_target"][3 * l:3 * l + 3], w[l],
-                ca.mtimes(c_bn, f[:, l]), g_b, P["gravity_comp"], P["null_Kp"], P["null_Kd"], P["swing_Kp"],
+                ca.mtimes(c_bh, f[:, l]), g_b, P["gravity_comp"], P["null_Kp"], P["null_Kd"], P["swing_Kp"],
                 P["swing_Kd"], curve)
             taus.append(tau)
             duties.append(duty)
