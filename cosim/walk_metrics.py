@@ -403,7 +403,7 @@ def eval_walk(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, pa
     # travelled along the commanded direction and per second (informational)
     act = run.signal(TOPIC_ACTUATORS)
     if "air_used" in act:
-        out += air_metrics(act["t"], act["air_used"], t0, t1, tr["mean_speed"])
+        out += air_metrics(act["t"], act["air_used"], t0, t1, tr["mean_speed"], tr["commanded_speed"])
 
     # shoves during the walk: how far the body was pushed off its commanded path (informational)
     for i, (ts, _, _) in enumerate(sch.events.get("shoves", [])):
@@ -478,16 +478,20 @@ def eval_walk(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, pa
     return out
 
 
-def air_metrics(t: np.ndarray, air_used: np.ndarray, t0: float, t1: float, mean_speed: float) -> list[Metric]:
+def air_metrics(t: np.ndarray, air_used: np.ndarray, t0: float, t1: float, mean_speed: float,
+                commanded_speed: float = 1.0) -> list[Metric]:
     """``air_per_metre`` (kg/m) and ``air_mass_flow`` (kg/s): the air the joints' valves drew from the supply
     between ``t0`` and ``t1`` (``air_used``: n x joints, kg since the start, sampled at ``t``), over the distance
-    ``mean_speed (t1 - t0)`` travelled along the commanded direction (NaN if it is not positive) and over the
-    time. The air is linearly interpolated to the window's ends."""
+    ``mean_speed (t1 - t0)`` travelled along the commanded direction (NaN if it is not positive: the walk did
+    not travel) and over the time. The air is linearly interpolated to the window's ends. A walk commanded
+    no travel (``commanded_speed`` 0, turning on the spot) has no air per metre: only the mass flow."""
     total = np.asarray(air_used, dtype=float).reshape(len(t), -1).sum(axis=1)
     drawn = float(np.interp(t1, t, total) - np.interp(t0, t, total))
     dist = mean_speed * (t1 - t0)
-    return [Metric("air_per_metre", drawn / dist if dist > 0 else float("nan"), *INFO, "kg/m"),
-            Metric("air_mass_flow", drawn / (t1 - t0), *INFO, "kg/s")]
+    flow = Metric("air_mass_flow", drawn / (t1 - t0), *INFO, "kg/s")
+    if not commanded_speed > 0:
+        return [flow]
+    return [Metric("air_per_metre", drawn / dist if dist > 0 else float("nan"), *INFO, "kg/m"), flow]
 
 
 def walk_notes(run: Run) -> list[str]:
