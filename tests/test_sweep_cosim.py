@@ -215,13 +215,17 @@ def test_cli_sweep_resumes_the_serial_sweep_and_plots(serial_reference, capsys):
 
 
 def test_a_run_over_its_time_limit_is_recorded_and_its_worker_restarted(fmus, client, tmp_path):
-    # 0.03 s simulated takes a few seconds; 60 s simulated takes far longer than the limit: it is stopped
-    spec = _spec("scenario.duration=0.03,60.0")
+    # 0.03 s simulated takes a few seconds; 150 s simulated with the actuators' true PWM (their slowest drive,
+    # a real-time factor of about 2 on a fast machine) takes far longer than the limit, on any machine this
+    # suite runs on: it is stopped (60 s of the averaged drive once finished within the limit on a fast one)
+    spec = build_spec("shove", grids=["scenario.duration=0.03,150.0"],
+                      sets=[s for s in SHORT_SHOVE if not s.startswith("scenario.duration=")]
+                      + ["actuators.drive_mode=1"])
     rep = run_sweep(spec, tmp_path, fmus=fmus, client=client, progress=False, timeout_s=15.0)
     df = read_table(tmp_path).set_index("scenario.duration")
     assert df.loc[0.03, "status"] != "error", df.loc[0.03, "reason"]
-    assert df.loc[60.0, "status"] == "error"
-    assert df.loc[60.0, "reason"].startswith("timed out after") and "worker process died" in df.loc[60.0, "reason"]
+    assert df.loc[150.0, "status"] == "error"
+    assert df.loc[150.0, "reason"].startswith("timed out after") and "worker process died" in df.loc[150.0, "reason"]
     assert rep.wall_s < 90
     client.wait_for_workers(2, timeout=60)
 
