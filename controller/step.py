@@ -98,20 +98,12 @@ def _integral(prev, increment, limit, on):
     return ca.fmin(ca.fmax(raw, -limit), limit), ca.mmax(ca.fabs(raw) - limit) > 0
 
 
-def _to_heading(v, cy, sy):
-    """A vector in N expressed in the heading frame H (N turned about z by the yaw with cosine ``cy`` and sine
-    ``sy``): Rz(yaw)^T v."""
-    return ca.vertcat(cy * v[0] + sy * v[1], -sy * v[0] + cy * v[1], v[2])
-
-
-def _from_heading(v, cy, sy):
-    """A vector in H expressed in N: Rz(yaw) v."""
-    return ca.vertcat(cy * v[0] - sy * v[1], sy * v[0] + cy * v[1], v[2])
-
-
-def _points_to_heading(p, cy, sy):
-    """3 x k points in N expressed in H (:func:`_to_heading` per column)."""
-    return ca.vertcat(cy * p[0, :] + sy * p[1, :], -sy * p[0, :] + cy * p[1, :], p[2, :])
+def _turn(v, cy, sy):
+    """The columns of ``v`` (2 x k or 3 x k) turned about z by the angle with cosine ``cy`` and sine ``sy``
+    (rows 0 and 1; a third row is kept): ``_turn(v, cy, sy)`` is Rz(yaw) v, H -> N, and ``_turn(v, cy, -sy)``
+    is Rz(yaw)^T v, N -> H, for the heading frame H (N turned by the yaw)."""
+    x, y = cy * v[0, :] - sy * v[1, :], sy * v[0, :] + cy * v[1, :]
+    return ca.vertcat(x, y, v[2:, :])
 
 
 def _rz(cy, sy):
@@ -313,14 +305,14 @@ class _Stages:
         # frame's parts are turned into N; in N itself a roll spring would act about the world's x axis, which
         # at 90 deg of yaw is the body's pitch axis: no restoring moment, a circulatory one (docs/controller.md)
         cy, sy = pe["odo"][3], pe["odo"][4]  # cos and sin of the estimated yaw
-        force_h = scale * (P["Kp"] * _to_heading(e_pos, cy, sy) - P["Kd"] * _to_heading(v_lin - ff * rd_ff[:3], cy, sy))
-        force = (_from_heading(force_h, cy, sy) + ff * m_online * rdd[:3]
+        force_h = scale * (P["Kp"] * _turn(e_pos, cy, -sy) - P["Kd"] * _turn(v_lin - ff * rd_ff[:3], cy, -sy))
+        force = (_turn(force_h, cy, sy) + ff * m_online * rdd[:3]
                  + ca.vertcat(xyi_next, weight_force + zi_next))
         # whole-robot COM moment feed-forward: sum p x f must balance the supported weight at the COM
         com_b = robot_com(robot, chains)
         m_ff = ca.cross(ca.mtimes(R, com_b), ca.vertcat(0, 0, m_online * self.g))
-        moment_h = P["Kr"] * e_att - P["Cr"] * (_to_heading(omega, cy, sy) - ff * rd_ff[3:]) + ai_next
-        moment = _from_heading(moment_h, cy, sy) + P["gravity_comp"] * m_ff
+        moment_h = P["Kr"] * e_att - P["Cr"] * (_turn(omega, cy, -sy) - ff * rd_ff[3:]) + ai_next
+        moment = _turn(moment_h, cy, sy) + P["gravity_comp"] * m_ff
         fz_floor = ca.fmax(P["Fz_min"], FZ_ABS_MIN)
         fz_low = force[2] < fz_floor
         fz = ca.fmax(force[2], fz_floor)
@@ -366,15 +358,15 @@ class _Stages:
         # invariant and stays in N). The pyramid about the terrain normal the feet give (level ground with the
         # feet alone)
         cy, sy = ctx["cy"], ctx["sy"]
-        pts_h = _points_to_heading(ctx["pts"], cy, sy)
-        c_mid, c_half = friction_box(P["mu"], _to_heading(ctx["terrain_normal"], cy, sy))
+        pts_h = _turn(ctx["pts"], cy, -sy)
+        c_mid, c_half = friction_box(P["mu"], _turn(ctx["terrain_normal"], cy, -sy))
         c_lo, c_hi = c_mid - c_half, c_mid + c_half
         f_max = force_limit(P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
         c_bh = ca.mtimes(ctx["R"].T, _rz(cy, sy))  # H -> B
         cstar = ca.vertcat(*[cstar_kernel(robot, leg, self.calls)(ctx["jc"][:, leg.q_slice], c_bh,
                                                                    ctx["arms"][leg.q_slice], f_max, c_mid, c_half)
                              for leg in robot.legs])
-        force_h, moment_h = _to_heading(ctx["force"], cy, sy), _to_heading(ctx["moment"], cy, sy)
+        force_h, moment_h = _turn(ctx["force"], cy, -sy), _turn(ctx["moment"], cy, -sy)
         ctx.update(dict(n=n, cop=cop, cop_err=cop_err, cop_clamped=clamped, c_lo=c_lo, c_hi=c_hi, cstar=cstar,
                         pts_h=pts_h, c_bh=c_bh, force_h=force_h, moment_h=moment_h))
         qp2 = horizontal_qp_data(pts_h, n, ctx["zbar"], cstar, c_lo, c_hi, force_h, moment_h, ctx["force"][2])
@@ -398,8 +390,7 @@ class _Stages:
         res_f = ca.norm_2(fsum - ctx["force_h"]) * any_stance
         res_m = ca.norm_2(msum - ctx["moment_h"]) * any_stance
         cy, sy = ctx["cy"], ctx["sy"]
-        c = ca.vertcat(*[ca.vertcat(cy * c_h[2 * l] - sy * c_h[2 * l + 1], sy * c_h[2 * l] + cy * c_h[2 * l + 1])
-                         for l in range(6)])  # the output's directions in N
+        c = ca.reshape(_turn(ca.reshape(c_h, 2, 6), cy, sy), 12, 1)  # the output's directions in N
         # --- step 8: torques
         R = ctx["R"]
         c_bn = R.T

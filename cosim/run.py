@@ -26,8 +26,7 @@ from cosim.coupling import InterfaceDampedPlant
 from cosim.cpus import usable_cpus
 from cosim.fmu import ConnectionTableError, CosimError
 from cosim.master import CoSimulation, RunOutcome
-from cosim import log_process
-from cosim.log_process import ProcessRunLogger
+from cosim.log_process import ProcessRunLogger, prestart as prestart_log_writer
 from cosim.master_defaults import LOG_PROCESS_MIN_STEPS
 from cosim.mcap_log import RunLogger
 from cosim.live import LiveOptions
@@ -179,7 +178,7 @@ def run_scenario(name: str, *, fmi: int | str = 3, out_dir: str | Path | None = 
     setup = prepare_run(name, sets_d, duration, None, robot)  # bad settings fail here, before any build
     writer = log_writer(setup.master["log_process"], live is not None, reuse is not None, setup.schedule.n_steps)
     if writer == "process":
-        log_process.prestart()  # the writer starts while the FMUs are checked and the plant is built
+        prestart_log_writer()  # the writer starts while the FMUs are checked and the plant is built
     paths = dict(fmus) if fmus is not None else ensure_fmus(fmi, build)
     for role in ("controller", "actuators"):
         check_fmu_parameters(role, Path(paths[role]), setup.params[role])

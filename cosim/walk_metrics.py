@@ -479,7 +479,7 @@ def eval_walk(sc: Scenario, robot: RobotDescription, run: Run, sch: Schedule, pa
 
 
 def air_metrics(t: np.ndarray, air_used: np.ndarray, t0: float, t1: float, mean_speed: float,
-                commanded_speed: float = 1.0) -> list[Metric]:
+                commanded_speed: float) -> list[Metric]:
     """``air_per_metre`` (kg/m) and ``air_mass_flow`` (kg/s): the air the joints' valves drew from the supply
     between ``t0`` and ``t1`` (``air_used``: n x joints, kg since the start, sampled at ``t``), over the distance
     ``mean_speed (t1 - t0)`` travelled along the commanded direction (NaN if it is not positive: the walk did

@@ -59,18 +59,18 @@ API_OUTPUT_ORDER = ("tau", "p_a", "p_b", "F", "x", "m_supply")
 PWM_SUBSAMPLES = 4  # PWM samples per RK4 stage (see rk4_substep)
 #: ROS3 (Sandu et al. 1997) in the form (I / (gamma h) - J) K_i = f(t + alpha_i h, y + sum_j a_ij K_j)
 #: + sum_j c_ij / h K_j + gamma_i h f_t; y_next = y + sum m_i K_i; embedded error estimate sum e_i K_i.
-#: Stage 3 reuses stage 2's right-hand side (a31 = a21, a32 = 0, alpha3 = alpha2).
+#: Stage 3 reuses stage 2's right-hand side (a31 = a21, a32 = 0, alpha3 = alpha2; rosenbrock_substep checks it).
+_ROS3_GAMMA = 0.43586652150845899941601945119356  # the diagonal gamma, also alpha_2 = alpha_3 and gamma_1
 ROS3 = {
-    "gamma": 0.43586652150845899941601945119356,
+    "gamma": _ROS3_GAMMA,
     "a21": 1.0, "a31": 1.0, "a32": 0.0,
     "c21": -1.0156171083877702091975600115545,
     "c31": 4.0759956452537699824805835358067,
     "c32": 9.2076794298330791242156818474003,
     "m": (1.0, 6.1697947043828245592553615689730, -0.4277225654321857332623837380651),
     "e": (0.5, -2.9079558716805469821718236208017, 0.2235406989781156962736090927619),
-    "alpha": (0.0, 0.43586652150845899941601945119356, 0.43586652150845899941601945119356),
-    "gammas": (0.43586652150845899941601945119356, 0.24291996454816804366592249683314,
-               2.1851380027664058511513169485832),
+    "alpha": (0.0, _ROS3_GAMMA, _ROS3_GAMMA),
+    "gammas": (_ROS3_GAMMA, 0.24291996454816804366592249683314, 2.1851380027664058511513169485832),
 }
 #: largest accepted local error estimate of one averaged-mode step, relative to each chamber pressure: the C API
 #: repeats the macro step with twice the sub-steps above it (docs/pneumatics.md, "Integration")
@@ -130,7 +130,7 @@ def joint_function(ode: ExplicitOde, robot: RobotDescription | None = None) -> t
                        ["xdot", "y"]), pr_default
 
 
-def rk4_substep(f: ca.Function, subsamples: int = PWM_SUBSAMPLES) -> ca.Function:
+def rk4_substep(f: ca.Function) -> ca.Function:
     """One classical RK4 step of the joint ODE with q advanced linearly by qd over the step.
 
     Model time enters the ODE only through the PWM carrier. Each RK4 stage uses the mean of the model's
@@ -144,14 +144,13 @@ def rk4_substep(f: ca.Function, subsamples: int = PWM_SUBSAMPLES) -> ca.Function
     x = ca.SX.sym("x", NX)
     pj = ca.SX.sym("pj", f.size1_in(3))
     pr = ca.SX.sym("pr", f.size1_in(4))
-    pr_model = pr
 
     def rhs(dt, xx):
         u = ca.vertcat(duty, q + qd * dt, qd)
         acc = 0
-        for k in range(subsamples):
-            acc = acc + f(t + (k + 0.5) * h / subsamples, xx, u, pj, pr_model)[0]
-        return acc / subsamples
+        for k in range(PWM_SUBSAMPLES):
+            acc = acc + f(t + (k + 0.5) * h / PWM_SUBSAMPLES, xx, u, pj, pr)[0]
+        return acc / PWM_SUBSAMPLES
 
     k1 = rhs(0.0, x)
     k2 = rhs(h / 2, x + h / 2 * k1)
@@ -198,8 +197,12 @@ def rosenbrock_substep(f: ca.Function) -> ca.Function:
     """One averaged-mode step ``(t, x, duty, q, qd, h, pj, pr) -> (x_next, err)`` of the joint ODE: the
     valve spools by their exact solution, the other states by ROS3 with the exact Jacobian and time
     derivative (module docstring). ``err`` is the embedded error estimate, max over both chamber pressures of
-    |estimate| / p. The drive-mode parameter ``switching`` is the constant 0 in it (as in rk4_substep's
-    averaged variant). q advances linearly by qd over the step."""
+    |estimate| / p. The drive-mode parameter ``switching`` is the constant 0 in it (the C API calls it only
+    in the averaged drive), so the PWM carrier drops out. q advances linearly by qd over the step."""
+    R = ROS3
+    if (R["a31"], R["a32"], R["alpha"][2]) != (R["a21"], 0.0, R["alpha"][1]):
+        raise ValueError("rosenbrock_substep reuses stage 2's right-hand side for stage 3, which needs a31 = a21, "
+                         f"a32 = 0 and alpha3 = alpha2; ROS3 has {R['a31']}, {R['a32']}, {R['alpha'][2]}")
     t, h, duty, q, qd, dt = (ca.SX.sym(n) for n in ("t", "h", "duty", "q", "qd", "dt"))
     x = ca.SX.sym("x", NX)
     pj = ca.SX.sym("pj", f.size1_in(3))
@@ -233,7 +236,6 @@ def rosenbrock_substep(f: ca.Function) -> ca.Function:
     f_t = ca.substitute(ca.jacobian(rhs(dt, x), dt), dt, 0.0)
     dep = np.array([[ca.depends_on(f0[i], x[j]) for j in range(NX)] for i in range(NX)])
     order = _triangular_order(dep, rest)
-    R = ROS3
     d = 1.0 / (R["gamma"] * h)
 
     def solve(r):

@@ -418,11 +418,11 @@ def test_air_metrics_of_a_constant_draw():
     t = np.arange(0.0, 4.0, H)
     rate = np.full(24, 1e-5)
     air = np.outer(np.clip(t - 0.2, 0.0, None), rate)
-    m = {x.name: x.value for x in air_metrics(t, air, 1.0005, 3.0005, 0.1)}
+    m = {x.name: x.value for x in air_metrics(t, air, 1.0005, 3.0005, 0.1, 0.1)}
     assert m["air_mass_flow"] == pytest.approx(24e-5, rel=1e-12)
     assert m["air_per_metre"] == pytest.approx(24e-5 * 2.0 / 0.2, rel=1e-12)
     # no travel along the command: not a number, not a division by zero
-    assert np.isnan({x.name: x.value for x in air_metrics(t, air, 1.0, 3.0, 0.0)}["air_per_metre"])
+    assert np.isnan({x.name: x.value for x in air_metrics(t, air, 1.0, 3.0, 0.0, 0.1)}["air_per_metre"])
     # no travel commanded (turning on the spot): no air per metre at all, the mass flow as before
     spin = {x.name: x for x in air_metrics(t, air, 1.0005, 3.0005, 0.0, commanded_speed=0.0)}
     assert set(spin) == {"air_mass_flow"} and spin["air_mass_flow"].passed
