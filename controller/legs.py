@@ -114,13 +114,14 @@ def sense_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Fu
 
 
 def act_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Function:
-    """``act_<proto>(jc, jw, jm, q, qd, arms, foot, target, w, f_b, g_b, gravity_comp, null_Kp, null_Kd,
+    """``act_<proto>(jc, jw, jm, q, qd, arms, foot, foot_v, target, w, f_b, g_b, gravity_comp, null_Kp, null_Kd,
     swing_Kp, swing_Kd, curve) -> (tau, duty, n_saturated)`` of one leg (steps 8 and 10), for every leg
     of the prototype's type (:func:`prototype`; the arithmetic has no mirrored constants):
 
     tau = -J_c^T f_B - gravity_comp J_m^T g_B (+ on redundant legs the null-space PD
     w P (-null_Kp (q - q_nom) - null_Kd qd), P = I - J_c^T (J_c J_c^T + NULL_REG I)^-1 J_c)
-    + blend(w) J^T (swing_Kp (target - W) - swing_Kd J qd), and the duties of the leg's actuators
+    + blend(w) J^T (swing_Kp (target - W) - swing_Kd W'), with W' = J qd the foot centre's velocity (computed
+    once by the caller, the gait uses it too), and the duties of the leg's actuators
     (:func:`controller.actuator.torque_to_duty`) with ``curve`` = (F_lo, F_hi, d0, F(0), F(1), 1/k) and
     the number of saturated actuators. ``jc``, ``jw``, ``jm``: contact-point, foot-centre and
     mass-moment Jacobians (3 x dof), ``f_b``: the leg's force on the body, ``g_b``: gravity, both in B."""
@@ -131,7 +132,7 @@ def act_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Func
     n = proto.dof
     jc, jw, jm = (ca.SX.sym(k, 3, n) for k in ("jc", "jw", "jm"))
     q, qd, arms = (ca.SX.sym(k, n) for k in ("q", "qd", "arms"))
-    foot, target, f_b, g_b = (ca.SX.sym(k, 3) for k in ("foot", "target", "f_b", "g_b"))
+    foot, foot_v, target, f_b, g_b = (ca.SX.sym(k, 3) for k in ("foot", "foot_v", "target", "f_b", "g_b"))
     w, gc, null_kp, null_kd, sw_kp, sw_kd = (ca.SX.sym(k) for k in ("w", "gravity_comp", "null_Kp", "null_Kd",
                                                                        "swing_Kp", "swing_Kd"))
     curve = ca.SX.sym("curve", 6)
@@ -144,7 +145,7 @@ def act_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Func
         tau = tau + (pd - ca.mtimes(jc.T, spd_solve(jjt, ca.mtimes(jc, pd)))) * w
     # swing: Cartesian virtual spring on the foot centre, faded in only over the last part of the
     # lift-off ramp (w < SWING_BLEND_W) so it does not pull a still loaded foot off the ground
-    f_sw = sw_kp * (target - foot) - sw_kd * ca.mtimes(jw, qd)
+    f_sw = sw_kp * (target - foot) - sw_kd * foot_v
     blend = ca.fmin(ca.fmax(1 - w / SWING_BLEND_W, 0), 1)
     tau = tau + blend * ca.mtimes(jw.T, f_sw)
     duties, sat = [], 0
@@ -152,8 +153,8 @@ def act_kernel(robot: RobotDescription, leg: Leg, call: bool = False) -> ca.Func
         d, s, _ = joint_duty(j.actuator.n_cylinders, tau[k], arms[k], f_lo, f_hi, d0, f0, f1, k_inv)
         duties.append(d)
         sat = sat + s
-    ins = [jc, jw, jm, q, qd, arms, foot, target, w, f_b, g_b, gc, null_kp, null_kd, sw_kp, sw_kd, curve]
-    names = ["jc", "jw", "jm", "q", "qd", "arms", "foot", "target", "w", "f_b", "g_b", "gravity_comp", "null_Kp",
+    ins = [jc, jw, jm, q, qd, arms, foot, foot_v, target, w, f_b, g_b, gc, null_kp, null_kd, sw_kp, sw_kd, curve]
+    names = ["jc", "jw", "jm", "q", "qd", "arms", "foot", "foot_v", "target", "w", "f_b", "g_b", "gravity_comp", "null_Kp",
              "null_Kd", "swing_Kp", "swing_Kd", "curve"]
     opts = {"never_inline": True} if call else {}
     _CACHE[key] = ca.Function(f"act_{_type_name(proto)}_{proto.name}", ins, ca.cse([tau, ca.vertcat(*duties), sat]),

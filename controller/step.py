@@ -339,7 +339,7 @@ class _Stages:
                         foot_target=ca.reshape(gs["target"], 18, 1), gait_limited=gs["limited"],
                         gait_missed=gs["missed"], gait_mem=ca.vertcat(*[gs["mem"][k] for k in GAIT_MEMORY]),
                         odo_mem=ca.vertcat(ca.reshape(pe["anchors"], 12, 1), pe["odo"], pe["plane"]),
-                        jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]),
+                        jc=ca.horzcat(*jc), jw=ca.horzcat(*[ch.jacobian for ch in chains]), foot_vel=foot_vel,
                         jm=ca.horzcat(*[ch.mass_jacobian for ch in chains]),
                         arms=ca.vertcat(*[a for _, a, _, _ in sensed])))  # the kernels share sin(q), cos(q)
         vertical = VerticalQpArgs(pts, n_star, lo, hi, cop_req)
@@ -408,7 +408,7 @@ class _Stages:
             k += leg.dof
             tau, duty, sat = act_kernel(robot, leg, self.calls)(
                 ctx["jc"][:, cols], ctx["jw"][:, cols], ctx["jm"][:, cols], q[leg.q_slice], qd[leg.q_slice],
-                ctx["arms"][leg.q_slice], ctx["feet_b"][:, l], ctx["foot_target"][3 * l:3 * l + 3], w[l],
+                ctx["arms"][leg.q_slice], ctx["feet_b"][:, l], ctx["foot_vel"][:, l], ctx["foot_target"][3 * l:3 * l + 3], w[l],
                 ca.mtimes(c_bh, f[:, l]), g_b, P["gravity_comp"], P["null_Kp"], P["null_Kd"], P["swing_Kp"],
                 P["swing_Kd"], curve)
             taus.append(tau)
@@ -438,7 +438,9 @@ class _Stages:
         held = ca.if_else(M["started"] > 0.5, M["y_held"], neutral)
         st = lay["status"].start
         held_status = ca.floor(held[st] / (2 * S.NEW_SAMPLE)) * (2 * S.NEW_SAMPLE) + ca.fmod(held[st], S.NEW_SAMPLE)
-        y_ok = ca.mmin(_finite(y_new)) > 0
+        # one finiteness test of the sum: a NaN or inf in any output makes it non-finite (as does a sum that
+        # overflows, outputs beyond 1e38: held as well), one compare instead of one per output
+        y_ok = _finite(ca.sum1(y_new))
         compute = ca.logic_and(ctx["new"], ca.logic_not(ctx["u_bad"]))
         use_new = ca.logic_and(compute, y_ok)
         status_held = (held_status + S.INPUT_INVALID * ctx["u_bad"]

@@ -161,7 +161,7 @@ def test_leg_actuation_kernel_against_numpy(leg_name):
         arms = np.array([j.actuator.moment_arm(q[i]) for i, j in enumerate(leg.joints)])
         foot, target, f_b, g_b = (rng.normal(size=3) for _ in range(4))
         w, gc, kp, kd, skp, skd = rng.uniform(0, 1), 1.0, 3.0, 0.2, 200.0, 5.0
-        tau, duty, n_sat = kern(jc, jw, jm, q, qd, arms, foot, target, w, f_b, g_b, gc, kp, kd, skp, skd,
+        tau, duty, n_sat = kern(jc, jw, jm, q, qd, arms, foot, jw @ qd, target, w, f_b, g_b, gc, kp, kd, skp, skd,
                                 [f_lo, f_hi, d0, d_0, d_1, 1 / k])
         ref = -jc.T @ f_b - gc * jm.T @ g_b
         if n > 3:
