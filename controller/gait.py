@@ -8,7 +8,9 @@ touch-down by kinematics is replaced by the stage's own contact decision.
 
 Leg states: 0 STANCE, 1 LIFTOFF, 2 SWING, 3 TOUCHDOWN. Touch-down is sensed from the controller's own
 inputs only: the foot position and velocity from the kinematics (q, qd) against the target the stage
-commands.
+commands and against the loaded feet's velocity. The gait phase waits while a leg is late (still off the
+ground with its phase back in its stance window), so that a late touch-down delays the whole schedule
+instead of breaking its order.
 """
 from __future__ import annotations
 
@@ -23,6 +25,8 @@ MIN_LOADED = 3  # legs: a leg lifts only if at least this many stay in stance
 SWING_MARGIN_SAMPLES = 2  # samples of slack left in the swing window (the next lift waits for the touch-down)
 TD_CONFIRM = 3  # samples in a row of touch-down evidence before a contact counts
 TD_VZ = 0.02  # m/s: a foot whose centre descends slower than this "is no longer descending"
+TD_VXY = 0.20  # m/s: a foot whose centre moves slower than this over the ground (B's x-y, relative to the
+#                loaded feet) "has stopped"; a landed foot moves below 0.03 m/s (99 % of samples in `walk`)
 PHASE_TOL = 1e-6  # 1: phase comparisons at the walk's start (see leg_kernel)
 W_EPS = 1e-9  # 1: a ramp within this of its end counts as done
 STRIDE_TINY = 1e-12  # m: floor of the stride in the clamp's division
@@ -82,7 +86,7 @@ def _select(onehot, values):
 
 
 #: the per-leg inputs of :func:`leg_kernel`, in order, with their sizes
-LEG_INPUTS = (("state", 1), ("td_done", 1), ("avail", 1), ("w_prev", 1), ("foot", 3), ("foot_vz", 1),
+LEG_INPUTS = (("state", 1), ("td_done", 1), ("avail", 1), ("w_prev", 1), ("foot", 3), ("foot_v", 3),
               ("foot_mem", 3), ("swing_clock", 1), ("td_count", 1), ("stop_step", 1), ("stop_done", 1),
               ("td_missed", 1), ("lift_pending", 1), ("offset", 1), ("neutral", 2), ("radius", 1),
               ("swing_target", 3), ("stance_weight", 1))
@@ -90,7 +94,8 @@ LEG_INPUTS = (("state", 1), ("td_done", 1), ("avail", 1), ("w_prev", 1), ("foot"
 SHARED_INPUTS = (("vel", 3), ("beta", 1), ("half_stance", 1), ("t_sw", 1), ("inv_t_sw", 1), ("plane", 3), ("sec", 1), ("swing_height", 1),
                  ("swing_press_depth", 1), ("touchdown_sense_height", 1), ("touchdown_descent_rate", 1),
                  ("touchdown_depth_max", 1), ("press_depth", 1), ("press_time", 1), ("restart", 1), ("stopping", 1), ("v_zero", 1), ("active", 1),
-                 ("ts", 1), ("rate", 1), ("phi0", 1), ("phi1", 1), ("start", 1), ("go", 1))
+                 ("ts", 1), ("rate", 1), ("phi0", 1), ("phi1", 1), ("start", 1), ("go", 1), ("stance_v", 2),
+                 ("stance_p", 2))
 #: the outputs of :func:`leg_kernel`, in order
 LEG_OUTPUTS = ("state", "clock", "mem", "count", "pending", "stop_step", "stop_done", "missed", "target", "sw",
                "lift")
@@ -115,7 +120,10 @@ def leg_kernel(call: bool = False) -> ca.Function:
     [beta, 1); a pending leg in stance lifts if at least MIN_LOADED legs stay loaded (and, while stopping,
     if it has not made its last step yet). Lift-off ramp -> swing (the lift-off point captured) -> swing
     trajectory to the foothold -> contact (early) or deepest target (late, missed) -> touch-down ramp ->
-    stance."""
+    stance. Contact evidence: in the descent, after the press had its time, the foot held above its target,
+    not descending, and stopped over the ground (its velocity in B's x-y within TD_VXY of a point fixed to the
+    ground, given by the loaded feet's mean velocity ``stance_v`` at their mean position ``stance_p`` and the
+    commanded yaw rate)."""
     if call in _CACHE:
         return _CACHE[call]
     li = ca.SX.sym("leg_in", sum(n for _, n in LEG_INPUTS))
@@ -160,14 +168,23 @@ def leg_kernel(call: bool = False) -> ca.Function:
     # guarded descent: once the descending target has come down past the foot (the foot lags), the target
     # stays at least press_depth (touchdown_press_force over the swing spring) below the foot, never below the
     # deepest target: the foot is pressed down by more than the pistons' friction holds, so a foot that stops
-    # is held by the ground, not by friction
+    # is held by the ground, not by friction. Meanwhile the horizontal target is the foot itself: the lateral
+    # spring does not swing the pressed foot about (the joints deliver its pull 20-40 ms late) nor drag a
+    # landed one, so that a landed foot comes to rest and its contact is sensed
     z_guard = ca.fmax(foot[2] - G["press_depth"], z_deep)
     guard = (s >= 0.5) * (traj_z < foot[2])
-    traj = ca.vertcat(nominal[:2], _sel(guard, ca.fmin(traj_z, z_guard), traj_z))
+    traj = ca.vertcat(_sel(guard, foot[:2], nominal[:2]), _sel(guard, ca.fmin(traj_z, z_guard), traj_z))
     # contact: in the descent, once the press had press_time to build and turn the foot down (the actuators'
-    # lag), the foot held above its target and no longer descending, TD_CONFIRM samples
+    # lag), the foot held above its target, no longer descending and stopped over the ground, TD_CONFIRM
+    # samples. A point fixed to the ground moves through B as the loaded feet do: their mean velocity v_st
+    # at their mean point p_st, minus omega x (foot - p_st) with the commanded yaw rate omega
     swinging = is_sw + to_swing  # exclusive
-    evidence = swinging * (t >= 0.5 * t_sw + G["press_time"]) * (foot[2] - traj[2] > G["touchdown_sense_height"]) * (L["foot_vz"] > -TD_VZ)
+    st_v, st_p, om = G["stance_v"], G["stance_p"], G["vel"][2]
+    vg = ca.vertcat(L["foot_v"][0] - st_v[0] - om * (foot[1] - st_p[1]),
+                    L["foot_v"][1] - st_v[1] + om * (foot[0] - st_p[0]))
+    stopped = (L["foot_v"][2] > -TD_VZ) * (vg[0] ** 2 + vg[1] ** 2 < TD_VXY ** 2)
+    evidence = (swinging * (t >= 0.5 * t_sw + G["press_time"]) * (foot[2] - traj[2] > G["touchdown_sense_height"])
+                * stopped)
     count = (L["td_count"] + 1) * evidence
     contact = count >= TD_CONFIRM
     missed = late * (late_z <= z_deep + 1e-12) * (1 - contact)  # the search's own depth, not the guard's
@@ -232,7 +249,12 @@ def gait_stage(robot: RobotDescription, U: dict, P: dict, M: dict, feet_b, foot_
     rate = ts / ca.fmax(_sel(active, gtt, P["transition_time"]), ts)
     # --- phase
     phi0 = (1 - start) * M["gait_Phi"]
-    phi1 = _sel(active, _frac(phi0 + freq * ts), phi0)
+    # a leg still off the ground (lift-off, swing, touch-down) whose phase is back in its stance window is
+    # late: the phase waits for it (the other legs' windows with it), so a late touch-down delays the
+    # schedule instead of letting the next legs lift one by one as the late ones load
+    ls_p = M["leg_state"]
+    late = ca.mmax(ca.vertcat(*[(ls_p[l] > 0.5) * (_frac(phi0 + offs[l]) < beta) for l in range(n_legs)]))
+    phi1 = _sel(active, _frac(phi0 + freq * ts * (1 - late)), phi0)
     # --- velocity command: clamped to the stride limit, acceleration limited
     neutral = neutral_points(robot)
     vc = U["vel_cmd"]
@@ -259,14 +281,17 @@ def gait_stage(robot: RobotDescription, U: dict, P: dict, M: dict, feet_b, foot_
     td_done = [(ls_prev[l] > 2.5) * (w_prev[l] + rate >= 1 - W_EPS) for l in range(n_legs)]
     loaded = sum((ls_prev[l] < 0.5) + td_done[l] for l in range(n_legs))  # exclusive
     kern = leg_kernel(calls)
+    # the loaded feet's mean velocity and position in B, weighted by their stance weights (none: zeros)
+    w_inv = 1 / ca.fmax(ca.sum1(w_prev), 1e-9)
     shared = ca.vertcat(vel, beta, beta / (2 * freq), t_sw, 1 / t_sw, pl, sec, U["swing_height"], P["swing_press_depth"],
                         P["touchdown_sense_height"], P["touchdown_descent_rate"], P["touchdown_depth_max"],
                         P["touchdown_press_force"] / ca.fmax(P["swing_Kp"], 1e-9), P["touchdown_press_time"],
-                        restart, ws_next > 1.5, v_zero, active, ts, rate, phi0, phi1, start, go)
+                        restart, ws_next > 1.5, v_zero, active, ts, rate, phi0, phi1, start, go,
+                        ca.mtimes(foot_vel_b[:2, :], w_prev) * w_inv, ca.mtimes(feet_b[:2, :], w_prev) * w_inv)
     out = {k: [] for k in LEG_OUTPUTS}
     lifted = 0
     for l in range(n_legs):
-        leg_in = ca.vertcat(ls_prev[l], td_done[l], loaded - lifted - 1, w_prev[l], feet_b[:, l], foot_vel_b[2, l],
+        leg_in = ca.vertcat(ls_prev[l], td_done[l], loaded - lifted - 1, w_prev[l], feet_b[:, l], foot_vel_b[:, l],
                             M["foot_mem"][3 * l:3 * l + 3], M["swing_clock"][l], M["td_count"][l], M["stop_step"][l],
                             M["stop_done"][l], M["td_missed"][l], M["lift_pending"][l], offs[l],
                             ca.DM(neutral[l, :2]), centre_lift[l], U["swing_target"][3 * l:3 * l + 3],

@@ -98,8 +98,10 @@ def test_foothold_is_the_neutral_point_shifted_by_half_a_stance():
                                  ((0.0, 0.0, 0.0), 5 / 6, 0.4, 2)):
         shared, legv, t_sw, nt = _swing_case(vel, beta, freq, leg)
         a, b, d = shared["plane"]
-        # at the end of the swing time the target is the foothold: closed form
-        out = _kernel_eval({**legv, "swing_clock": t_sw - TS}, shared)
+        # at the end of the swing time the target is the foothold: closed form (the foot far below its target,
+        # so the guarded descent does not hold the target at the foot)
+        low = np.asarray(legv["foot"]) - np.r_[0.0, 0.0, 1.0]
+        out = _kernel_eval({**legv, "foot": low, "swing_clock": t_sw - TS}, shared)
         v = np.array(vel)
         x_td = nt[:2] + (v[:2] + v[2] * np.array([-nt[1], nt[0]])) * beta / (2 * freq)
         z_td = a * x_td[0] + b * x_td[1] + d + 0.02 * np.sqrt(1 + a * a + b * b) - P0["swing_press_depth"][0]
@@ -112,12 +114,13 @@ def test_swing_trajectory_endpoints_apex_and_smoothness():
     a, b, d = shared["plane"]
     n = int(round(t_sw / TS))
     pts = []
+    low = np.asarray(legv["foot"]) - np.r_[0.0, 0.0, 1.0]  # below the whole trajectory: no guarded descent
     for k in range(n + 1):
-        out = _kernel_eval({**legv, "swing_clock": k * TS - TS}, shared)
+        out = _kernel_eval({**legv, "foot": low, "swing_clock": k * TS - TS}, shared)
         pts.append(out["target"])
     pts = np.array(pts)
     p0 = np.array(legv["foot"])
-    np.testing.assert_allclose(pts[0], p0, atol=1e-12)  # starts at the lift-off point
+    np.testing.assert_allclose(pts[0], p0, atol=1e-12)  # starts at the lift-off point (foot_mem)
     x_td = pts[-1][:2]
     z_ground = a * x_td[0] + b * x_td[1] + d + 0.02 * np.sqrt(1 + a * a + b * b)
     # apex clearance: at least swing_height above the higher of lift-off height and the ground at the foothold
@@ -174,16 +177,18 @@ def test_guarded_descent_presses_a_lagging_foot_with_the_least_press_force():
     for frac in (0.25, 0.6, 0.9):
         clock = frac * t_sw - TS
         free = _kernel_eval({**legv, "foot": low, "swing_clock": clock}, shared)["target"]
-        for above in (0.002, 0.01, 0.05):  # the foot this far above the trajectory's point
-            foot = np.r_[free[:2], free[2] + above]
+        for above in (0.002, 0.01, 0.05):  # the foot this far above the trajectory's point (and beside it)
+            foot = np.r_[free[:2] + np.array([0.01, -0.02]), free[2] + above]
             out = _kernel_eval({**legv, "foot": foot, "swing_clock": clock}, shared)["target"]
             want = min(free[2], max(foot[2] - d, z_deep)) if frac >= 0.5 else free[2]
             assert out[2] == pytest.approx(want, abs=1e-12)
-            np.testing.assert_allclose(out[:2], free[:2], atol=1e-12)
+            # under the guard the horizontal target is the foot itself (no lateral pull on a pressed foot)
+            np.testing.assert_allclose(out[:2], foot[:2] if frac >= 0.5 else free[:2], atol=1e-12)
             if frac >= 0.5:  # the spring force on the foot is at least the press force (or the target is deepest)
                 assert kp * (foot[2] - out[2]) >= force - 1e-9 or out[2] == pytest.approx(z_deep, abs=1e-12)
-        below = np.r_[free[:2], free[2] - 0.01]  # a foot below the descending target: the trajectory
-        assert _kernel_eval({**legv, "foot": below, "swing_clock": clock}, shared)["target"][2] == pytest.approx(free[2])
+        below = np.r_[free[:2] + 0.01, free[2] - 0.01]  # a foot below the descending target: the trajectory
+        np.testing.assert_allclose(_kernel_eval({**legv, "foot": below, "swing_clock": clock}, shared)["target"], free,
+                                   atol=1e-12)
 
 
 def test_guarded_descent_does_not_count_as_a_missed_contact():
@@ -214,10 +219,72 @@ def test_touchdown_evidence_waits_for_the_press_time_after_the_apex():
         free = _kernel_eval({**legv, "foot": low, "swing_clock": clock}, shared)["target"]
         foot = np.r_[free[:2], free[2] + 0.02]
         for _ in range(TD_CONFIRM):
-            out = _kernel_eval({**legv, "state": state, "foot": foot, "foot_vz": 0.0, "swing_clock": clock,
+            out = _kernel_eval({**legv, "state": state, "foot": foot, "swing_clock": clock,
                                 "td_count": count, "foot_mem": legv["foot"]}, shared)
             clock, count, state = clock + TS, out["count"][0], out["state"][0]
         assert (state == 3) == expect
+
+
+def _evidence_run(legv, shared, foot, foot_v, clock):
+    """The leg's state after TD_CONFIRM samples of the foot held at ``foot`` with velocity ``foot_v`` (B)."""
+    count, state = 0.0, 2.0
+    for _ in range(TD_CONFIRM):
+        out = _kernel_eval({**legv, "state": state, "foot": foot, "foot_v": foot_v, "swing_clock": clock,
+                            "td_count": count, "foot_mem": legv["foot"]}, shared)
+        clock, count, state = clock + TS, out["count"][0], out["state"][0]
+    return state
+
+
+def test_touchdown_evidence_needs_the_foot_stopped_over_the_ground():
+    """A foot held above its target late in the descent counts as a contact only if it moves with the ground:
+    its velocity in B's x-y within TD_VXY of a point fixed to the ground, which moves through B as the loaded
+    feet do (their mean velocity stance_v at their mean point stance_p, minus omega x (foot - stance_p) for the
+    commanded yaw rate omega), and it is not descending faster than TD_VZ."""
+    from controller.gait import TD_VXY, TD_VZ
+
+    shared, legv, t_sw, nt = _swing_case(vel=(0.08, 0.0, 0.4))
+    shared = {**shared, "press_depth": PRESS_FORCE / P0["swing_Kp"][0], "press_time": PRESS_TIME,
+              "touchdown_sense_height": P0["touchdown_sense_height"][0]}
+    clock = 0.5 * t_sw + PRESS_TIME + 0.02 - TS
+    low = np.asarray(legv["foot"]) - np.r_[0.0, 0.0, 1.0]
+    free = _kernel_eval({**legv, "foot": low, "swing_clock": clock}, shared)["target"]
+    foot = np.r_[free[:2], free[2] + 0.02]
+    st_v, st_p, om = np.array([-0.09, 0.03]), np.array([0.02, -0.01]), shared["vel"][2]
+    shared = {**shared, "stance_v": st_v, "stance_p": st_p}
+    r = foot[:2] - st_p
+    ground_v = st_v - om * np.array([-r[1], r[0]])  # a point of the ground at the foot, in B
+    assert np.hypot(*(ground_v - st_v)) > TD_VXY / 4  # the yaw term matters here
+    cases = [(np.r_[ground_v, 0.0], True),  # landed: moves with the ground
+             (np.r_[ground_v + np.array([0.0, 0.9 * TD_VXY]), 0.0], True),
+             (np.r_[ground_v + np.array([-1.1 * TD_VXY, 0.0]), 0.0], False),  # sliding
+             (np.r_[ground_v + np.array([0.8, 0.8]) * TD_VXY, 0.0], False),  # |.| = 1.13 TD_VXY
+             (np.r_[st_v, 0.0], np.hypot(*(ground_v - st_v)) < TD_VXY),  # the loaded feet's velocity alone
+             (np.r_[ground_v, -2 * TD_VZ], False)]  # still descending
+    for foot_v, expect in cases:
+        assert (_evidence_run(legv, shared, foot, foot_v, clock) == 3) == expect, foot_v
+
+
+P0_STEP_FREQ = float(itf.defaults(itf.INPUTS)[itf.layout(itf.INPUTS)["step_freq"]][0])  # Hz
+
+
+def test_gait_phase_waits_for_a_late_leg():
+    """LF's foothold lies in a 2 cm hole: its touch-down comes after its swing window has ended. While LF is off
+    the ground with its phase back in its stance window, the gait phase does not advance (the other legs'
+    windows wait with it); it advances by f ts per sample otherwise."""
+    z_nom = KinematicWorld(step_fn()).z_nom
+    x0 = KinematicWorld(step_fn()).feet_w[0, 0] + 0.01
+    w = KinematicWorld(step_fn(), ground=lambda l, xy: z_nom - (0.02 if l == 0 and xy[0] > x0 else 0.0))
+    log = _walk(w, 330, vel_cmd=[0.08, 0.0, 0.0], gait=0.0)
+    waited = 0
+    for k in range(1, len(log)):
+        prev, now = log[k - 1], log[k]
+        late = any(prev["leg_state"][l] > 0.5 and (prev["gait_phase"][0] + TRIPOD.offsets[l]) % 1.0 < 0.5
+                   for l in range(6))
+        dphi = (now["gait_phase"][0] - prev["gait_phase"][0]) % 1.0
+        if prev["walk_state"][0] == 1 and now["walk_state"][0] == 1:
+            assert dphi == pytest.approx(0.0 if late else TS * P0_STEP_FREQ, abs=1e-12), k
+            waited += late
+    assert waited >= 5  # the phase waited for LF at least 5 samples
 
 
 # --- the state machine on the step in a kinematic world ---------------------------------------------------
