@@ -174,7 +174,7 @@ PARAMS: tuple[Signal, ...] = (
     Signal("gait_transition_time", 1, "s", "load ramp time of lift-off and touch-down while walking "
            "(transition_time applies while stopped)", 0.08, 0.005, 1.0),
     Signal("swing_time_min", 1, "s", "shortest swing; step_freq is reduced (GAIT_LIMITED) so that both load "
-           "ramps and this swing fit in the gait's swing window", 0.15, 0.02, 2.0),
+           "ramps and this swing fit in the gait's swing window (docs/walking.md: why 0.25 s)", 0.25, 0.02, 2.0),
     Signal("swing_press_depth", 1, "m", "the swing ends this far below the expected ground, and a sensed "
            "contact freezes the target this far below the foot: the swing spring presses the foot down",
            0.005, 0.0, 0.05),

@@ -392,12 +392,15 @@ def test_step_frequency_and_speed_are_limited():
 
 def test_travel_integrates_the_rate_limited_command():
     w = KinematicWorld(step_fn())
-    log = _walk(w, 300, vel_cmd=[0.06, 0.02, 0.2], gait=1.0)
+    cmd = np.array([0.04, 0.01, 0.15])
+    # the ripple gait at 0.7 Hz, within its frequency limit, and a stride within max_stride: nothing clamps
+    log = _walk(w, 300, vel_cmd=list(cmd), gait=1.0, step_freq=0.7)
+    assert not any(int(o["status"][0]) & itf.Status.GAIT_LIMITED for o in log)
     # a second implementation of the recurrences: acceleration-limited velocity, travel in the odometry frame
     acc = np.array([P0["walk_accel"][0], P0["walk_accel"][0], P0["walk_accel"][1]]) * TS
     v, x = np.zeros(3), np.zeros(3)
     for o in log:
-        v = v + np.clip(np.array([0.06, 0.02, 0.2]) - v, -acc, acc)
+        v = v + np.clip(cmd - v, -acc, acc)
         c, s = np.cos(x[2]), np.sin(x[2])
         x = x + np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]]) * TS
         np.testing.assert_allclose(o["travel_cmd"], x, atol=1e-12)
