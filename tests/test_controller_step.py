@@ -691,3 +691,28 @@ def test_touchdown_waits_for_the_foot_to_reach_the_ground():
     w0 = ctl.memory[LAY_M["w_ramp"]][5]
     ctl.step_vector(u)
     assert ctl.memory[LAY_M["w_ramp"]][5] == pytest.approx(max(w0 - rate, 0.0), abs=1e-12)
+
+
+@pytest.mark.parametrize("name, value", [("cmd_filt", np.nan), ("cmd_filt", np.inf), ("att_prev", -np.inf),
+                                         ("w_ramp", np.nan)])
+def test_a_non_finite_computed_output_is_held_with_input_invalid(name, value):
+    """Step 11's final guard: memory corrupted with a NaN or an infinity (inputs and parameters are sanitised,
+    the memory is not) makes the new sample's outputs non-finite; the step returns the held outputs instead,
+    unchanged but for the status, which gains INPUT_INVALID. The guard tests the outputs' sum, which is
+    non-finite whenever one output is."""
+    f = posture_step("compact")
+    u, p, m = nominal_inputs(), itf.defaults(itf.PARAMS), itf.defaults(itf.MEMORY)
+    y1, m1 = (np.array(v).ravel() for v in f(u, p, m))
+    lay_m, lay_y, lay_u = itf.layout(itf.MEMORY), itf.layout(itf.OUTPUTS), itf.layout(itf.INPUTS)
+    u[lay_u["dt"]] = p[itf.layout(itf.PARAMS)["sample_period"]]  # a new sample is due
+    m_bad = m1.copy()
+    m_bad[lay_m[name].start] = value
+    y2 = np.array(f(u, p, m_bad)[0]).ravel()
+    st = lay_y["status"].start
+    assert int(y2[st]) & itf.Status.INPUT_INVALID
+    keep = np.ones(y1.size, dtype=bool)
+    keep[st] = False
+    np.testing.assert_array_equal(y2[keep], y1[keep])
+    # the same memory without the corruption computes a new, finite sample without the flag
+    y3 = np.array(f(u, p, m1)[0]).ravel()
+    assert np.isfinite(y3).all() and not int(y3[st]) & itf.Status.INPUT_INVALID
