@@ -215,7 +215,8 @@ def gait_stage(robot: RobotDescription, U: dict, P: dict, M: dict, feet_b, foot_
     Returns the commanded stance weights ``sw`` (6), the swing targets ``target`` (3 x 6), ``active``
     (the gait owns the legs), the ramp ``rate`` per sample, the walking velocity ``vel`` (3, body frame),
     the travel ``travel`` (3) and its rate in the odometry frame ``travel_rate`` (3), the flags
-    ``limited`` and ``missed`` and the next gait memory ``mem`` by MEMORY name. ``calls``: the per-leg
+    ``limited``, ``missed`` and ``start`` (the walk starts this sample: the odometry re-anchors its feet) and
+    the next gait memory ``mem`` by MEMORY name. ``calls``: the per-leg
     arithmetic stays a call of :func:`leg_kernel` (one body in the generated C)."""
     assert tuple(leg.name for leg in robot.legs) == LEG_ORDER, "the gait table's leg order is LEG_ORDER"
     n_legs = len(robot.legs)
@@ -318,6 +319,6 @@ def gait_stage(robot: RobotDescription, U: dict, P: dict, M: dict, feet_b, foot_
         "vel_filt": vel,
         "travel": travel,
     }
-    return dict(sw=sw, target=target, active=active, rate=rate, vel=vel, travel=travel,
+    return dict(sw=sw, target=target, active=active, rate=rate, vel=vel, travel=travel, start=start,
                 travel_rate=travel_rate * active, limited=active * _or(f_limited, v_limited),
                 missed=missed_any, phase=mem["gait_Phi"], walk_state=ws_next, mem=mem)

@@ -53,7 +53,7 @@ def nominal_footprint(robot: RobotDescription) -> np.ndarray:
 
 
 def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev, foot_rot_b=None, att_sensor=None,
-                  w_sensor=0.0, anchors=None, odo_prev=None, plane_prev=None, odo_weight=None):
+                  w_sensor=0.0, anchors=None, odo_prev=None, plane_prev=None, odo_weight=None, reanchor=0):
     """Pose estimate expressions.
 
     feet_b: 3x6 foot-sphere centres W_l in B; weight: 6 stance weights; att_prev: (roll, pitch) held;
@@ -120,7 +120,7 @@ def pose_estimate(robot: RobotDescription, feet_b, weight, att_prev, foot_rot_b=
     if foot_rot_b is not None:
         phi = ca.mtimes(r_rp, foot_rot_b) + ca.repmat(ca.vertcat(roll, pitch, 0), 1, 6)
         ph = ph - ca.vertcat(phi[1, :], -phi[0, :]) * ca.repmat(radius, 2, 1)  # A = p - r phi x e_z
-    odo = odometry(robot, ph, weight if odo_weight is None else odo_weight, anchors, odo_prev)
+    odo = odometry(robot, ph, weight if odo_weight is None else odo_weight, anchors, odo_prev, reanchor)
     rz = rot_z(odo["yaw"], (odo["cos"], odo["sin"]))
     t_xy = odo["xy"]
     yaw = odo["yaw"]
@@ -140,7 +140,7 @@ YAW_FIT_MIN = 1e-8  # m^2 (weights 1): below this spread of the weighted points 
 WEIGHT_MIN = 1e-9  # 1: below this total stance weight x, y, yaw are held
 
 
-def odometry(robot: RobotDescription, points, weight, anchors=None, odo_prev=None) -> dict:
+def odometry(robot: RobotDescription, points, weight, anchors=None, odo_prev=None, reanchor=0) -> dict:
     """Leg odometry (docs/walking.md): body x, y, yaw in the world frame fixed at the start.
 
     ``points``: 2x6 rolling-compensated contact points in the levelled body frame (R_rp c_l, x y);
@@ -152,7 +152,11 @@ def odometry(robot: RobotDescription, points, weight, anchors=None, odo_prev=Non
     from the previous one by the rotation between the two (continuous through +-pi). With no stance weight x, y, yaw are held; with a
     degenerate spread (one loaded foot) the yaw is held and t fitted with it. Each anchor then moves
     towards the foot's estimated world point by (1 - w_l): a foot with weight 0 carries its anchor with
-    it (so it touches down consistent with the estimate), a loaded foot keeps it.
+    it (so it touches down consistent with the estimate), a loaded foot keeps it. With ``reanchor`` (1) every
+    anchor moves to its foot's estimated world point: the walk's start, so that the fit of any subset of the
+    feet agrees with this sample's fit of all of them. Before it the anchors are the nominal footprint, from
+    which a standing robot's feet may lie 30 mm away (on a slope); the first tripod's fit alone would then
+    jump the yaw by some degrees.
     Returns dict with xy (2), yaw, cos, sin, anchors (the next 2x6)."""
     if anchors is None:
         anchors = ca.DM(nominal_footprint(robot)[:, :2].T)
@@ -181,7 +185,7 @@ def odometry(robot: RobotDescription, points, weight, anchors=None, odo_prev=Non
     rz2 = ca.vertcat(ca.horzcat(c, -s), ca.horzcat(s, c))
     xy = ca.if_else(has, a_bar - ca.mtimes(rz2, p_bar), odo_prev[:2])
     world = ca.repmat(xy, 1, 6) + ca.mtimes(rz2, points)
-    anchors_next = anchors + (world - anchors) * ca.repmat(1 - wt, 2, 1)
+    anchors_next = anchors + (world - anchors) * ca.repmat(1 - wt * (1 - reanchor), 2, 1)
     return {"xy": xy, "yaw": yaw, "cos": c, "sin": s, "anchors": anchors_next}
 
 

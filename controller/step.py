@@ -244,9 +244,10 @@ class _Stages:
         odo_prev = ca.if_else(first, ca.DM([0.0, 0.0, 0.0, 1.0, 0.0]), M["odo_prev"])
         plane_prev = ca.if_else(first, ca.DM([0.0, 0.0, float(nominal_footprint(robot)[:, 2].mean())]),
                                 M["plane_prev"])
-        # the odometry counts a foot one sample after its weight left 0: its anchor followed it up to this sample
+        # the odometry counts a foot one sample after its weight left 0: its anchor followed it up to this sample;
+        # the walk's start re-anchors every foot at its estimated world point
         pe = pose_estimate(robot, feet_b, w, M["att_prev"], foot_rot, U["imu_rpy"][:2], w_imu, anchors, odo_prev,
-                           plane_prev, ca.fmin(w, w_prev))
+                           plane_prev, ca.fmin(w, w_prev), gs["start"])
         pose = pe["pose"]
         R = pe["R"]
         pts = pe["p"]

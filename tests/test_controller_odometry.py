@@ -19,13 +19,47 @@ from _gait_support import KinematicWorld, leg_ik, roll_shift, rz2
 @functools.lru_cache(maxsize=None)
 def odo_fn():
     pts, w, anc, prev = ca.SX.sym("p", 2, 6), ca.SX.sym("w", 6), ca.SX.sym("a", 2, 6), ca.SX.sym("o", 5)
-    o = odometry(robot(), pts, w, anc, prev)
-    return ca.Function("odo", [pts, w, anc, prev], [o["xy"], o["yaw"], o["cos"], o["sin"], o["anchors"]])
+    re = ca.SX.sym("reanchor")
+    o = odometry(robot(), pts, w, anc, prev, re)
+    return ca.Function("odo", [pts, w, anc, prev, re], [o["xy"], o["yaw"], o["cos"], o["sin"], o["anchors"]])
 
 
-def _odo(points, w, anchors, prev):
-    xy, yaw, c, s, anc = odo_fn()(points, w, anchors, prev)
+def _odo(points, w, anchors, prev, reanchor=0.0):
+    xy, yaw, c, s, anc = odo_fn()(points, w, anchors, prev, reanchor)
     return np.array(xy).ravel(), float(yaw), float(c), float(s), np.array(anc)
+
+
+def _procrustes_yaw(a, p):
+    """The closed-form yaw of the unweighted 2-D Procrustes fit a = t + Rz(yaw) p (2 x k each)."""
+    da, dp = a - a.mean(axis=1, keepdims=True), p - p.mean(axis=1, keepdims=True)
+    return -np.arctan2(np.sum(da[0] * dp[1] - da[1] * dp[0]), np.sum(da * dp))
+
+
+def test_walk_start_reanchors_so_that_a_subset_agrees_with_the_whole():
+    """Standing on a slope the feet lie up to 30 mm from the nominal footprint in the levelled frame (the front and
+    rear feet forward, the middle ones back: measured in walk_slope). The fit of all six to the footprint has
+    yaw 0 by symmetry, but one tripod's fit alone (the walk's first lift) has the closed-form Procrustes yaw of
+    those three, 4.3 deg here. Re-anchored at the start, every anchor is its foot's world point under the
+    six-foot estimate, and any subset then gives that same estimate."""
+    d = np.array([[16.2, 0.3], [-29.4, -8.1], [21.0, 1.4], [16.2, -0.3], [-29.4, 8.1], [21.0, -1.4]]).T * 1e-3
+    pts = ANCHORS + d
+    prev = np.array([0.0, 0.0, 0.0, 1.0, 0.0])
+    tripod = np.array([1.0, 0.0, 1.0, 0.0, 1.0, 0.0])  # LF, LR, RM
+    xy0, yaw0, c0, s0, anc_kept = _odo(pts, np.ones(6), ANCHORS, prev)
+    assert yaw0 == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(anc_kept, ANCHORS, atol=1e-15)  # loaded feet keep their anchors
+    # without re-anchoring the first tripod alone jumps the yaw by its closed-form fit
+    jump = _procrustes_yaw(ANCHORS[:, tripod > 0], pts[:, tripod > 0])
+    assert abs(np.degrees(jump)) > 4.0
+    _, yaw1, _, _, _ = _odo(pts, tripod, anc_kept, np.r_[xy0, yaw0, c0, s0])
+    assert yaw1 == pytest.approx(jump, abs=1e-12)
+    # re-anchored: the anchors are the world points of this estimate, and the tripod's fit equals it
+    _, _, _, _, anc_new = _odo(pts, np.ones(6), ANCHORS, prev, reanchor=1.0)
+    np.testing.assert_allclose(anc_new, xy0[:, None] + rz2(yaw0) @ pts, atol=1e-15)
+    for w in (tripod, 1 - tripod, np.array([1.0, 1.0, 0.0, 0.0, 1.0, 0.3])):
+        xy2, yaw2, _, _, _ = _odo(pts, w, anc_new, np.r_[xy0, yaw0, c0, s0])
+        assert yaw2 == pytest.approx(yaw0, abs=1e-12)
+        np.testing.assert_allclose(xy2, xy0, atol=1e-12)
 
 
 def _seen_from(body, anchors):
