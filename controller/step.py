@@ -31,7 +31,7 @@ from .distribution import (
 from .gait import gait_stage
 from .kinematics import LegChain, robot_com
 from .legs import act_kernel, cstar_kernel, prototype, sense_kernel
-from .pose import ground_normal_in_body, nominal_footprint, pose_estimate
+from .pose import ground_normal_in_body, nominal_footprint, pose_estimate, rot_z
 from .qp import spd_solve
 from .sanitize import finite as _finite
 from .step_backends import DEFAULT_BACKEND, QP_BACKENDS, make_step  # noqa: F401 (the backends' names, re-exported)
@@ -104,11 +104,6 @@ def _turn(v, cy, sy):
     is Rz(yaw)^T v, N -> H, for the heading frame H (N turned by the yaw)."""
     x, y = cy * v[0, :] - sy * v[1, :], sy * v[0, :] + cy * v[1, :]
     return ca.vertcat(x, y, v[2:, :])
-
-
-def _rz(cy, sy):
-    """Rz(yaw), H -> N, from the yaw's cosine and sine."""
-    return ca.vertcat(ca.horzcat(cy, -sy, 0), ca.horzcat(sy, cy, 0), ca.horzcat(0, 0, 1))
 
 
 def _wrap(a):
@@ -363,7 +358,7 @@ class _Stages:
         c_mid, c_half = friction_box(P["mu"], _turn(ctx["terrain_normal"], cy, -sy))
         c_lo, c_hi = c_mid - c_half, c_mid + c_half
         f_max = force_limit(P["act_F_lo"], P["act_F_hi"], P["act_k"], P["act_d0"])
-        c_bh = ca.mtimes(ctx["R"].T, _rz(cy, sy))  # H -> B
+        c_bh = ca.mtimes(ctx["R"].T, rot_z(None, (cy, sy)))  # H -> B (Rz(yaw): H -> N)
         cstar = ca.vertcat(*[cstar_kernel(robot, leg, self.calls)(ctx["jc"][:, leg.q_slice], c_bh,
                                                                    ctx["arms"][leg.q_slice], f_max, c_mid, c_half)
                              for leg in robot.legs])

@@ -18,6 +18,7 @@ from _gait_support import KinematicWorld
 
 P0 = dict(zip([s.name for s in itf.PARAMS], [s.start_vector() for s in itf.PARAMS]))
 TS = float(P0["sample_period"][0])
+P0_STEP_FREQ = float(itf.defaults(itf.INPUTS)[itf.layout(itf.INPUTS)["step_freq"]][0])  # Hz
 
 
 @functools.lru_cache(maxsize=None)
@@ -206,25 +207,6 @@ def test_guarded_descent_does_not_count_as_a_missed_contact():
     assert out["missed"][0] == 0 and out["state"][0] == 2
 
 
-def test_touchdown_evidence_waits_for_the_press_time_after_the_apex():
-    """A foot held still above its target right after the apex (it lags, the press is not built yet) is not a
-    contact; the same foot once touchdown_press_time has passed is, after TD_CONFIRM samples."""
-    shared, legv, t_sw, nt = _swing_case()
-    press_time = PRESS_TIME
-    shared = {**shared, "press_depth": PRESS_FORCE / P0["swing_Kp"][0], "press_time": press_time,
-              "touchdown_sense_height": P0["touchdown_sense_height"][0]}
-    for start, expect in ((0.5 * t_sw, False), (0.5 * t_sw + press_time, True)):
-        clock, count, state = start - TS, 0.0, 2.0
-        low = np.asarray(legv["foot"]) - np.r_[0.0, 0.0, 1.0]
-        free = _kernel_eval({**legv, "foot": low, "swing_clock": clock}, shared)["target"]
-        foot = np.r_[free[:2], free[2] + 0.02]
-        for _ in range(TD_CONFIRM):
-            out = _kernel_eval({**legv, "state": state, "foot": foot, "swing_clock": clock,
-                                "td_count": count, "foot_mem": legv["foot"]}, shared)
-            clock, count, state = clock + TS, out["count"][0], out["state"][0]
-        assert (state == 3) == expect
-
-
 def _evidence_run(legv, shared, foot, foot_v, clock):
     """The leg's state after TD_CONFIRM samples of the foot held at ``foot`` with velocity ``foot_v`` (B)."""
     count, state = 0.0, 2.0
@@ -233,6 +215,29 @@ def _evidence_run(legv, shared, foot, foot_v, clock):
                             "td_count": count, "foot_mem": legv["foot"]}, shared)
         clock, count, state = clock + TS, out["count"][0], out["state"][0]
     return state
+
+
+def _ground_velocity(shared, foot):
+    """The velocity in B of the ground point under ``foot``: the loaded feet's mean velocity stance_v minus
+    omega x (foot - stance_p), omega the commanded yaw rate (zero vertical velocity)."""
+    st_v = np.asarray(shared.get("stance_v", np.zeros(2)))
+    r = np.asarray(foot[:2]) - np.asarray(shared.get("stance_p", np.zeros(2)))
+    om = shared["vel"][2]
+    return np.r_[st_v - om * np.array([-r[1], r[0]]), 0.0]
+
+
+def test_touchdown_evidence_waits_for_the_press_time_after_the_apex():
+    """A foot held still above its target right after the apex (it lags, the press is not built yet) is not a
+    contact; the same foot once touchdown_press_time has passed is, after TD_CONFIRM samples."""
+    shared, legv, t_sw, nt = _swing_case()
+    press_time = PRESS_TIME
+    shared = {**shared, "press_depth": PRESS_FORCE / P0["swing_Kp"][0], "press_time": press_time,
+              "touchdown_sense_height": P0["touchdown_sense_height"][0]}
+    for start, expect in ((0.5 * t_sw, False), (0.5 * t_sw + press_time, True)):
+        low = np.asarray(legv["foot"]) - np.r_[0.0, 0.0, 1.0]
+        free = _kernel_eval({**legv, "foot": low, "swing_clock": start - TS}, shared)["target"]
+        foot = np.r_[free[:2], free[2] + 0.02]  # held still on the ground
+        assert (_evidence_run(legv, shared, foot, _ground_velocity(shared, foot), start - TS) == 3) == expect
 
 
 def test_touchdown_evidence_needs_the_foot_stopped_over_the_ground():
@@ -249,10 +254,9 @@ def test_touchdown_evidence_needs_the_foot_stopped_over_the_ground():
     low = np.asarray(legv["foot"]) - np.r_[0.0, 0.0, 1.0]
     free = _kernel_eval({**legv, "foot": low, "swing_clock": clock}, shared)["target"]
     foot = np.r_[free[:2], free[2] + 0.02]
-    st_v, st_p, om = np.array([-0.09, 0.03]), np.array([0.02, -0.01]), shared["vel"][2]
-    shared = {**shared, "stance_v": st_v, "stance_p": st_p}
-    r = foot[:2] - st_p
-    ground_v = st_v - om * np.array([-r[1], r[0]])  # a point of the ground at the foot, in B
+    st_v = np.array([-0.09, 0.03])
+    shared = {**shared, "stance_v": st_v, "stance_p": np.array([0.02, -0.01])}
+    ground_v = _ground_velocity(shared, foot)[:2]  # a point of the ground at the foot, in B
     assert np.hypot(*(ground_v - st_v)) > TD_VXY / 4  # the yaw term matters here
     cases = [(np.r_[ground_v, 0.0], True),  # landed: moves with the ground
              (np.r_[ground_v + np.array([0.0, 0.9 * TD_VXY]), 0.0], True),
@@ -262,9 +266,6 @@ def test_touchdown_evidence_needs_the_foot_stopped_over_the_ground():
              (np.r_[ground_v, -2 * TD_VZ], False)]  # still descending
     for foot_v, expect in cases:
         assert (_evidence_run(legv, shared, foot, foot_v, clock) == 3) == expect, foot_v
-
-
-P0_STEP_FREQ = float(itf.defaults(itf.INPUTS)[itf.layout(itf.INPUTS)["step_freq"]][0])  # Hz
 
 
 def test_gait_phase_waits_for_a_late_leg():
